@@ -1,0 +1,142 @@
+import copy
+import random
+import subprocess
+import sys
+import tracemalloc
+
+import pytest
+import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from torchrl_automaton.automata import DFA, Output, PrefixTree, rpni
+from torchrl_automaton.automata.samples import characteristic_sample, label_prefixes, random_dfa, random_strings
+
+N, A, D = int(Output.NEUTRAL), int(Output.ACCEPT), int(Output.DEAD)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(2, 16), st.sampled_from([2, 3, 8]), st.integers(0, 10**6), st.integers(1, 120),
+       st.booleans())
+def test_result_reproduces_every_labelled_prefix(num_states, alphabet_size, seed, count, whole_labels):
+    target = random_dfa(num_states, alphabet_size, seed)
+    samples = random_strings(target, count, max_length=10, seed=seed)
+    if whole_labels:  # only the last prefix labelled, as a bool or an Output
+        samples = [(seq, Output(labels[-1]) if i % 2 else labels[-1] == A)
+                   for i, (seq, labels) in enumerate(samples)]
+        samples = [(seq, label) for seq, label in samples
+                   if not (isinstance(label, bool) and not label and target.output([seq])[0] == D)]
+    dfa = rpni(samples, alphabet_size=alphabet_size)
+    for seq, label in samples:
+        got = label_prefixes(dfa, seq)
+        if isinstance(label, bool):
+            assert (got[-1] == A) == label
+        elif isinstance(label, Output):
+            assert got[-1] == label
+        else:
+            assert got == label
+
+
+@pytest.mark.parametrize("alphabet_size", [2, 8])
+@settings(max_examples=12, deadline=None)
+@given(num_states=st.integers(8, 32), seed=st.integers(0, 10**6), extra=st.integers(0, 300))
+def test_identifies_target_from_characteristic_sample_and_supersets(alphabet_size, num_states, seed, extra):
+    target = random_dfa(num_states, alphabet_size, seed)
+    sample = characteristic_sample(target)
+    assert rpni(sample, alphabet_size=alphabet_size) == target
+    superset = sample + random_strings(target, extra, max_length=12, seed=seed + 1)
+    assert rpni(superset, alphabet_size=alphabet_size) == target
+
+
+def test_identification_fails_without_the_characteristic_pairs():
+    """Guards the test above: a sample missing separating strings does not identify the target."""
+    target = random_dfa(16, 2, seed=3)
+    kernel_only = [s for s in characteristic_sample(target) if len(s[0]) <= 2]
+    assert rpni(kernel_only, alphabet_size=2) != target
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(2, 12), st.sampled_from([2, 5]), st.integers(0, 10**6), st.randoms(use_true_random=False))
+def test_result_is_independent_of_sample_order_and_duplicates(num_states, alphabet_size, seed, rng):
+    target = random_dfa(num_states, alphabet_size, seed)
+    samples = random_strings(target, 60, max_length=8, seed=seed)
+    reference = rpni(samples, alphabet_size=alphabet_size).to_json()
+    shuffled = samples + [rng.choice(samples) for _ in range(20)]
+    rng.shuffle(shuffled)
+    assert rpni(shuffled, alphabet_size=alphabet_size).to_json() == reference
+
+
+def test_result_is_independent_of_hash_seed():
+    script = (
+        "from torchrl_automaton.automata import rpni;"
+        "from torchrl_automaton.automata.samples import random_dfa, random_strings;"
+        "t = random_dfa(10, 3, 5);"
+        "print(rpni([(s, {0: 'n', 1: 'a', 2: 'd'}[l[-1]] == 'a') for s, l in random_strings(t, 200, 9, 1)], 3).to_json())"
+    )
+    outputs = {subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True,
+                              env={"PYTHONHASHSEED": str(h), "PATH": ""}).stdout for h in (1, 12345)}
+    assert len(outputs) == 1
+
+
+def test_long_single_trace_without_recursion_and_linear_memory():
+    """An RL-like episode of 10^5 steps: mostly "nothing happened", a few events, success."""
+    rng = random.Random(0)
+    sizes = {}
+    for length in (100_000, 200_000):
+        seq = [0 if rng.random() < 0.99 else rng.randrange(1, 5) for _ in range(length - 1)] + [5]
+        tracemalloc.start()
+        dfa = rpni([(seq, [N] * length + [A])], alphabet_size=6)
+        sizes[length] = tracemalloc.get_traced_memory()[1]
+        tracemalloc.stop()
+        assert label_prefixes(dfa, seq) == [N] * length + [A]
+    per_node = sizes[200_000] / 200_001
+    assert per_node < 100, f"{per_node:.0f} bytes per prefix-tree node"
+    assert sizes[200_000] < 2.4 * sizes[100_000]
+
+
+def test_conflicting_labels_name_the_sequence():
+    with pytest.raises(ValueError, match=r"conflicting labels for prefix \[1, 2\].*ACCEPT and DEAD"):
+        rpni([([1, 2], [N, N, A]), ([1, 2, 0], [N, N, D, D])])
+    with pytest.raises(ValueError, match=r"conflicting.*\[3\]"):
+        rpni([([3], True), ([3], Output.DEAD)])
+
+
+def test_callers_data_is_not_mutated():
+    samples = [([2, 1, 1], [N, N, N, A]), ((1,), Output.DEAD), (torch.tensor([1, 2]), False)]
+    frozen = copy.deepcopy(samples)
+    rpni(samples, alphabet_size=3)
+    assert [list(s) for s, _ in samples] == [list(s) for s, _ in frozen]
+    assert [l for _, l in samples] == [l for _, l in frozen]
+
+
+@pytest.mark.parametrize("samples, kwargs, error, match", [
+    ([([0, 5], True)], {"alphabet_size": 3}, ValueError, r"symbols must lie in \[0, 3\)"),
+    ([([0, -1], True)], {}, ValueError, "symbols must lie"),
+    ([([0, 1.0], True)], {}, TypeError, "must hold ints"),
+    ([("ab", True)], {}, TypeError, "list, tuple or tensor"),
+    ([([0, 1], [N, N])], {}, ValueError, "2 per-prefix labels for a sequence of length 2"),
+    ([([0], [N, 7])], {}, ValueError, "Output values"),
+    ([([0], 1)], {}, TypeError, "label must be a bool, an Output"),
+    ([[0, 1, 2]], {}, TypeError, r"\(sequence, label\) pair"),
+    ([([0], True)], {"alphabet_size": 0}, ValueError, "alphabet_size must be a positive int"),
+    ([([0], True)], {"alphabet_size": 1, "alphabet": ("a", "b")}, ValueError, "alphabet has 2 names"),
+])
+def test_bad_input_is_refused(samples, kwargs, error, match):
+    with pytest.raises(error, match=match):
+        rpni(samples, **kwargs)
+
+
+def test_learns_the_quest_task_from_traces_and_completes_with_self_loops():
+    # key → door, door before key kills; symbol 3 is never seen and becomes a self-loop
+    data = [([1, 2], [N, N, A]), ([2], [N, D]), ([1, 1, 2], [N, N, N, A]), ([1], [N, N]), ([], [N])]
+    dfa = rpni(data, alphabet_size=4, alphabet=("none", "key", "door", "bell"))
+    assert dfa.alphabet == ("none", "key", "door", "bell")
+    assert dfa.num_states == 4
+    assert (dfa.delta[:, 3] == torch.arange(4)).all()
+    assert dfa.output([[1, 1, 1, 2], [2, 1], [3, 1, 3]]).tolist() == [A, D, N]
+
+
+def test_prefix_tree_shares_prefixes():
+    tree = PrefixTree([([0, 1], True), ([0, 2], False), ([0], Output.NEUTRAL)], alphabet_size=3)
+    assert tree.num_nodes == 4
+    assert list(tree.output) == [-1, N, A, N]

@@ -1,0 +1,29 @@
+"""torchrl-automaton: non-Markovian RL with learned task automata on TorchRL.
+
+Public names are imported lazily, so ``import torchrl_automaton.automata`` stays free of
+torchrl (the automata layer is a plain torch library).
+"""
+
+from importlib import import_module
+
+__version__ = "0.1.0"
+
+_EXPORTS = {
+    "DFA": "torchrl_automaton.automata",
+    "Output": "torchrl_automaton.automata",
+    "rpni": "torchrl_automaton.automata",
+    "EpisodeEnd": "torchrl_automaton.automata",
+    "episode_traces": "torchrl_automaton.automata",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        return getattr(import_module(_EXPORTS[name]), name)
+    raise AttributeError(f"module 'torchrl_automaton' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(list(globals()) + __all__)

@@ -1,0 +1,266 @@
+"""RPNI (Oncina & García, 1992) for three-output automata, in red-blue form (Lang, 1998).
+
+The prefix tree acceptor (PTA) of the samples is a flat ``array('i')`` of ``Σ`` child slots per
+node plus one output byte, so memory is linear in the number of PTA nodes (about ``4Σ + 13``
+bytes each) and nothing recurses. Merging folds the blue subtree into the red state with an
+explicit stack and keeps an undo log, so a refused merge costs only the work it did.
+
+Determinism: every choice the algorithm makes (which blue node next, which red state first)
+follows the shortlex order of access strings in the hypothesis, never insertion or hash order,
+and the result is renumbered canonically. Permuting or duplicating samples gives the identical
+DFA.
+"""
+
+from __future__ import annotations
+
+from array import array
+from typing import Iterable, Sequence
+
+import torch
+
+from torchrl_automaton.automata.dfa import DFA, Output
+
+__all__ = ["rpni", "PrefixTree"]
+
+UNKNOWN = -1
+_OUTPUTS = frozenset(int(o) for o in Output)
+_INT_ONLY = frozenset({int})
+_LABEL_TYPES = frozenset({int, Output})
+
+
+def _sequence(seq, index: int, alphabet_size: int | None) -> list[int]:
+    kind = type(seq)
+    if kind is list or kind is tuple:
+        if not _INT_ONLY.issuperset(map(type, seq)):
+            raise TypeError(f"sample {index}: sequence must hold ints, got {_show(seq)}")
+    elif isinstance(seq, torch.Tensor):
+        if seq.ndim != 1 or seq.is_floating_point() or seq.dtype == torch.bool:
+            raise TypeError(f"sample {index}: sequence must be a 1-D integer tensor, got "
+                            f"{seq.dtype} of shape {tuple(seq.shape)}")
+        seq = seq.tolist()
+    elif hasattr(seq, "dtype") and hasattr(seq, "tolist"):  # numpy arrays
+        if seq.dtype.kind not in "iu" or seq.ndim != 1:
+            raise TypeError(f"sample {index}: sequence must be a 1-D integer array, got {seq.dtype}")
+        seq = seq.tolist()
+    else:
+        raise TypeError(f"sample {index}: sequence must be a list, tuple or tensor of ints, "
+                        f"got {type(seq).__name__}")
+    if seq:
+        low, high = min(seq), max(seq)
+        if low < 0 or (alphabet_size is not None and high >= alphabet_size):
+            bound = "" if alphabet_size is None else f", {alphabet_size})"
+            raise ValueError(f"sample {index}: symbols must lie in [0{bound or ', ∞)'}, got {low}..{high} in {_show(seq)}")
+    return seq
+
+
+def _labels(label, index: int, length: int, seq) -> tuple[list[int] | None, int]:
+    """Per-prefix outputs (or ``None``) and the output of the whole sequence."""
+    if label is True or label is False:
+        return None, int(Output.ACCEPT if label else Output.NEUTRAL)
+    if isinstance(label, Output):
+        return None, int(label)
+    if isinstance(label, torch.Tensor):
+        if label.ndim != 1 or label.is_floating_point() or label.dtype == torch.bool:
+            raise TypeError(f"sample {index}: per-prefix labels must be a 1-D integer tensor")
+        label = label.tolist()
+    elif hasattr(label, "dtype") and hasattr(label, "tolist"):
+        label = label.tolist()
+    if not isinstance(label, (list, tuple)):
+        raise TypeError(f"sample {index}: label must be a bool, an Output or {length + 1} per-prefix "
+                        f"Outputs, got {type(label).__name__}")
+    if len(label) != length + 1:
+        raise ValueError(f"sample {index}: {len(label)} per-prefix labels for a sequence of length "
+                         f"{length} (expected {length + 1}, empty prefix first): {_show(seq)}")
+    if not _LABEL_TYPES.issuperset(map(type, label)) or not _OUTPUTS.issuperset(label):
+        raise ValueError(f"sample {index}: per-prefix labels must be Output values 0/1/2, got {_show(label)}")
+    return label, int(label[-1])
+
+
+def _show(seq, limit: int = 12) -> str:
+    seq = list(seq)
+    body = ", ".join(str(int(a)) for a in seq[:limit])
+    return f"[{body}{', ...' if len(seq) > limit else ''}] (length {len(seq)})"
+
+
+class PrefixTree:
+    """The prefix tree of a labelled sample: node 0 is the empty prefix.
+
+    ``child[n * Σ + a]`` is the child of node ``n`` on symbol ``a`` (``-1``: none) and
+    ``output[n]`` its label (``-1``: unlabelled). Conflicting labels on one prefix raise
+    ``ValueError`` naming the sequence.
+
+    Example:
+        >>> from torchrl_automaton.automata.rpni import PrefixTree
+        >>> tree = PrefixTree([([1, 2], True), ([1], False)], alphabet_size=3)
+        >>> tree.num_nodes
+        3
+    """
+
+    def __init__(self, samples: Iterable, alphabet_size: int | None = None) -> None:
+        if alphabet_size is not None and (type(alphabet_size) is not int or alphabet_size < 1):
+            raise ValueError(f"alphabet_size must be a positive int, got {alphabet_size!r}")
+        parsed = []
+        for index, sample in enumerate(samples):
+            if not isinstance(sample, (tuple, list)) or len(sample) != 2:
+                raise TypeError(f"sample {index} must be a (sequence, label) pair, got {type(sample).__name__}")
+            seq = _sequence(sample[0], index, alphabet_size)
+            parsed.append((seq, *_labels(sample[1], index, len(seq), seq)))
+        if alphabet_size is None:
+            alphabet_size = 1 + max((max(seq) for seq, _, _ in parsed if seq), default=0)
+        self.alphabet_size = size = alphabet_size
+        empty_row = array("i", [-1]) * size
+        child = array("i", empty_row)
+        output = array("b", [UNKNOWN])
+        label = self._label
+        for index, (seq, prefix_labels, final) in enumerate(parsed):
+            node = 0
+            if prefix_labels is None:
+                for symbol in seq:
+                    slot = node * size + symbol
+                    node = child[slot]
+                    if node < 0:
+                        node = child[slot] = len(output)
+                        child.extend(empty_row)
+                        output.append(UNKNOWN)
+            else:
+                for depth, symbol in enumerate(seq):
+                    value = prefix_labels[depth]
+                    if output[node] != value:
+                        label(output, node, value, index, seq, depth)
+                    slot = node * size + symbol
+                    node = child[slot]
+                    if node < 0:
+                        node = child[slot] = len(output)
+                        child.extend(empty_row)
+                        output.append(UNKNOWN)
+            if output[node] != final:
+                label(output, node, final, index, seq, len(seq))
+        self.child = child
+        self.output = output
+
+    @staticmethod
+    def _label(output: array, node: int, value: int, index: int, seq: list[int], depth: int) -> None:
+        known = output[node]
+        if known == UNKNOWN:
+            output[node] = value
+        elif known != value:
+            raise ValueError(f"conflicting labels for prefix {_show(seq[:depth])}: {Output(known).name} and "
+                             f"{Output(value).name} (sample {index})")
+
+    @property
+    def num_nodes(self) -> int:
+        return len(self.output)
+
+
+def rpni(
+    samples: Iterable[tuple[Sequence[int] | torch.Tensor, object]],
+    alphabet_size: int | None = None,
+    alphabet: Sequence[str] | None = None,
+) -> DFA:
+    """Learn a minimal DFA consistent with labelled sequences (red-blue RPNI).
+
+    Args:
+        samples: ``(sequence, label)`` pairs. ``sequence`` holds ints in ``[0, alphabet_size)``
+            (taken literally: symbol 0 is an ordinary symbol here). ``label`` is a ``bool`` or an
+            :class:`Output` for the whole sequence (``False`` means ``NEUTRAL``), or
+            ``len(sequence) + 1`` Outputs, one per prefix, empty prefix first.
+        alphabet_size: number of symbols; by default one more than the largest symbol seen.
+        alphabet: optional symbol names for the result.
+
+    Prefixes nobody labelled come out ``NEUTRAL``; transitions the data never shows are
+    self-loops. The caller's samples are never modified.
+
+    Example:
+        >>> from torchrl_automaton.automata import Output, rpni
+        >>> N, A, D = Output.NEUTRAL, Output.ACCEPT, Output.DEAD
+        >>> samples = [([1, 2], [N, N, A]), ([2], [N, D]), ([1, 1, 2], [N, N, N, A])]
+        >>> dfa = rpni(samples, alphabet_size=3)
+        >>> dfa.num_states, dfa.accepts([[1, 1, 1, 2]]).tolist()
+        (4, [True])
+    """
+    tree = PrefixTree(samples, alphabet_size)
+    size = tree.alphabet_size
+    if alphabet is not None and len(alphabet) != size:
+        raise ValueError(f"alphabet has {len(alphabet)} names but alphabet_size is {size}")
+    child, output = tree.child, tree.output
+    red = [0]
+    is_red = bytearray(tree.num_nodes)
+    is_red[0] = 1
+    changed_slots: list[int] = []
+    changed_outputs: list[int] = []
+
+    def fold(target: int, source: int, child=child, output=output, size=size,
+             changed_slots=changed_slots, changed_outputs=changed_outputs) -> bool:
+        """Fold the subtree at ``source`` into ``target``; on conflict undo and return False."""
+        stack = [(target, source)]
+        pop, push = stack.pop, stack.append
+        while stack:
+            q, n = pop()
+            out_n = output[n]
+            if out_n != UNKNOWN:
+                out_q = output[q]
+                if out_q == UNKNOWN:
+                    output[q] = out_n
+                    changed_outputs.append(q)
+                elif out_q != out_n:
+                    for slot in changed_slots:
+                        child[slot] = -1
+                    for node in changed_outputs:
+                        output[node] = UNKNOWN
+                    return False
+            base_n = n * size
+            slot = q * size
+            for c in child[base_n:base_n + size]:
+                if c >= 0:
+                    t = child[slot]
+                    if t < 0:
+                        child[slot] = c
+                        changed_slots.append(slot)
+                    else:
+                        push((t, c))
+                slot += 1
+        return True
+
+    # Blue nodes are taken in the shortlex order of their access strings in the hypothesis:
+    # (index of the red parent, symbol). Red states are numbered in that same order. A slot
+    # that points to a red state stays so, hence ``resolved``: every slot before it does. An
+    # empty slot can still receive a subtree from a later fold, so the search restarts there.
+    resolved = 0
+    while True:
+        slots = len(red) * size
+        while resolved < slots:
+            c = child[red[resolved // size] * size + resolved % size]
+            if c < 0 or not is_red[c]:
+                break
+            resolved += 1
+        position = resolved
+        while position < slots:
+            c = child[red[position // size] * size + position % size]
+            if c >= 0 and not is_red[c]:
+                break
+            position += 1
+        if position == slots:
+            break
+        blue_slot = red[position // size] * size + position % size
+        blue = child[blue_slot]
+        for r in red:
+            child[blue_slot] = r
+            changed_slots.clear()
+            changed_outputs.clear()
+            if fold(r, blue):
+                break
+        else:
+            child[blue_slot] = blue
+            red.append(blue)
+            is_red[blue] = 1
+
+    index = {node: i for i, node in enumerate(red)}
+    delta = torch.empty(len(red), size, dtype=torch.long)
+    outputs = torch.empty(len(red), dtype=torch.long)
+    for i, node in enumerate(red):
+        row = child[node * size:(node + 1) * size]
+        delta[i] = torch.tensor([index[c] if c >= 0 else i for c in row])
+        outputs[i] = max(output[node], int(Output.NEUTRAL))
+    names = tuple(alphabet) if alphabet is not None else None
+    dfa = DFA(delta, outputs == int(Output.ACCEPT), outputs == int(Output.DEAD), names)
+    return dfa.minimize()

@@ -1,0 +1,36 @@
+"""Benchmark environments of the paper (§5, Appendix A) as batched TorchRL envs.
+
+``make_env(name, role, batch_size, ...)`` builds one of :data:`ENV_NAMES`; importing this
+package also registers every env with gymnasium as ``torchrl_automaton/<Name>[Teacher]-v0``.
+See ``docs/envs.md`` for the maps, conventions and benchmark numbers.
+
+Example:
+    >>> from torchrl_automaton.envs import ENV_NAMES, make_env
+    >>> env = make_env("officeworld", batch_size=[16], seed=0)
+    >>> env.rollout(5, break_when_any_done=False)["next", "label"].shape
+    torch.Size([16, 5])
+"""
+
+from torchrl_automaton.envs.continuous import ContinuousEnv
+from torchrl_automaton.envs.grid import ACTIONS, GridEnv, GridLayout
+from torchrl_automaton.envs.gym import AutomatonGymEnv, gym_id, register_gym_envs
+from torchrl_automaton.envs.registry import ENV_NAMES, GYM_NAMES, make_env
+from torchrl_automaton.envs.task import Outcome, TaskTable
+
+GYM_IDS: tuple[str, ...] = tuple(register_gym_envs())
+
+__all__ = [
+    "ACTIONS",
+    "AutomatonGymEnv",
+    "ContinuousEnv",
+    "ENV_NAMES",
+    "GYM_IDS",
+    "GYM_NAMES",
+    "GridEnv",
+    "GridLayout",
+    "Outcome",
+    "TaskTable",
+    "gym_id",
+    "make_env",
+    "register_gym_envs",
+]

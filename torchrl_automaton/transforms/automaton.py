@@ -1,0 +1,506 @@
+"""The task automaton as a TorchRL transform: the product MDP ``env ⊗ DFA`` (paper Eq. 4).
+
+Everything a step needs is tabulated per ``(ω, σ)`` at construction, so that a step is one
+flat index and a few gathers whatever the batch size (see ``benchmarks/transform.py``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields, replace
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.utils import NestedKey, unravel_key
+from torchrl.data import Categorical, Composite, OneHot, Unbounded
+from torchrl.envs.transforms import Transform
+
+from torchrl_automaton.automata import DFA
+
+__all__ = ["AutomatonTransform", "potential"]
+
+
+def potential(dfa: DFA) -> torch.Tensor:
+    """Shaping potential ``Φ(ω) = −dist(ω, F) / max_dist`` of every state, float ``[Q]``.
+
+    ``dist`` is :meth:`DFA.distance_to_accept` and ``max_dist`` its largest finite value (at
+    least 1). A state from which no accepting state is reachable (dead states, and neutral
+    states that can only lead to dead ones) gets ``Φ = −1``, the potential of the farthest
+    state that can still succeed, so that shaping never rewards moving into a hopeless state.
+
+    Example:
+        >>> from torchrl_automaton.automata import DFA
+        >>> dfa = DFA.from_transitions(4, ("none", "a", "b"), {(0, 1): 1, (0, 2): 3, (1, 2): 2},
+        ...                            accepting=[2], dead=[3])
+        >>> potential(dfa).tolist()
+        [-1.0, -0.5, 0.0, -1.0]
+    """
+    dist = dfa.distance_to_accept()
+    reachable = dist >= 0
+    max_dist = max(int(dist.max()), 1) if bool(reachable.any()) else 1
+    # + 0.0 turns the accepting states' -0.0 into 0.0.
+    return torch.where(reachable, -dist.float() / max_dist + 0.0, torch.tensor(-1.0))
+
+
+def _reset_key(done_key: NestedKey) -> NestedKey:
+    return "_reset" if isinstance(done_key, str) else (*done_key[:-1], "_reset")
+
+
+def _as_batch(flag: torch.Tensor, batch_shape: torch.Size) -> torch.Tensor:
+    """A done/reset flag ``[*B]`` or ``[*B, 1, ...]`` reduced to ``[*B]``."""
+    if flag.shape == batch_shape:
+        return flag
+    return flag.reshape(*batch_shape, -1).any(-1)
+
+
+def _like(values: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """``values [*B]`` broadcast to ``target``'s shape ``[*B, ...]`` (e.g. ``[*B, 1]``)."""
+    if values.shape != target.shape:
+        values = values.reshape(*values.shape, *([1] * (target.ndim - values.ndim))).expand_as(target)
+    return values
+
+
+class AutomatonTransform(Transform):
+    """Track the task automaton's state ω along an environment, optionally with the product reward.
+
+    On reset ω is the initial state 0 (the label emitted by the reset itself is ignored: no step
+    was taken). On every step ω' = ``dfa.delta[ω, σ]`` with σ the step's label, written under
+    ``"automaton_state"`` (long ``[*B]``) and, with ``onehot=True``, ``"automaton_onehot"``
+    (float ``[*B, Q]``). ω is declared in the observation spec *and* in the state spec, so
+    ``step_mdp``, rollouts, collectors and ``SerialEnv``/``ParallelEnv`` carry it; partial resets
+    reset only the rows whose ``"_reset"`` flag is set. Any batch shape works.
+
+    The label (``label_key``, default ``"label"``) may be an index ``[*B]`` / ``[*B, 1]`` of an
+    integer dtype, or one-hot ``[*B, Σ]`` (what ``GymEnv`` makes of a ``Discrete`` space).
+    With ``check_labels`` (default) a label outside ``[0, Σ)`` or a malformed one-hot raises
+    ``ValueError`` instead of silently indexing another row (negative indices would wrap).
+
+    Product reward (``product_reward=True``, paper Eq. 4). For a step ω →σ→ ω':
+
+    * ``accept_reward`` (+1) if ω' is accepting, ``dead_reward`` (−1) if ω' is dead;
+    * otherwise ``gamma·Φ(ω') − Φ(ω)`` (with ``shaping``, see :func:`potential`) ``− step_cost``.
+
+    The environment's own reward is moved to ``"env_reward"`` (an observation entry, so that
+    evaluation can read the true task reward) and ``"reward"`` holds the product reward.
+    With ``terminate`` (default), entering an accepting or a dead state sets ``"terminated"``
+    and ``"done"`` (OR-ed with the environment's own flags). With ``terminate=False`` every step
+    that *ends* in an accepting (dead) state earns ``accept_reward`` (``dead_reward``).
+
+    Offline relabelling: calling the transform on a stored trajectory batch ``[..., T]``
+    (see :meth:`forward`) recomputes ω, the one-hot, the product reward and the automaton's
+    termination exactly as the online transform would have written them.
+
+    Keys are set with keyword arguments or :meth:`set_keys` (``label``, ``automaton_state``,
+    ``automaton_onehot``, ``reward``, ``env_reward``, ``done``, ``terminated``).
+
+    Args:
+        dfa: the task automaton.
+        label_key: where the step's symbol is read (in ``"next"``).
+
+    Keyword Args:
+        onehot: also write ``automaton_onehot``.
+        product_reward: replace the reward by the product reward (the env's goes to ``env_reward``).
+        accept_reward, dead_reward: reward for entering an accepting / a dead state.
+        shaping: add potential-based shaping on non-terminal steps.
+        gamma: discount of the shaping term ``gamma·Φ(ω') − Φ(ω)``; use the agent's γ.
+        step_cost: subtracted on every non-terminal step.
+        terminate: accepting and dead states end the episode.
+        check_labels: validate labels (one reduction per step; turn off only for trusted labels).
+
+    Example:
+        >>> import torch
+        >>> from torchrl.envs import GymEnv, TransformedEnv, Compose
+        >>> from torchrl_automaton.automata import DFA
+        >>> from torchrl_automaton.transforms import AutomatonTransform, LabelingTransform
+        >>> # FrozenLake 4x4: reach the goal (cell 15) after visiting the top-right cell 3.
+        >>> symbol_of_cell = torch.zeros(16, dtype=torch.long)
+        >>> symbol_of_cell[3], symbol_of_cell[15] = 1, 2
+        >>> symbol_of_cell[[5, 7, 11, 12]] = 3
+        >>> dfa = DFA.from_transitions(4, ("none", "flag", "goal", "hole"),
+        ...     {(0, 1): 1, (1, 2): 2, (0, 2): 3, (0, 3): 3, (1, 3): 3}, accepting=[2], dead=[3])
+        >>> env = TransformedEnv(GymEnv("FrozenLake-v1", is_slippery=False), Compose(
+        ...     LabelingTransform(lambda obs: symbol_of_cell[obs.argmax(-1)], dfa.alphabet),
+        ...     AutomatonTransform(dfa, product_reward=True, gamma=0.9)))
+        >>> left, down, right = torch.eye(4, dtype=torch.long)[[0, 1, 2]]
+        >>> actions = torch.stack([right] * 3 + [left] + [down] * 3 + [right])  # via cell 3 to 15
+        >>> rollout = env.rollout(8, actions=actions)
+        >>> rollout["next", "label"].tolist()
+        [0, 0, 1, 0, 0, 0, 0, 2]
+        >>> rollout["next", "automaton_state"].tolist()
+        [0, 0, 1, 1, 1, 1, 1, 2]
+        >>> [round(r, 3) for r in rollout["next", "reward"].squeeze(-1).tolist()]
+        [0.1, 0.1, 0.55, 0.05, 0.05, 0.05, 0.05, 1.0]
+        >>> rollout["next", "env_reward"].squeeze(-1).tolist()  # FrozenLake's own reward
+        [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]
+    """
+
+    @dataclass
+    class _AcceptedKeys:
+        """Tensordict keys of :class:`AutomatonTransform`, set with :meth:`AutomatonTransform.set_keys`.
+
+        Attributes:
+            label: the step's symbol, read from ``"next"``. Defaults to ``"label"``.
+            automaton_state: ω, long ``[*B]``. Defaults to ``"automaton_state"``.
+            automaton_onehot: one-hot ω, float ``[*B, Q]``. Defaults to ``"automaton_onehot"``.
+            reward: the reward entry the product reward replaces. Defaults to ``"reward"``.
+            env_reward: where the env's own reward is kept. Defaults to ``"env_reward"``.
+            done, terminated: flags set on accept/dead. Default ``"done"``, ``"terminated"``.
+        """
+
+        label: NestedKey = "label"
+        automaton_state: NestedKey = "automaton_state"
+        automaton_onehot: NestedKey = "automaton_onehot"
+        reward: NestedKey = "reward"
+        env_reward: NestedKey = "env_reward"
+        done: NestedKey = "done"
+        terminated: NestedKey = "terminated"
+
+    def __init__(
+        self,
+        dfa: DFA,
+        label_key: NestedKey = "label",
+        *,
+        onehot: bool = False,
+        product_reward: bool = False,
+        accept_reward: float = 1.0,
+        dead_reward: float = -1.0,
+        shaping: bool = True,
+        gamma: float = 0.99,
+        step_cost: float = 0.0,
+        terminate: bool = True,
+        check_labels: bool = True,
+        automaton_state_key: NestedKey = "automaton_state",
+        automaton_onehot_key: NestedKey = "automaton_onehot",
+        reward_key: NestedKey = "reward",
+        env_reward_key: NestedKey = "env_reward",
+        done_key: NestedKey = "done",
+        terminated_key: NestedKey = "terminated",
+    ) -> None:
+        if not isinstance(dfa, DFA):
+            raise TypeError(f"dfa must be a torchrl_automaton DFA, got {type(dfa).__name__}")
+        for name, value in (("accept_reward", accept_reward), ("dead_reward", dead_reward),
+                            ("gamma", gamma), ("step_cost", step_cost)):
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise TypeError(f"{name} must be a real number, got {type(value).__name__}")
+        if not 0.0 <= gamma <= 1.0:
+            raise ValueError(f"gamma must lie in [0, 1], got {gamma}")
+        super().__init__()
+        self.dfa = dfa
+        self.onehot = bool(onehot)
+        self.product_reward = bool(product_reward)
+        self.accept_reward = float(accept_reward)
+        self.dead_reward = float(dead_reward)
+        self.shaping = bool(shaping)
+        self.gamma = float(gamma)
+        self.step_cost = float(step_cost)
+        self.terminate = bool(terminate)
+        self.check_labels = bool(check_labels)
+        self.tensor_keys = self._AcceptedKeys()
+        self.set_keys(label=label_key, automaton_state=automaton_state_key,
+                      automaton_onehot=automaton_onehot_key, reward=reward_key,
+                      env_reward=env_reward_key, done=done_key, terminated=terminated_key)
+
+        num_states, num_symbols = dfa.num_states, dfa.alphabet_size
+        successor = dfa.delta
+        phi = potential(dfa)
+        otherwise = -self.step_cost + (self.gamma * phi[successor] - phi.unsqueeze(1) if self.shaping else 0.0)
+        reward = torch.where(dfa.accepting[successor], self.accept_reward,
+                             torch.where(dfa.dead[successor], self.dead_reward, otherwise))
+        terminal = (dfa.accepting | dfa.dead)[successor] & self.terminate
+        # Flat [Q·Σ] tables indexed by ω·Σ + σ: one index computation serves all three gathers.
+        self.register_buffer("next_state_table", successor.reshape(-1).clone(), persistent=False)
+        self.register_buffer("reward_table", reward.reshape(-1).float(), persistent=False)
+        self.register_buffer("terminal_table", terminal.reshape(-1), persistent=False)
+        self.register_buffer("onehot_table", torch.eye(num_states), persistent=False)
+        self.num_states, self.num_symbols = num_states, num_symbols
+        self._cache_tables()
+
+    # ------------------------------------------------------------------ keys
+    def set_keys(self, **kwargs: NestedKey) -> AutomatonTransform:
+        """Rename tensordict entries, e.g. ``set_keys(label="symbol", reward=("agent", "reward"))``.
+
+        ``None`` restores a default. Returns the transform. Specs of an env holding the
+        transform are rebuilt on next access.
+        """
+        accepted = {f.name for f in fields(self._AcceptedKeys)}
+        updates = {}
+        for name, value in kwargs.items():
+            if name not in accepted:
+                raise ValueError(f"{name!r} is not a key of AutomatonTransform; expected one of {sorted(accepted)}")
+            if value is None:
+                value = getattr(self._AcceptedKeys(), name)
+            if not isinstance(value, (str, tuple)) or (isinstance(value, tuple) and not all(isinstance(v, str) for v in value)):
+                raise TypeError(f"key {name!r} must be a str or a tuple of str, got {value!r}")
+            updates[name] = unravel_key(value)
+        self.tensor_keys = replace(self.tensor_keys, **updates)
+        keys = self.tensor_keys
+        self.in_keys = [keys.label] + ([keys.reward] if self.product_reward else [])
+        self.out_keys = ([keys.automaton_state] + ([keys.automaton_onehot] if self.onehot else [])
+                         + ([keys.reward, keys.env_reward] if self.product_reward else [])
+                         + ([keys.done, keys.terminated] if self.terminate else []))
+        container = self.__dict__.get("_container")
+        if container is not None and container() is not None:
+            container().empty_cache()
+        return self
+
+    # ------------------------------------------------------------------ labels
+    def _symbols(self, label: torch.Tensor | None, batch_shape: torch.Size) -> torch.Tensor:
+        """Label entry → long symbols ``[*B]`` (index or one-hot input), validated."""
+        key = self.tensor_keys.label
+        if label is None:
+            raise ValueError(f"label entry {key!r} is missing from the step's output; the env (or a "
+                             "LabelingTransform placed before this transform) must write it")
+        shape = label.shape
+        ndim = len(batch_shape)
+        trailing = shape[-1] if len(shape) == ndim + 1 and shape[:ndim] == batch_shape else None
+        if trailing == self.num_symbols:
+            if self.check_labels:
+                binary = (label == 0) | (label == 1)
+                if not bool(binary.all() & (label.sum(-1) == 1).all()):
+                    raise ValueError(f"label {key!r} has a trailing dimension of size Σ={self.num_symbols} "
+                                     "so it is read as one-hot, but some rows are not one-hot (exactly one 1)")
+            return label.to(torch.uint8).argmax(-1) if label.dtype == torch.bool else label.argmax(-1)
+        if shape != batch_shape and trailing != 1:
+            raise ValueError(f"label {key!r} must have shape {tuple(batch_shape)} (index), "
+                             f"{(*batch_shape, 1)} (index) or {(*batch_shape, self.num_symbols)} (one-hot), "
+                             f"got {tuple(shape)}")
+        if label.is_floating_point() or label.is_complex() or label.dtype == torch.bool:
+            raise TypeError(f"label {key!r} must be an integer symbol index (or one-hot [*B, "
+                            f"{self.num_symbols}]), got dtype {label.dtype}")
+        symbols = label if trailing is None else label.reshape(batch_shape)
+        if self.check_labels and symbols.numel():
+            low, high = (int(x) for x in symbols.aminmax())
+            if low < 0 or high >= self.num_symbols:
+                raise ValueError(f"label {key!r} must lie in the DFA alphabet [0, {self.num_symbols}) "
+                                 f"{self.dfa.alphabet}, got values in [{low}, {high}]")
+        return symbols if symbols.dtype == torch.long else symbols.long()
+
+    # ------------------------------------------------------------------ online
+    def _apply(self, fn, *args, **kwargs):
+        # .to()/.cuda() move the buffers; the plain-attribute copies must follow them.
+        out = super()._apply(fn, *args, **kwargs)
+        self._cache_tables()
+        return out
+
+    def _cache_tables(self) -> None:
+        # nn.Module attribute lookup of buffers costs ~1 µs each; a step needs four of them.
+        self.__dict__["_tables"] = (self.next_state_table, self.reward_table, self.terminal_table,
+                                    self.onehot_table)
+
+    def _write_state(self, tensordict: TensorDictBase, omega: torch.Tensor) -> None:
+        tensordict.set(self.tensor_keys.automaton_state, omega)
+        if self.onehot:
+            onehot = self.__dict__["_tables"][3].index_select(0, omega.reshape(-1))
+            tensordict.set(self.tensor_keys.automaton_onehot, onehot.view(*omega.shape, self.num_states))
+
+    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        keys = self.tensor_keys
+        batch_shape = tensordict_reset.batch_size
+        omega = torch.zeros(batch_shape, dtype=torch.long, device=self.next_state_table.device)
+        reset = tensordict.get(_reset_key(keys.done), None) if tensordict is not None else None
+        previous = tensordict.get(keys.automaton_state, None) if tensordict is not None else None
+        if reset is not None and previous is not None:
+            omega = torch.where(_as_batch(reset, batch_shape), omega, previous)
+        self._write_state(tensordict_reset, omega)
+        if self.product_reward:
+            # Declared as an observation, so it must exist from the reset on; no step, no reward.
+            value = self.parent.full_reward_spec[keys.reward].zero()
+            previous = tensordict.get(keys.env_reward, None) if tensordict is not None else None
+            if reset is not None and previous is not None:
+                value = torch.where(_like(_as_batch(reset, batch_shape), previous), value, previous)
+            tensordict_reset.set(keys.env_reward, value)
+        return tensordict_reset
+
+    def _reset_on_native_autoreset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        return self._reset(tensordict, tensordict_reset)
+
+    def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
+        keys = self.tensor_keys
+        next_states, rewards, terminals, _ = self.__dict__["_tables"]
+        omega = tensordict.get(keys.automaton_state, None)
+        if omega is None:
+            raise ValueError(f"the step's input has no {keys.automaton_state!r}: reset the env before "
+                             "stepping it (the automaton state is carried from the reset)")
+        sigma = self._symbols(next_tensordict.get(keys.label, None), next_tensordict.batch_size)
+        # One flat index ω·Σ + σ for all tables; index_select is the cheapest gather on CPU.
+        index = torch.add(sigma, omega, alpha=self.num_symbols).reshape(-1)
+        omega_next = next_states.index_select(0, index).view(omega.shape)
+        terminal = terminals.index_select(0, index).view(omega.shape) if self.terminate else None
+        stepped = tensordict.get("_step", None)
+        if stepped is not None:
+            # Rows a batched env skipped (partial steps) keep their automaton state.
+            stepped = _as_batch(stepped, omega.shape)
+            omega_next = torch.where(stepped, omega_next, omega)
+            if terminal is not None:
+                terminal = terminal & stepped
+        self._write_state(next_tensordict, omega_next)
+        if self.product_reward:
+            env_reward = next_tensordict.get(keys.reward, None)
+            if env_reward is None:
+                raise ValueError(f"product_reward needs the env's reward under {keys.reward!r}, not found")
+            next_tensordict.set(keys.env_reward, env_reward)
+            reward = rewards.index_select(0, index)
+            if reward.dtype != env_reward.dtype:
+                reward = reward.to(env_reward.dtype)
+            next_tensordict.set(keys.reward, _like(reward.view(omega.shape), env_reward))
+        if terminal is not None:
+            for key in (keys.terminated, keys.done):
+                flag = next_tensordict.get(key, None)
+                if flag is None:
+                    next_tensordict.set(key, terminal.unsqueeze(-1))
+                else:
+                    next_tensordict.set(key, flag | (terminal.view(flag.shape) if flag.numel() == terminal.numel()
+                                                     else _like(terminal, flag)))
+        return next_tensordict
+
+    # ------------------------------------------------------------------ offline
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """Relabel a stored trajectory batch in place (and return it).
+
+        The time dimension is the batch dimension named ``"time"`` (as in TorchRL rollouts), else
+        the last one. Reads ``("next", label)``, the starting ω from the first time step's root
+        ``automaton_state`` if present (a collector batch that starts mid-episode) else the
+        initial state, and ``("next", done)`` (absent: no episode boundary). A step whose
+        done flag is set (by the env, or by the automaton when ``terminate``) ends an episode:
+        the next step starts again from ω = 0, as the online env's reset would.
+
+        Writes what the online transform writes: root and ``("next", ...)`` ``automaton_state``
+        (and ``automaton_onehot``); with ``product_reward``, ``("next", reward)`` becomes the
+        product reward and the stored reward is first kept under ``("next", env_reward)``
+        unless that entry already exists (data collected through the transform); with
+        ``terminate``, the automaton's termination is OR-ed into ``("next", terminated/done)``.
+
+        Example:
+            >>> import torch
+            >>> from tensordict import TensorDict
+            >>> from torchrl_automaton.automata import DFA
+            >>> dfa = DFA.from_transitions(3, ("none", "a", "b"), {(0, 1): 1, (1, 2): 2}, accepting=[2])
+            >>> t = AutomatonTransform(dfa, product_reward=True, shaping=False)
+            >>> data = TensorDict({"next": {"label": torch.tensor([[1, 0, 2, 1, 2]]),
+            ...                             "reward": torch.zeros(1, 5, 1),
+            ...                             "done": torch.zeros(1, 5, 1, dtype=torch.bool)}}, [1, 5])
+            >>> out = t(data)
+            >>> out["automaton_state"].tolist(), out["next", "automaton_state"].tolist()
+            ([[0, 1, 1, 0, 1]], [[1, 1, 2, 1, 2]])
+            >>> out["next", "reward"].squeeze(-1).tolist(), out["next", "done"].squeeze(-1).tolist()
+            ([[0.0, 0.0, 1.0, 0.0, 1.0]], [[False, False, True, False, True]])
+        """
+        keys = self.tensor_keys
+        if not isinstance(tensordict, TensorDictBase):
+            raise TypeError(f"expected a TensorDict trajectory batch, got {type(tensordict).__name__}")
+        if tensordict.batch_dims == 0:
+            raise ValueError("offline relabelling needs a trajectory batch [..., T] with a time dimension, "
+                             "got a tensordict with batch_size []")
+        nxt = tensordict.get("next", None)
+        if nxt is None:
+            raise ValueError("offline relabelling needs the ('next', ...) entries of a trajectory")
+        batch_shape = tensordict.batch_size
+        names = list(tensordict.names)
+        time_dim = names.index("time") if "time" in names else tensordict.batch_dims - 1
+        horizon = batch_shape[time_dim]
+
+        def time_last(x: torch.Tensor) -> torch.Tensor:
+            return x.movedim(time_dim, -1)
+
+        sigma = time_last(self._symbols(nxt.get(keys.label, None), batch_shape))
+        done = nxt.get(keys.done, None)
+        done = time_last(_as_batch(done, batch_shape)) if done is not None else torch.zeros_like(sigma, dtype=torch.bool)
+        device = self.next_state_table.device
+        sigma, done = sigma.to(device), done.to(device)
+        start = tensordict.get(keys.automaton_state, None)
+        omega = (time_last(start.to(device))[..., 0].long() if start is not None
+                 else torch.zeros(sigma.shape[:-1], dtype=torch.long, device=device))
+        before, index = [], []
+        for t in range(horizon):
+            before.append(omega)
+            flat = omega * self.num_symbols + sigma[..., t]
+            index.append(flat)
+            ended = done[..., t] | self.terminal_table[flat] if self.terminate else done[..., t]
+            omega = torch.where(ended, 0, self.next_state_table[flat])
+        index = torch.stack(index, -1).movedim(-1, time_dim) if horizon else sigma.movedim(-1, time_dim)
+        omega_before = torch.stack(before, -1).movedim(-1, time_dim) if horizon else index.clone()
+        self._write_state(tensordict, omega_before)
+        self._write_state(nxt, self.next_state_table[index])
+        if self.product_reward:
+            stored = nxt.get(keys.env_reward, None)
+            if stored is None:
+                stored = nxt.get(keys.reward, None)
+                if stored is None:
+                    raise ValueError(f"product_reward relabelling needs ('next', {keys.reward!r}) or "
+                                     f"('next', {keys.env_reward!r}) (the env's reward), found neither")
+                nxt.set(keys.env_reward, stored)
+            nxt.set(keys.reward, _like(self.reward_table[index].to(stored.dtype), stored))
+        if self.terminate:
+            terminal = self.terminal_table[index]
+            for key in (keys.terminated, keys.done):
+                flag = nxt.get(key, None)
+                nxt.set(key, terminal.unsqueeze(-1) if flag is None else flag | _like(terminal, flag))
+        return tensordict
+
+    # ------------------------------------------------------------------ specs
+    def _check_label_spec(self, observation_spec: Composite) -> None:
+        key = self.tensor_keys.label
+        if key not in observation_spec.keys(True, True):
+            raise ValueError(f"label entry {key!r} is not in the env's observation spec (keys: "
+                             f"{sorted(map(str, observation_spec.keys(True, True)))}); add a "
+                             "LabelingTransform before the AutomatonTransform or set label_key")
+        spec = observation_spec[key]
+        n = getattr(getattr(spec, "space", None), "n", None)
+        if isinstance(spec, OneHot) and n != self.num_symbols:
+            raise ValueError(f"label {key!r} is one-hot over {n} symbols but the DFA alphabet has "
+                             f"{self.num_symbols} {self.dfa.alphabet}")
+        if isinstance(spec, Categorical) and not isinstance(spec, OneHot) and n is not None and n > self.num_symbols:
+            raise ValueError(f"label {key!r} takes {n} values but the DFA alphabet has only "
+                             f"{self.num_symbols} {self.dfa.alphabet}")
+
+    def _state_spec(self, shape: torch.Size, device) -> Categorical:
+        return Categorical(self.num_states, shape=shape, dtype=torch.long, device=device)
+
+    def transform_output_spec(self, output_spec: Composite) -> Composite:
+        keys = self.tensor_keys
+        output_spec = output_spec.clone()
+        observation_spec = output_spec["full_observation_spec"]
+        self._check_label_spec(observation_spec)
+        if self.product_reward:
+            reward_spec = output_spec["full_reward_spec"]
+            if keys.reward not in reward_spec.keys(True, True):
+                raise ValueError(f"product_reward replaces {keys.reward!r} but the env's reward spec has "
+                                 f"{list(reward_spec.keys(True, True))}")
+            env_reward = reward_spec[keys.reward].clone()
+            observation_spec[keys.env_reward] = env_reward
+            # The product reward leaves the env's range (e.g. [0, 1] → −1 on a dead state).
+            reward_spec[keys.reward] = Unbounded(shape=env_reward.shape, dtype=env_reward.dtype,
+                                                 device=env_reward.device)
+        if self.terminate:
+            done_spec = output_spec["full_done_spec"]
+            if keys.done not in done_spec.keys(True, True):
+                raise ValueError(f"terminate sets {keys.done!r} but the env's done spec has "
+                                 f"{list(done_spec.keys(True, True))}")
+            if keys.terminated not in done_spec.keys(True, True):
+                done_spec[keys.terminated] = done_spec[keys.done].clone()
+        return super().transform_output_spec(output_spec)
+
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        keys = self.tensor_keys
+        shape, device = observation_spec.shape, observation_spec.device
+        observation_spec[keys.automaton_state] = self._state_spec(shape, device)
+        if self.onehot:
+            observation_spec[keys.automaton_onehot] = OneHot(self.num_states, shape=(*shape, self.num_states),
+                                                             dtype=torch.float32, device=device)
+        return observation_spec
+
+    def transform_input_spec(self, input_spec: Composite) -> Composite:
+        input_spec = input_spec.clone()
+        state_spec = input_spec.get("full_state_spec", None)
+        if state_spec is None:
+            state_spec = Composite(shape=input_spec.shape, device=input_spec.device)
+        state_spec[self.tensor_keys.automaton_state] = self._state_spec(state_spec.shape, state_spec.device)
+        input_spec["full_state_spec"] = state_spec
+        return input_spec
+
+    def __repr__(self) -> str:
+        options = [f"states={self.num_states}", f"alphabet={self.dfa.alphabet}"]
+        if self.product_reward:
+            options.append(f"product_reward(accept={self.accept_reward}, dead={self.dead_reward}, "
+                           f"shaping={self.shaping}, gamma={self.gamma}, step_cost={self.step_cost})")
+        options.append(f"terminate={self.terminate}")
+        return f"{type(self).__name__}({', '.join(options)})"
