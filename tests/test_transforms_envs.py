@@ -9,7 +9,7 @@ from torchrl.envs.utils import check_env_specs
 
 from torchrl_automaton.transforms import AutomatonTransform
 
-envs = pytest.importorskip("torchrl_automaton.envs")
+import torchrl_automaton.envs as envs
 ROLES = ("student", "teacher")
 
 

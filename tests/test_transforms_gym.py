@@ -127,7 +127,6 @@ def test_gym_discrete_label_arrives_one_hot_and_is_read_as_such():
 
 # ------------------------------------------------------------------ MiniGrid DoorKey
 def test_minigrid_doorkey_key_door_goal():
-    pytest.importorskip("minigrid")
     doorkey = load_example("minigrid_doorkey")
     env = doorkey.make_env(size=5)
     check_env_specs(env)
@@ -217,8 +216,7 @@ def test_documented_recipe_runs_as_written(document):
     blocks = python_blocks(ROOT / document)
     if document == "README.md":
         recipe = [i for i, b in enumerate(blocks) if "AutomatonTransform(" in b]
-        if not recipe:
-            pytest.skip("README.md has no AutomatonTransform recipe yet")
+        assert recipe, "README.md lost its AutomatonTransform recipe"
         blocks = blocks[recipe[0]:recipe[0] + 1]
     assert any("AutomatonTransform(" in b for b in blocks), f"{document} lost its recipe"
     namespace = {"__name__": "recipe"}
@@ -229,8 +227,6 @@ def test_documented_recipe_runs_as_written(document):
 @pytest.mark.parametrize("name, argv", [("frozenlake_automaton", ["--episodes", "2"]),
                                         ("minigrid_doorkey", ["--episodes", "1"])])
 def test_examples_run(name, argv, monkeypatch, capsys):
-    if name == "minigrid_doorkey":
-        pytest.importorskip("minigrid")
     monkeypatch.setattr(sys, "argv", [name, *argv])
     load_example(name).main()
     out = capsys.readouterr().out

@@ -14,6 +14,11 @@ _EXPORTS = {
     "rpni": "torchrl_automaton.automata",
     "EpisodeEnd": "torchrl_automaton.automata",
     "episode_traces": "torchrl_automaton.automata",
+    "make_env": "torchrl_automaton.envs",
+    "ENV_NAMES": "torchrl_automaton.envs",
+    "AutomatonTransform": "torchrl_automaton.transforms",
+    "LabelingTransform": "torchrl_automaton.transforms",
+    "potential": "torchrl_automaton.transforms",
 }
 
 __all__ = sorted(_EXPORTS)

@@ -1,8 +1,9 @@
 """RPNI (Oncina & García, 1992) for three-output automata, in red-blue form (Lang, 1998).
 
-The prefix tree acceptor (PTA) of the samples is a flat ``array('i')`` of ``Σ`` child slots per
-node plus one output byte, so memory is linear in the number of PTA nodes (about ``4Σ + 13``
-bytes each) and nothing recurses. Merging folds the blue subtree into the red state with an
+The prefix tree acceptor (PTA) of the samples is one flat list of ``Σ`` child slots per node
+plus one output byte, so memory is linear in the number of PTA nodes (about ``8Σ + 30`` bytes
+each; a list indexes about twice as fast as an ``array('i')``, which would need ``4Σ + 2``)
+and nothing recurses. Merging folds the blue subtree into the red state with an
 explicit stack and keeps an undo log, so a refused merge costs only the work it did.
 
 Determinism: every choice the algorithm makes (which blue node next, which red state first)
@@ -108,8 +109,8 @@ class PrefixTree:
         if alphabet_size is None:
             alphabet_size = 1 + max((max(seq) for seq, _, _ in parsed if seq), default=0)
         self.alphabet_size = size = alphabet_size
-        empty_row = array("i", [-1]) * size
-        child = array("i", empty_row)
+        empty_row = [-1] * size
+        child = list(empty_row)
         output = array("b", [UNKNOWN])
         label = self._label
         for index, (seq, prefix_labels, final) in enumerate(parsed):

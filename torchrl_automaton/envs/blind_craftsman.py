@@ -69,7 +69,13 @@ def _flags(inventory: tuple[int, int]) -> tuple[bool, ...]:
 
 
 def task_table() -> TaskTable:
-    """The task as the env runs it (inventory ``(wood, tools)``, flags thermometer-coded)."""
+    """The task as the env runs it (inventory ``(wood, tools)``, flags thermometer-coded).
+
+    Example:
+        >>> from torchrl_automaton.envs.blind_craftsman import task_table
+        >>> task_table().flags[0].tolist()  # nothing carried, nothing made
+        [False, False, False, False, False]
+    """
     return TaskTable.from_rule(ALPHABET, (0, 0), _rule, flags=_flags,
                                flag_names=("wood>=1", "wood>=2", "tools>=1", "tools>=2", "tools>=3"))
 
@@ -103,7 +109,13 @@ def task_dfa() -> DFA:
 
 
 def layout(role: str = "student") -> GridLayout:
-    """The student (12×12) or teacher (6×6) map."""
+    """The student (12×12) or teacher (6×6) map.
+
+    Example:
+        >>> from torchrl_automaton.envs.blind_craftsman import layout
+        >>> len(layout("student").blocked), layout("teacher").start
+        (15, (0, 1))
+    """
     return GridLayout.from_ascii(STUDENT_MAP if check_role(role) == "student" else TEACHER_MAP, LEGEND)
 
 

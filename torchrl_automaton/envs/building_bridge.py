@@ -71,7 +71,13 @@ def _rule(inventory: tuple[bool, bool], event: str) -> tuple[tuple[bool, bool], 
 
 
 def task_table() -> TaskTable:
-    """The task as the env runs it (inventory ``(wood, iron)``)."""
+    """The task as the env runs it (inventory ``(wood, iron)``).
+
+    Example:
+        >>> from torchrl_automaton.envs.building_bridge import task_table
+        >>> task_table().alphabet
+        ('none', 'wood', 'iron', 'factory')
+    """
     return TaskTable.from_rule(ALPHABET, (False, False), _rule, flags=lambda inv: inv, flag_names=("wood", "iron"))
 
 
@@ -93,7 +99,13 @@ def task_dfa() -> DFA:
 
 
 def layout(role: str = "student") -> GridLayout:
-    """The student (20×20) or teacher (8×8) map."""
+    """The student (20×20) or teacher (8×8) map.
+
+    Example:
+        >>> from torchrl_automaton.envs.building_bridge import layout
+        >>> len(layout("student").blocked), len(layout("teacher").blocked)
+        (20, 8)
+    """
     return GridLayout.from_ascii(STUDENT_MAP if check_role(role) == "student" else TEACHER_MAP, LEGEND)
 
 

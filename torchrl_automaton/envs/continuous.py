@@ -330,6 +330,13 @@ def plan_through_discs(start: torch.Tensor, discs: list[torch.Tensor], avoid: to
     achieve ``steps``; ``lower_bound`` is the same program with every leg shortened by twice
     the lattice's covering radius, which no path through the open discs can beat. When they
     are equal (as on the shipped map), ``steps`` is the exact optimum.
+
+    Example:
+        >>> import torch
+        >>> from torchrl_automaton.envs.continuous import plan_through_discs
+        >>> steps, lower, _ = plan_through_discs(torch.tensor([0.0, 0.0]), [torch.tensor([2.0, 0.0])], None)
+        >>> steps, lower  # x > 1.5 needs 4 steps of at most 0.5
+        (4, 4)
     """
     offsets = torch.arange(-RADIUS, RADIUS + spacing / 2, spacing, dtype=torch.float64)
     lattice = torch.cartesian_prod(offsets, offsets)

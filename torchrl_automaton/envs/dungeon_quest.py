@@ -62,7 +62,13 @@ def _rule(inventory: tuple[bool, bool, bool], event: str) -> tuple[tuple[bool, b
 
 
 def task_table() -> TaskTable:
-    """The task as the env runs it (inventory ``(key, sword, shield)``)."""
+    """The task as the env runs it (inventory ``(key, sword, shield)``).
+
+    Example:
+        >>> from torchrl_automaton.envs.dungeon_quest import task_table
+        >>> task_table().flag_names
+        ('key', 'sword', 'shield')
+    """
     return TaskTable.from_rule(ALPHABET, (False, False, False), _rule, flags=lambda inv: inv,
                                flag_names=("key", "sword", "shield"))
 
@@ -94,7 +100,13 @@ def task_dfa() -> DFA:
 
 
 def layout(role: str = "student") -> GridLayout:
-    """The student (10×10) or teacher (5×5) map."""
+    """The student (10×10) or teacher (5×5) map.
+
+    Example:
+        >>> from torchrl_automaton.envs.dungeon_quest import layout
+        >>> layout("teacher").symbols[(4, 4)]
+        'dragon'
+    """
     return GridLayout.from_ascii(STUDENT_MAP if check_role(role) == "student" else TEACHER_MAP, LEGEND)
 
 

@@ -286,7 +286,17 @@ class GridDynamics:
 
 @dataclass(frozen=True)
 class GridStep:
-    """Result of :meth:`GridDynamics.transition` (all tensors, the input's shape)."""
+    """Result of :meth:`GridDynamics.transition` (all tensors, the input's shape).
+
+    Example:
+        >>> import torch
+        >>> from torchrl_automaton.envs import make_env
+        >>> dyn = make_env("officeworld").dynamics
+        >>> z = torch.zeros(2, dtype=torch.long)
+        >>> step = dyn.transition(dyn.start.expand(2), z, z, torch.tensor([0, 3]))
+        >>> step.terminated.tolist(), step.elapsed.tolist()
+        ([False, False], [1, 1])
+    """
 
     position: torch.Tensor
     label: torch.Tensor

@@ -66,7 +66,13 @@ TIME_LIMITS = {"student": 120, "teacher": 50}
 
 
 def xy_to_cell(x: int, y: int) -> int:
-    """Flat ``position`` of reward-machines coordinates ``(x, y)`` on the student map."""
+    """Flat ``position`` of reward-machines coordinates ``(x, y)`` on the student map.
+
+    Example:
+        >>> from torchrl_automaton.envs.officeworld import xy_to_cell
+        >>> xy_to_cell(2, 1)  # the start: row 8 - 1 = 7, column 2
+        86
+    """
     if not (0 <= x < 12 and 0 <= y < 9):
         raise ValueError(f"(x, y) must lie in [0, 12) × [0, 9), got ({x}, {y})")
     return (8 - y) * 12 + x
@@ -86,7 +92,13 @@ def _rule(inventory: tuple[bool, bool], event: str) -> tuple[tuple[bool, bool], 
 
 
 def task_table() -> TaskTable:
-    """The task as the env runs it (inventory ``(coffee, mail)``)."""
+    """The task as the env runs it (inventory ``(coffee, mail)``).
+
+    Example:
+        >>> from torchrl_automaton.envs.officeworld import task_table
+        >>> task_table().flag_names
+        ('coffee', 'mail')
+    """
     return TaskTable.from_rule(ALPHABET, (False, False), _rule, flags=lambda inv: inv,
                                flag_names=("coffee", "mail"))
 
@@ -111,7 +123,14 @@ def task_dfa() -> DFA:
 
 
 def layout(role: str = "student") -> GridLayout:
-    """The student (9 rows × 12 columns, walled) or teacher (6 × 9) map."""
+    """The student (9 rows × 12 columns, walled) or teacher (6 × 9) map.
+
+    Example:
+        >>> from torchrl_automaton.envs.officeworld import layout, xy_to_cell
+        >>> student = layout("student")
+        >>> divmod(xy_to_cell(4, 4), 12), student.symbols[divmod(xy_to_cell(4, 4), 12)]
+        ((4, 4), 'office')
+    """
     if check_role(role) == "student":
         return GridLayout.from_walled_ascii(STUDENT_MAP, LEGEND)
     return GridLayout.from_ascii(TEACHER_MAP, LEGEND)

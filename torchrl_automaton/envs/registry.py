@@ -46,7 +46,7 @@ def make_env(
     Args:
         name: one of :data:`ENV_NAMES`.
         role: ``"student"`` (the paper's original env) or ``"teacher"`` (its simplified map).
-        batch_size: number of parallel envs (an int or a 1-d shape such as ``[1024]``).
+        batch_size: the env's batch shape: an int, ``[N]``, ``()`` (one unbatched env) or any shape.
         device: where the TensorDicts and lookup tables live.
         seed: seeds the env's generator (used by ``random_start``); the dynamics are
             deterministic.

@@ -24,7 +24,13 @@ __all__ = ["Outcome", "TaskTable"]
 
 
 class Outcome(IntEnum):
-    """What an event did to the task."""
+    """What an event did to the task.
+
+    Example:
+        >>> from torchrl_automaton.envs.task import Outcome
+        >>> int(Outcome.SUCCESS), Outcome(2).name
+        (1, 'FAILURE')
+    """
 
     RUNNING = 0
     SUCCESS = 1
