@@ -54,6 +54,12 @@ def _sequence(seq, index: int, alphabet_size: int | None) -> list[int]:
     return seq
 
 
+def _pair(sample, index: int):
+    if not isinstance(sample, (tuple, list)) or len(sample) != 2:
+        raise TypeError(f"sample {index} must be a (sequence, label) pair, got {type(sample).__name__}")
+    return sample
+
+
 def _labels(label, index: int, length: int, seq) -> tuple[list[int] | None, int]:
     """Per-prefix outputs (or ``None``) and the output of the whole sequence."""
     if label is True or label is False:
@@ -100,20 +106,23 @@ class PrefixTree:
     def __init__(self, samples: Iterable, alphabet_size: int | None = None) -> None:
         if alphabet_size is not None and (type(alphabet_size) is not int or alphabet_size < 1):
             raise ValueError(f"alphabet_size must be a positive int, got {alphabet_size!r}")
-        parsed = []
-        for index, sample in enumerate(samples):
-            if not isinstance(sample, (tuple, list)) or len(sample) != 2:
-                raise TypeError(f"sample {index} must be a (sequence, label) pair, got {type(sample).__name__}")
-            seq = _sequence(sample[0], index, alphabet_size)
-            parsed.append((seq, *_labels(sample[1], index, len(seq), seq)))
+        samples = samples if isinstance(samples, (list, tuple)) else list(samples)
         if alphabet_size is None:
-            alphabet_size = 1 + max((max(seq) for seq, _, _ in parsed if seq), default=0)
+            # A first pass for the alphabet keeps nothing per sample, so memory stays the tree's.
+            alphabet_size = 1
+            for index, sample in enumerate(samples):
+                seq = _sequence(_pair(sample, index)[0], index, None)
+                if seq:
+                    alphabet_size = max(alphabet_size, 1 + max(seq))
         self.alphabet_size = size = alphabet_size
         empty_row = [-1] * size
         child = list(empty_row)
         output = array("b", [UNKNOWN])
         label = self._label
-        for index, (seq, prefix_labels, final) in enumerate(parsed):
+        for index, sample in enumerate(samples):
+            seq, raw_label = _pair(sample, index)
+            seq = _sequence(seq, index, size)
+            prefix_labels, final = _labels(raw_label, index, len(seq), seq)
             node = 0
             if prefix_labels is None:
                 for symbol in seq:
