@@ -140,3 +140,87 @@ def test_prefix_tree_shares_prefixes():
     tree = PrefixTree([([0, 1], True), ([0, 2], False), ([0], Output.NEUTRAL)], alphabet_size=3)
     assert tree.num_nodes == 4
     assert list(tree.output) == [-1, N, A, N]
+
+
+def reference_rpni(samples, size):
+    """Textbook RPNI on an explicit partition of the prefix tree (quadratic, for small samples):
+    blue blocks in (red index, symbol) order, each merged into the first compatible red block."""
+    labels = {}
+    prefixes = {()}
+    for seq, label in samples:
+        prefixes.update(tuple(seq[:i]) for i in range(len(seq) + 1))
+        if isinstance(label, list):
+            labels.update((tuple(seq[:i]), o) for i, o in enumerate(label))
+        else:
+            labels[tuple(seq)] = A if label is True else N if label is False else int(label)
+    nodes = sorted(prefixes, key=lambda p: (len(p), p))
+    index = {p: i for i, p in enumerate(nodes)}
+    children = [{a: index[p + (a,)] for a in range(size) if p + (a,) in index} for p in nodes]
+
+    def block_of(partition, x):
+        while partition[x] != x:
+            x = partition[x]
+        return x
+
+    def merged(partition, x, y):
+        partition = list(partition)
+        pending = [(x, y)]
+        while pending:
+            u, v = (block_of(partition, n) for n in pending.pop())
+            if u == v:
+                continue
+            partition[max(u, v)] = min(u, v)
+            members = [n for n in range(len(nodes)) if block_of(partition, n) == min(u, v)]
+            for a in range(size):
+                kids = [children[n][a] for n in members if a in children[n]]
+                pending.extend((kids[0], k) for k in kids[1:])
+        outputs = {}
+        for n, p in enumerate(nodes):
+            if p in labels and outputs.setdefault(block_of(partition, n), labels[p]) != labels[p]:
+                return None
+        return partition
+
+    partition = list(range(len(nodes)))
+    red = [0]
+    while True:
+        blue = None
+        for r in red:
+            members = [n for n in range(len(nodes)) if block_of(partition, n) == block_of(partition, r)]
+            for a in range(size):
+                kids = [children[n][a] for n in members if a in children[n]]
+                if kids and all(block_of(partition, kids[0]) != block_of(partition, q) for q in red):
+                    blue = kids[0]
+                    break
+            if blue is not None:
+                break
+        if blue is None:
+            break
+        for r in red:
+            candidate = merged(partition, r, blue)
+            if candidate is not None:
+                partition = candidate
+                break
+        else:
+            red.append(blue)
+    state = {block_of(partition, r): i for i, r in enumerate(red)}
+    delta = [[i] * size for i in range(len(red))]
+    out = [N] * len(red)
+    for n, p in enumerate(nodes):
+        q = state[block_of(partition, n)]
+        for a, k in children[n].items():
+            delta[q][a] = state[block_of(partition, k)]
+        if p in labels:
+            out[q] = labels[p]
+    out = torch.tensor(out)
+    return DFA(delta, out == A, out == D).minimize()
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(2, 8), st.sampled_from([2, 3]), st.integers(0, 10**6), st.integers(1, 25), st.booleans())
+def test_matches_textbook_rpni_on_sparse_samples(num_states, alphabet_size, seed, count, whole_labels):
+    """Sparse samples leave several red states compatible, so the merge order decides the result."""
+    target = random_dfa(num_states, alphabet_size, seed)
+    samples = random_strings(target, count, max_length=6, seed=seed)
+    if whole_labels:
+        samples = [(seq, labels[-1] == A) for seq, labels in samples]
+    assert rpni(samples, alphabet_size=alphabet_size) == reference_rpni(samples, alphabet_size)
