@@ -1,0 +1,39 @@
+"""Offline trajectory collection and storage (DESIGN "The pipeline": student env → dataset D).
+
+:func:`collect` / :func:`collect_dataset` run a batched env with a behaviour policy (uniform
+random mixed with a subgoal explorer, :class:`BehaviourConfig`) and return an
+:class:`OfflineDataset`: per-step positions, actions and labels plus each episode's end,
+memory-mapped on disk and loadable without the env. :meth:`OfflineDataset.traces` turns it into
+RPNI samples. See ``docs/surrogate.md``.
+
+Example:
+    >>> from torchrl_automaton.data import collect_dataset
+    >>> data = collect_dataset("dungeon_quest", num_episodes=50, batch_size=50, seed=0)
+    >>> data.summary().episodes, data.steps["position"].dtype
+    (50, torch.int64)
+"""
+
+from torchrl_automaton.data.collect import DEFAULT_NUM_EPISODES, collect, collect_dataset
+from torchrl_automaton.data.dataset import FORMAT, FORMAT_VERSION, DatasetSummary, OfflineDataset, env_signature
+from torchrl_automaton.data.policies import (
+    BehaviourConfig,
+    ContinuousSubgoalExplorer,
+    GridSubgoalExplorer,
+    UniformPolicy,
+    subgoal_explorer,
+)
+
+__all__ = [
+    "BehaviourConfig",
+    "ContinuousSubgoalExplorer",
+    "DEFAULT_NUM_EPISODES",
+    "DatasetSummary",
+    "FORMAT",
+    "FORMAT_VERSION",
+    "GridSubgoalExplorer",
+    "OfflineDataset",
+    "UniformPolicy",
+    "collect",
+    "collect_dataset",
+    "env_signature",
+]

@@ -1,0 +1,135 @@
+"""The training configuration: one small dataclass for every algorithm and baseline."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+__all__ = ["ALGOS", "BASELINES", "TrainConfig"]
+
+#: valid :attr:`TrainConfig.algo` values
+ALGOS: tuple[str, ...] = ("qlearning", "dqn", "ddpg", "td3")
+#: valid :attr:`TrainConfig.baseline` values
+BASELINES: tuple[str, ...] = ("distill", "no_distill", "no_automaton", "qas", "crm")
+
+_DISCRETE = ("qlearning", "dqn")
+
+
+@dataclass
+class TrainConfig:
+    """Hyperparameters of :func:`~torchrl_automaton.trainers.train` (teacher and student alike).
+
+    Frames are env steps summed over the batch (``num_envs`` rows make ``num_envs`` frames per
+    env step). After every collection of ``frames_per_batch`` frames (once
+    ``init_random_frames`` have been collected) the loop makes ``utd`` gradient steps.
+
+    Attributes:
+        algo: ``"qlearning"`` (table over ``(position, ω)``), ``"dqn"``, ``"ddpg"`` or ``"td3"``.
+        baseline: what the agent sees and is trained on (see :func:`make_agent_env`):
+            ``"distill"``/``"no_distill"``/``"crm"`` — env ⊗ DFA with the product reward;
+            ``"no_automaton"`` — raw observation, env reward; ``"qas"`` — observation ⊕
+            ground-truth ``task_flags``, env reward. ``"distill"`` needs a distillation loss
+            (``loss_cls``/``loss_kwargs`` of :func:`train`); ``"crm"`` adds counterfactual
+            automaton transitions before every replay-buffer extension.
+        total_frames, frames_per_batch, num_envs, init_random_frames: collection budget.
+        replay: store transitions in a replay buffer of ``buffer_size`` and sample ``batch_size``;
+            ``False`` trains on the fresh batch only, in order, in chunks of ``batch_size``
+            (``utd`` is then the number of passes); with ``batch_size=1`` this is online Q-learning.
+        utd: gradient steps (or passes, without replay) per collection.
+        lr: learning rate (for ``qlearning`` the tabular α).
+        gamma: discount (also the AutomatonTransform shaping γ when the loop builds the env).
+        eps_init, eps_end, eps_frames: ε-greedy annealing (discrete) over ``eps_frames`` frames.
+        noise_sigma_init, noise_sigma_end, noise_frames: additive Gaussian exploration (continuous).
+        target_update: ``"hard"`` (every ``hard_update_period`` gradient steps), ``"soft"``
+            (Polyak ``tau``) or ``"none"`` (target = online network; what ``qlearning`` uses).
+        double_dqn: double DQN target (``dqn`` only).
+        hidden: hidden layer widths of the MLPs.
+        policy_delay, policy_noise, noise_clip: TD3.
+        eval_every: frames between greedy evaluations (0: only at the end).
+        eval_episodes: M, the eval env's batch size (one episode per row).
+        seed: seeds torch, the training env and the eval env (eval env uses ``seed + 1``).
+        progress: show a tqdm progress bar.
+
+    Example:
+        >>> cfg = TrainConfig(algo="dqn", total_frames=1000)
+        >>> cfg.validate().algo
+        'dqn'
+        >>> TrainConfig(algo="ppo").validate()
+        Traceback (most recent call last):
+        ...
+        ValueError: TrainConfig.algo must be one of ('qlearning', 'dqn', 'ddpg', 'td3'), got 'ppo'
+    """
+
+    algo: str = "dqn"
+    baseline: str = "no_distill"
+    total_frames: int = 10_000
+    frames_per_batch: int = 64
+    num_envs: int = 16
+    init_random_frames: int = 0
+    replay: bool = True
+    buffer_size: int = 50_000
+    batch_size: int = 64
+    utd: int = 1
+    lr: float = 1e-3
+    gamma: float = 0.99
+    eps_init: float = 1.0
+    eps_end: float = 0.05
+    eps_frames: int = 5_000
+    noise_sigma_init: float = 0.5
+    noise_sigma_end: float = 0.1
+    noise_frames: int = 20_000
+    target_update: str = "hard"
+    hard_update_period: int = 200
+    tau: float = 0.005
+    double_dqn: bool = False
+    hidden: tuple[int, ...] = field(default_factory=lambda: (64, 64))
+    policy_delay: int = 2
+    policy_noise: float = 0.2
+    noise_clip: float = 0.5
+    eval_every: int = 0
+    eval_episodes: int = 16
+    seed: int = 0
+    progress: bool = False
+
+    @property
+    def discrete(self) -> bool:
+        """Whether the algorithm acts in a discrete action space."""
+        return self.algo in _DISCRETE
+
+    def validate(self) -> "TrainConfig":
+        """Check every field; raise ``ValueError``/``TypeError`` naming the bad one. Returns ``self``."""
+        if self.algo not in ALGOS:
+            raise ValueError(f"TrainConfig.algo must be one of {ALGOS}, got {self.algo!r}")
+        if self.baseline not in BASELINES:
+            raise ValueError(f"TrainConfig.baseline must be one of {BASELINES}, got {self.baseline!r}")
+        if self.target_update not in ("hard", "soft", "none"):
+            raise ValueError(f"TrainConfig.target_update must be 'hard', 'soft' or 'none', got {self.target_update!r}")
+        positive = ("total_frames", "frames_per_batch", "num_envs", "buffer_size", "batch_size", "utd",
+                    "hard_update_period", "eval_episodes", "policy_delay")
+        non_negative = ("init_random_frames", "eps_frames", "noise_frames", "eval_every")
+        for name in positive + non_negative:
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise TypeError(f"TrainConfig.{name} must be an int, got {type(value).__name__}")
+            if value < (1 if name in positive else 0):
+                raise ValueError(f"TrainConfig.{name} must be {'>= 1' if name in positive else '>= 0'}, got {value}")
+        if self.frames_per_batch % self.num_envs:
+            raise ValueError(f"TrainConfig.frames_per_batch ({self.frames_per_batch}) must be a multiple of "
+                             f"num_envs ({self.num_envs}): the collector steps all rows together")
+        for name in ("lr", "gamma", "eps_init", "eps_end", "noise_sigma_init", "noise_sigma_end", "tau",
+                     "policy_noise", "noise_clip"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise TypeError(f"TrainConfig.{name} must be a real number, got {type(value).__name__}")
+        if not self.lr > 0:
+            raise ValueError(f"TrainConfig.lr must be > 0, got {self.lr}")
+        for name in ("gamma", "eps_init", "eps_end", "tau"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ValueError(f"TrainConfig.{name} must lie in [0, 1], got {getattr(self, name)}")
+        if not self.hidden or not all(isinstance(h, int) and not isinstance(h, bool) and h > 0 for h in self.hidden):
+            raise ValueError(f"TrainConfig.hidden must be a non-empty sequence of positive ints, got {self.hidden!r}")
+        if self.double_dqn and self.algo != "dqn":
+            raise ValueError(f"TrainConfig.double_dqn applies to algo='dqn' only, got algo={self.algo!r}")
+        if self.algo == "qlearning" and self.target_update == "soft":
+            raise ValueError("TrainConfig.target_update='soft' is not tabular Q-learning; use 'none' "
+                             "(target = online) or 'hard' for algo='qlearning'")
+        return self
