@@ -69,8 +69,12 @@ def draw_dfa(dfa: "DFA", path: Path, hide_self_loops: bool = True) -> None:
             ax.text(x1, y1 + radius + 0.55, label, ha="center", fontsize=8)
             continue
         bend = 0.25 if (target, q) in dfa._edges() or abs(x2 - x1) < 1e-9 or x2 < x1 else 0.0
-        ax.add_patch(FancyArrowPatch((x1, y1), (x2, y2), connectionstyle=f"arc3,rad={bend}",
-                                     arrowstyle="->", mutation_scale=14, shrinkA=16, shrinkB=16, zorder=1))
+        # end on the circles' rims (in data units) so that the heads are not hidden under them
+        length = max(((x2 - x1) ** 2 + (y2 - y1) ** 2) ** 0.5, 1e-9)
+        ux, uy = (x2 - x1) / length, (y2 - y1) / length
+        ax.add_patch(FancyArrowPatch((x1 + radius * ux, y1 + radius * uy), (x2 - radius * ux, y2 - radius * uy),
+                                     connectionstyle=f"arc3,rad={bend}", arrowstyle="-|>", mutation_scale=14,
+                                     shrinkA=0, shrinkB=0, color="black", zorder=3))
         mx, my = (x1 + x2) / 2, (y1 + y2) / 2 + (0.35 + bend * abs(x2 - x1) / 2 if bend else 0.2)
         ax.text(mx, my, label, ha="center", va="bottom", fontsize=8,
                 bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.8, "pad": 0.5})

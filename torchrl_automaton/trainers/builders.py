@@ -1,0 +1,259 @@
+"""Per-algorithm agents: networks, exploration, TorchRL loss, optimizers and target updates.
+
+Every agent is trained by TorchRL's own loss (``DQNLoss``, ``DDPGLoss``, ``TD3Loss``) or a
+subclass of it passed as ``loss_cls`` (the distillation losses of
+``torchrl_automaton.objectives``), so :func:`~torchrl_automaton.trainers.train` is one loop.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+import torch
+from tensordict.nn import TensorDictModule, TensorDictModuleBase, TensorDictSequential
+from torch import nn
+from torchrl.data import Binary, Categorical, Composite, OneHot, TensorSpec
+from torchrl.envs import EnvBase
+from torchrl.modules import MLP, AdditiveGaussianModule, EGreedyModule, QValueModule, TanhModule, ValueOperator
+from torchrl.objectives import DDPGLoss, DQNLoss, HardUpdate, LossModule, SoftUpdate, TD3Loss
+from torchrl.objectives.utils import TargetNetUpdater
+
+from torchrl_automaton.trainers.config import TrainConfig
+
+__all__ = ["Agent", "ConcatMLP", "TabularQ", "agent_in_keys", "build_agent"]
+
+
+class TabularQ(nn.Module):
+    """A Q-table ``Q[n_1, …, n_k, num_actions]`` indexed by k discrete inputs.
+
+    Each input is a long index ``[*B]`` (``position``, ``automaton_state``) or a bool/0-1 vector
+    ``[*B, m]`` (``task_flags``), read as an m-bit binary number (its size is then ``2**m``).
+    The table starts at ``init`` (0 by default, as in classic Q-learning).
+
+    Args:
+        sizes: number of values of each input.
+        num_actions: number of discrete actions.
+        init: initial value of every entry.
+
+    Example:
+        >>> import torch
+        >>> table = TabularQ((25, 8), num_actions=4)
+        >>> table(torch.tensor([3, 24]), torch.tensor([0, 7])).shape
+        torch.Size([2, 4])
+        >>> TabularQ((4,), 2)(torch.tensor([[True, False]])).shape  # a 2-bit flag vector
+        torch.Size([1, 2])
+    """
+
+    def __init__(self, sizes: Sequence[int], num_actions: int, init: float = 0.0) -> None:
+        super().__init__()
+        sizes = tuple(sizes)
+        if not sizes or not all(isinstance(n, int) and n > 0 for n in sizes):
+            raise ValueError(f"sizes must be a non-empty sequence of positive ints, got {sizes!r}")
+        if not isinstance(num_actions, int) or num_actions < 1:
+            raise ValueError(f"num_actions must be a positive int, got {num_actions!r}")
+        self.sizes = sizes
+        self.num_actions = num_actions
+        self.table = nn.Parameter(torch.full((*sizes, num_actions), float(init)))
+
+    def index(self, *inputs: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        """The table index ``(i_1, …, i_k)`` of each input (flag vectors → binary numbers)."""
+        if len(inputs) != len(self.sizes):
+            raise ValueError(f"TabularQ expects {len(self.sizes)} inputs, got {len(inputs)}")
+        out = []
+        for x in inputs:
+            if x.dtype == torch.bool or x.is_floating_point():
+                # A flag vector: a row's bits form the index, bit 0 first.
+                weights = 2 ** torch.arange(x.shape[-1], device=x.device)
+                x = (x.long() * weights).sum(-1)
+            out.append(x.long())
+        return tuple(out)
+
+    def forward(self, *inputs: torch.Tensor) -> torch.Tensor:
+        return self.table[self.index(*inputs)]
+
+
+class ConcatMLP(nn.Module):
+    """An MLP over the concatenation of its inputs (cast to float), e.g. observation ⊕ one-hot ω.
+
+    Example:
+        >>> import torch
+        >>> net = ConcatMLP(out_features=4, hidden=(8,))
+        >>> net(torch.zeros(2, 10), torch.ones(2, 3, dtype=torch.bool)).shape
+        torch.Size([2, 4])
+    """
+
+    def __init__(self, out_features: int, hidden: Sequence[int] = (64, 64)) -> None:
+        super().__init__()
+        # LazyLinear first layer: the input width follows whatever keys the baseline feeds in.
+        self.mlp = MLP(out_features=out_features, num_cells=list(hidden), activation_class=nn.ReLU)
+
+    def forward(self, *inputs: torch.Tensor) -> torch.Tensor:
+        return self.mlp(torch.cat([x.float() for x in inputs], -1))
+
+
+def agent_in_keys(algo: str, baseline: str) -> tuple[str, ...]:
+    """The tensordict entries an agent's networks read, per algorithm and baseline.
+
+    Example:
+        >>> agent_in_keys("qlearning", "no_distill"), agent_in_keys("dqn", "qas")
+        (('position', 'automaton_state'), ('observation', 'task_flags'))
+    """
+    tabular = algo == "qlearning"
+    if baseline == "no_automaton":
+        return ("position",) if tabular else ("observation",)
+    if baseline == "qas":
+        return ("position", "task_flags") if tabular else ("observation", "task_flags")
+    return ("position", "automaton_state") if tabular else ("observation", "automaton_onehot")
+
+
+@dataclass
+class Agent:
+    """What the loop needs from an algorithm.
+
+    Attributes:
+        policy: the greedy policy (evaluation).
+        exploration_policy: ``policy`` followed by the exploration module (collection).
+        exploration: the ε-greedy / Gaussian module, annealed with ``.step(frames)``.
+        loss: a TorchRL ``LossModule``; its output ``loss_*`` entries are minimised.
+        optimizers: ``(optimizer, loss keys, period)``: the optimizer steps on the sum of those
+            loss entries every ``period`` gradient steps (TD3's delayed actor has period 2).
+        target_updater: ``HardUpdate``/``SoftUpdate`` stepped after every gradient step, or ``None``.
+        in_keys: the entries the networks read.
+    """
+
+    policy: TensorDictModuleBase
+    exploration_policy: TensorDictModuleBase
+    exploration: nn.Module
+    loss: LossModule
+    optimizers: list[tuple[torch.optim.Optimizer, tuple[str, ...], int]]
+    target_updater: TargetNetUpdater | None
+    in_keys: tuple[str, ...] = field(default_factory=tuple)
+
+
+def _discrete_size(spec: TensorSpec, key: str) -> int:
+    if isinstance(spec, Binary):
+        return 2 ** int(spec.shape[-1])
+    if isinstance(spec, Categorical) and not isinstance(spec, OneHot):
+        return int(spec.space.n)
+    raise TypeError(f"a tabular agent needs a discrete index entry {key!r} (Categorical or Binary spec), "
+                    f"got {type(spec).__name__}")
+
+
+def _check_keys(env: EnvBase, in_keys: Sequence[str], baseline: str) -> Composite:
+    observation_spec = env.observation_spec_unbatched if hasattr(env, "observation_spec_unbatched") \
+        else env.observation_spec
+    missing = [k for k in in_keys if k not in observation_spec.keys(True, True)]
+    if missing:
+        hint = (" (wrap the env in AutomatonTransform(dfa, onehot=True, product_reward=True), e.g. with "
+                "make_agent_env)" if any(k.startswith("automaton") for k in missing) else "")
+        raise ValueError(f"baseline {baseline!r} reads {list(in_keys)} but the env's observation spec lacks "
+                         f"{missing}{hint}")
+    return observation_spec
+
+
+def _make_loss(default_cls: type, loss_cls: type | None, args: tuple, kwargs: dict, loss_kwargs: dict | None):
+    cls = default_cls if loss_cls is None else loss_cls
+    if not (isinstance(cls, type) and issubclass(cls, LossModule)):
+        raise TypeError(f"loss_cls must be a TorchRL LossModule subclass, got {cls!r}")
+    return cls(*args, **{**kwargs, **(loss_kwargs or {})})
+
+
+def build_agent(
+    env: EnvBase,
+    cfg: TrainConfig,
+    *,
+    loss_cls: type[LossModule] | None = None,
+    loss_kwargs: dict[str, Any] | None = None,
+) -> Agent:
+    """Build the agent of ``cfg.algo`` for ``env`` (already wrapped for ``cfg.baseline``).
+
+    * ``qlearning``: :class:`TabularQ` over ``(position, ω)`` + ``QValueModule``, ``DQNLoss``
+      with ``delay_value=False`` (target = online table, or a hard copy with
+      ``target_update="hard"``), summed squared TD error and SGD with ``lr = α/2``: the gradient
+      of ``(q − y)²`` is ``2(q − y)``, so one step is exactly ``q ← q + α(y − q)`` per sample.
+    * ``dqn``: :class:`ConcatMLP` over ``observation ⊕ automaton_onehot``, Adam, optional double DQN.
+    * ``ddpg`` / ``td3``: tanh-bounded actor and critic MLPs over the same inputs (the critic also
+      reads ``action``), Adam for each, soft target updates (TD3: delayed actor, target smoothing).
+
+    ``loss_cls`` replaces the default loss class (it must take the same positional networks and
+    keyword arguments, e.g. ``DistillationDQNLoss``); ``loss_kwargs`` are passed to it
+    (``automaton_q=…, rho=…``). Policies are built from ``env.action_spec_unbatched``.
+
+    Example:
+        >>> from torchrl_automaton.envs import make_env
+        >>> from torchrl_automaton.trainers import TrainConfig, build_agent, make_agent_env
+        >>> cfg = TrainConfig(algo="qlearning", target_update="none")
+        >>> env = make_agent_env(make_env("dungeon_quest", role="teacher", batch_size=[2]), cfg)
+        >>> agent = build_agent(env, cfg)
+        >>> agent.policy(env.reset())["action"].shape
+        torch.Size([2])
+    """
+    if not isinstance(cfg, TrainConfig):
+        raise TypeError(f"cfg must be a TrainConfig, got {type(cfg).__name__}")
+    cfg.validate()
+    in_keys = agent_in_keys(cfg.algo, cfg.baseline)
+    observation_spec = _check_keys(env, in_keys, cfg.baseline)
+    action_spec = env.action_spec_unbatched
+    if cfg.discrete != isinstance(action_spec, Categorical):
+        raise ValueError(f"algo {cfg.algo!r} needs a {'discrete' if cfg.discrete else 'continuous'} action "
+                         f"space, but the env's action spec is {type(action_spec).__name__}")
+    if cfg.discrete:
+        if isinstance(action_spec, OneHot):
+            num_actions = int(action_spec.shape[-1])
+        else:
+            num_actions = int(action_spec.space.n)
+        if cfg.algo == "qlearning":
+            sizes = [_discrete_size(observation_spec[k], k) for k in in_keys]
+            net: nn.Module = TabularQ(sizes, num_actions)
+        else:
+            net = ConcatMLP(num_actions, cfg.hidden)
+        value = TensorDictModule(net, in_keys=list(in_keys), out_keys=["action_value"])
+        policy = TensorDictSequential(value, QValueModule(spec=action_spec))
+        policy(env.fake_tensordict().reshape(-1)[:1])  # materialise lazy layers before copying params
+        tabular = cfg.algo == "qlearning"
+        loss = _make_loss(DQNLoss, loss_cls, (policy,), dict(
+            loss_function="l2", delay_value=cfg.target_update != "none", double_dqn=cfg.double_dqn,
+            action_space=action_spec, reduction="sum" if tabular else "mean"), loss_kwargs)
+        loss.make_value_estimator(gamma=cfg.gamma)
+        params = list(loss.value_network_params.values(True, True))
+        optimizer = (torch.optim.SGD(params, lr=cfg.lr / 2) if tabular else torch.optim.Adam(params, lr=cfg.lr))
+        optimizers = [(optimizer, ("loss",), 1)]
+        exploration = EGreedyModule(action_spec, eps_init=cfg.eps_init, eps_end=cfg.eps_end,
+                                    annealing_num_steps=max(cfg.eps_frames, 1))
+    else:
+        action_dim = int(action_spec.shape[-1])
+        actor_net = TensorDictModule(ConcatMLP(action_dim, cfg.hidden), in_keys=list(in_keys), out_keys=["param"])
+        policy = TensorDictSequential(actor_net, TanhModule(in_keys=["param"], out_keys=["action"], spec=action_spec))
+        critic = ValueOperator(ConcatMLP(1, cfg.hidden), in_keys=[*in_keys, "action"])
+        fake = env.fake_tensordict().reshape(-1)[:1]
+        critic(policy(fake))
+        if cfg.algo == "ddpg":
+            loss = _make_loss(DDPGLoss, loss_cls, (policy, critic), dict(
+                loss_function="l2", delay_actor=True, delay_value=True), loss_kwargs)
+            critic_key, period = "loss_value", 1
+            critic_params = loss.value_network_params
+        else:
+            loss = _make_loss(TD3Loss, loss_cls, (policy, critic), dict(
+                action_spec=action_spec, num_qvalue_nets=2, policy_noise=cfg.policy_noise,
+                noise_clip=cfg.noise_clip, loss_function="l2", delay_actor=True, delay_qvalue=True), loss_kwargs)
+            critic_key, period = "loss_qvalue", cfg.policy_delay
+            critic_params = loss.qvalue_network_params
+        loss.make_value_estimator(gamma=cfg.gamma)
+        optimizers = [
+            (torch.optim.Adam(list(critic_params.values(True, True)), lr=cfg.lr), (critic_key,), 1),
+            (torch.optim.Adam(list(loss.actor_network_params.values(True, True)), lr=cfg.lr), ("loss_actor",), period),
+        ]
+        exploration = AdditiveGaussianModule(action_spec, sigma_init=cfg.noise_sigma_init,
+                                             sigma_end=cfg.noise_sigma_end,
+                                             annealing_num_steps=max(cfg.noise_frames, 1))
+    if cfg.target_update == "none" or not loss.target_names if hasattr(loss, "target_names") else False:
+        updater = None
+    elif cfg.target_update == "hard":
+        updater = HardUpdate(loss, value_network_update_interval=cfg.hard_update_period)
+    else:
+        updater = SoftUpdate(loss, tau=cfg.tau)
+    if cfg.target_update == "none":
+        updater = None
+    exploration_policy = TensorDictSequential(policy, exploration)
+    return Agent(policy, exploration_policy, exploration, loss, optimizers, updater, in_keys)
