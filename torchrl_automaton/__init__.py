@@ -19,6 +19,12 @@ _EXPORTS = {
     "AutomatonTransform": "torchrl_automaton.transforms",
     "LabelingTransform": "torchrl_automaton.transforms",
     "potential": "torchrl_automaton.transforms",
+    "AutomatonQ": "torchrl_automaton.objectives",
+    "DistillationEstimator": "torchrl_automaton.objectives",
+    "DistillationDQNLoss": "torchrl_automaton.objectives",
+    "DistillationDDPGLoss": "torchrl_automaton.objectives",
+    "DistillationTD3Loss": "torchrl_automaton.objectives",
+    "init_table_from_automaton_q": "torchrl_automaton.objectives",
 }
 
 __all__ = sorted(_EXPORTS)

@@ -45,12 +45,14 @@ def _check_index(name: str, values: torch.Tensor, size: int, batch_shape: torch.
         )
     if values.dtype.is_floating_point or values.dtype == torch.bool or values.is_complex():
         raise TypeError(f"{name} must have an integer dtype, got {values.dtype}")
-    values = values.reshape(-1).long()
-    if values.numel() and (int(values.min()) < 0 or int(values.max()) >= size):
-        raise ValueError(
-            f"{name} must lie in [0, {size}), got values in [{int(values.min())}, {int(values.max())}]"
-        )
-    return values
+    values = values.reshape(-1)
+    if values.numel():
+        # One reduction and one host sync: this runs on every training batch.
+        low, high = torch.aminmax(values).__iter__()
+        low, high = int(low), int(high)
+        if low < 0 or high >= size:
+            raise ValueError(f"{name} must lie in [0, {size}), got values in [{low}, {high}]")
+    return values if values.dtype == torch.long else values.long()
 
 
 class AutomatonQ:
@@ -85,9 +87,9 @@ class AutomatonQ:
                 [0, 0, 1]])
         >>> print(aq)
         AutomatonQ: Q_avg (count) per automaton state ω (rows) and symbol σ (columns)
-        ω \\ σ         none           key          door
-        0        -1.000 (1)     2.000 (2)             —
-        1                 —             —     5.000 (1)
+        ω \\ σ        none         key        door
+        0      -1.000 (1)   2.000 (2)           —
+        1               —           —   5.000 (1)
     """
 
     def __init__(
@@ -329,6 +331,7 @@ class AutomatonQ:
 
     # ---------------------------------------------------------------- I/O
     def state_dict(self) -> dict:
+        """Plain tensors and strings only, so that ``torch.load(weights_only=True)`` reads it."""
         return {
             "format": _FORMAT,
             "version": _VERSION,
@@ -356,13 +359,15 @@ class AutomatonQ:
 
     @classmethod
     def from_state_dict(cls, data: object, *, source: str = "state dict") -> AutomatonQ:
+        """Rebuild from :meth:`state_dict`'s output; a bad field raises ``ValueError`` naming it."""
         if not isinstance(data, dict) or data.get("format") != _FORMAT:
             raise ValueError(f"{source}: field 'format' must be {_FORMAT!r}")
         if data.get("version") != _VERSION:
             raise ValueError(f"{source}: field 'version' must be {_VERSION}, got {data.get('version')!r}")
         for field in ("q_avg", "counts"):
             if not isinstance(data.get(field), torch.Tensor):
-                raise ValueError(f"{source}: field {field!r} must be a tensor")
+                # ValueError, not TypeError: the file's content is bad, not the caller's argument.
+                raise ValueError(f"{source}: field {field!r} must be a tensor")  # noqa: TRY004
         try:
             return cls(data["q_avg"], data["counts"], alphabet=data.get("alphabet"))
         except (TypeError, ValueError) as err:
