@@ -44,7 +44,10 @@ def _replay(env, data, index):
         positions.append(int(out.position))
         labels.append(int(out.label))
         pos, task, elapsed = out.position, out.task_state, out.elapsed
-    end = EpisodeEnd.SUCCESS if bool(out.success) else EpisodeEnd.FAILURE if bool(out.terminated) else EpisodeEnd.TIMEOUT
+    if bool(out.success):
+        end = EpisodeEnd.SUCCESS
+    else:
+        end = EpisodeEnd.FAILURE if bool(out.terminated) else EpisodeEnd.TIMEOUT
     return positions, labels, end, bool(out.terminated | out.truncated)
 
 
@@ -93,7 +96,8 @@ def test_explorer_fraction_is_exact_and_drives_successes():
                             behaviour=BehaviourConfig(explorer_fraction=0.5))
     assert int(uniform.episodes["explorer"].sum()) == 0 and int(guided.episodes["explorer"].sum()) == 300
     assert int(mixed.episodes["explorer"].sum()) == 151
-    assert uniform.summary().successes <= 2 < 20 <= guided.summary().successes
+    assert uniform.summary().successes <= 2
+    assert guided.summary().successes >= 20
 
 
 def test_grid_explorer_walks_shortest_paths():
@@ -238,7 +242,7 @@ def test_traces_are_episode_traces_of_the_padded_labels(teacher_data):
     expected = episode_traces(labels, teacher_data.lengths.clone(), teacher_data.ends.clone())
     assert teacher_data.traces() == expected
     for i in (0, 17, 299):
-        seq, outputs = expected[i]
+        seq, _ = expected[i]
         assert seq == [x for x in teacher_data.episode(i)["label"].tolist() if x]
 
 

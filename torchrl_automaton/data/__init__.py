@@ -24,16 +24,17 @@ from torchrl_automaton.data.policies import (
 )
 
 __all__ = [
-    "BehaviourConfig",
-    "ContinuousSubgoalExplorer",
     "DEFAULT_NUM_EPISODES",
-    "DatasetSummary",
     "FORMAT",
     "FORMAT_VERSION",
+    "BehaviourConfig",
+    "ContinuousSubgoalExplorer",
+    "DatasetSummary",
     "GridSubgoalExplorer",
     "OfflineDataset",
     "UniformPolicy",
     "collect",
     "collect_dataset",
     "env_signature",
+    "subgoal_explorer",
 ]

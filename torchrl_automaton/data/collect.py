@@ -22,6 +22,7 @@ import time
 
 import torch
 from tensordict import TensorDict
+from torchrl.envs import EnvBase
 
 from torchrl_automaton.automata import EpisodeEnd
 from torchrl_automaton.data.dataset import OfflineDataset, env_signature
@@ -35,11 +36,11 @@ DEFAULT_NUM_EPISODES = 2000
 
 
 def _explorer_count(fraction: float, num_episodes: int) -> int:
-    return int(math.floor(fraction * num_episodes + 0.5))
+    return math.floor(fraction * num_episodes + 0.5)
 
 
 def collect(
-    env,
+    env: EnvBase,
     num_episodes: int,
     behaviour: BehaviourConfig | None = None,
     *,
@@ -127,7 +128,7 @@ def collect(
         nxt = td.get("next")
         record["episode"].append(episode.clone())
         record["position"].append(pos_cpu)
-        record["action"].append(uniform.index(action) if discrete else action)
+        record["action"].append(uniform.index(action).long() if discrete else action)
         record["label"].append(nxt.get("label").cpu())
         record["next_position"].append(nxt.get("position").cpu())
         if observation:

@@ -33,12 +33,14 @@ import json
 import os
 import shutil
 import tempfile
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import torch
 from tensordict import TensorDict, TensorDictBase
+from torchrl.envs import EnvBase
 
 from torchrl_automaton._atomic import write_atomic
 from torchrl_automaton.automata import EpisodeEnd, episode_traces
@@ -55,7 +57,7 @@ def _dtype_name(dtype: torch.dtype) -> str:
     return str(dtype).removeprefix("torch.")
 
 
-def env_signature(env) -> dict[str, Any]:
+def env_signature(env: EnvBase) -> dict[str, Any]:
     """What a dataset must agree on with an env: alphabet, position and action format, grid.
 
     Returns a JSON-able dict with ``alphabet``, ``position`` (``shape`` per row, ``dtype``,
@@ -77,7 +79,7 @@ def env_signature(env) -> dict[str, Any]:
     batch_dims = len(env.batch_size)
     obs_spec = env.observation_spec
     for key in ("position", "label"):
-        if key not in obs_spec.keys():
+        if key not in obs_spec:
             raise ValueError(f"the env's observation spec has no {key!r} entry; offline datasets need it")
     pos_spec = obs_spec["position"]
     n_cells = int(pos_spec.space.n) if isinstance(pos_spec, Categorical) and not isinstance(pos_spec, OneHot) else None
@@ -130,7 +132,7 @@ class DatasetSummary:
         return asdict(self) | {"mean_length": self.mean_length}
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> "DatasetSummary":
+    def from_dict(cls, data: Mapping[str, Any]) -> DatasetSummary:
         """Inverse of :meth:`to_dict`."""
         keys = ("episodes", "steps", "successes", "failures", "timeouts", "explorer_episodes", "label_histogram")
         return cls(**{k: data[k] for k in keys})
@@ -168,7 +170,8 @@ def _check_files(root: Path, expected: Mapping[str, Mapping[str, Any]], verify: 
             raise ValueError(f"corrupt dataset {root.parent}: file data/{name} is missing")
         size = file.stat().st_size
         if size != info.get("bytes"):
-            raise ValueError(f"corrupt dataset {root.parent}: data/{name} has {size} bytes, expected {info.get('bytes')}")
+            raise ValueError(f"corrupt dataset {root.parent}: data/{name} has {size} bytes, "
+                             f"expected {info.get('bytes')}")
     if verify:
         actual = _file_digests(root)
         for name, info in expected.items():
@@ -260,7 +263,8 @@ class OfflineDataset:
                                  f"says {pos_meta['dtype']} {tuple(pos_meta['shape'])}")
             n = pos_meta.get("n")
             if n is not None and num_steps and (int(pos.min()) < 0 or int(pos.max()) >= n):
-                raise ValueError(f"steps[{key!r}] must lie in [0, {n}) (cells), got [{int(pos.min())}, {int(pos.max())}]")
+                raise ValueError(f"steps[{key!r}] must lie in [0, {n}) (cells), "
+                                 f"got [{int(pos.min())}, {int(pos.max())}]")
         action = _require(self.steps, "action", "steps")
         act_meta = meta["action"]
         if act_meta.get("kind") == "discrete":
@@ -326,7 +330,7 @@ class OfflineDataset:
         """The position every episode started from (its first step's ``position``)."""
         return self.steps["position"][self.episodes["start"]]
 
-    def padded(self, key: str | tuple[str, ...] = "label", fill: float | int = 0) -> torch.Tensor:
+    def padded(self, key: str | tuple[str, ...] = "label", fill: float = 0) -> torch.Tensor:
         """Entry ``key`` as ``[num_episodes, max_length, ...]``, ``fill`` past each episode's end."""
         values = self.steps.get(key)
         horizon = int(self.lengths.max())
@@ -357,7 +361,7 @@ class OfflineDataset:
         )
 
     # ------------------------------------------------------------------ env compatibility
-    def check_env(self, env) -> None:
+    def check_env(self, env: EnvBase) -> None:
         """Raise ``ValueError`` naming the first difference between the dataset and ``env``
         (alphabet, position format, action format, grid shape)."""
         theirs = env_signature(env)
@@ -379,7 +383,8 @@ class OfflineDataset:
             if not path.is_dir():
                 raise ValueError(f"dataset path {path} exists and is not a folder")
             if any(path.iterdir()) and not (path / "meta.json").is_file():
-                raise ValueError(f"dataset path {path} is a non-empty folder that holds no dataset; refusing to replace it")
+                raise ValueError(f"dataset path {path} is a non-empty folder that holds no dataset; "
+                                 "refusing to replace it")
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp"))
         try:
@@ -401,7 +406,7 @@ class OfflineDataset:
             raise
 
     @classmethod
-    def load(cls, path: str | os.PathLike, env=None, verify: bool = True) -> "OfflineDataset":
+    def load(cls, path: str | os.PathLike, env: EnvBase | None = None, verify: bool = True) -> OfflineDataset:
         """Map a saved dataset (no copy into memory); with ``env``, also :meth:`check_env`.
 
         Raises ``ValueError`` naming what is wrong: a missing folder or ``meta.json``, another
@@ -427,7 +432,7 @@ class OfflineDataset:
         try:
             data = TensorDict.load_memmap(path / "data")
             steps, episodes = data["steps"], data["episodes"]
-        except Exception as err:  # noqa: BLE001  (any read failure means the files are damaged)
+        except Exception as err:  # any read failure means the files are damaged
             raise ValueError(f"corrupt dataset tensors under {path / 'data'}: {type(err).__name__}: {err}") from err
         meta = {k: v for k, v in meta.items() if k not in ("format", "version", "files")}
         try:

@@ -9,11 +9,13 @@ accepting traces in a dataset of practical size.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass
-from typing import Any, Mapping
+from typing import Any
 
 import torch
 from torchrl.data import Bounded, Categorical, OneHot, TensorSpec
+from torchrl.envs import EnvBase
 
 __all__ = [
     "BehaviourConfig",
@@ -67,7 +69,7 @@ class BehaviourConfig:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> "BehaviourConfig":
+    def from_dict(cls, data: Mapping[str, Any]) -> BehaviourConfig:
         """Inverse of :meth:`to_dict`; unknown keys raise ``ValueError``."""
         unknown = sorted(set(data) - {"explorer_fraction", "epsilon"})
         if unknown:
@@ -149,7 +151,7 @@ class GridSubgoalExplorer:
         [1, 1]
     """
 
-    def __init__(self, next_cell: torch.Tensor, targets: torch.Tensor, epsilon: float = 0.1) -> None:
+    def __init__(self, next_cell: torch.Tensor, targets: torch.Tensor, epsilon: float = 0.3) -> None:
         if not isinstance(next_cell, torch.Tensor) or next_cell.ndim != 2 or next_cell.is_floating_point():
             raise TypeError("next_cell must be an integer tensor [num_cells, num_actions]")
         if not isinstance(targets, torch.Tensor) or targets.ndim != 1 or targets.is_floating_point():
@@ -231,7 +233,7 @@ class ContinuousSubgoalExplorer:
         [[1.0, 0.0]]
     """
 
-    def __init__(self, targets: torch.Tensor, radius: float, max_step: float, epsilon: float = 0.1) -> None:
+    def __init__(self, targets: torch.Tensor, radius: float, max_step: float, epsilon: float = 0.3) -> None:
         if not isinstance(targets, torch.Tensor) or targets.ndim != 2 or not targets.is_floating_point():
             raise TypeError("targets must be a float tensor [K, d]")
         if targets.shape[0] == 0:
@@ -270,7 +272,7 @@ class ContinuousSubgoalExplorer:
         return torch.where(explore, uniform, greedy)
 
 
-def subgoal_explorer(env, epsilon: float = 0.1) -> GridSubgoalExplorer | ContinuousSubgoalExplorer:
+def subgoal_explorer(env: EnvBase, epsilon: float = 0.3) -> GridSubgoalExplorer | ContinuousSubgoalExplorer:
     """The subgoal explorer of a benchmark env (``GridEnv`` or ``ContinuousEnv``).
 
     Grid targets are the cells whose entry emits a nonzero label (read off the env's true

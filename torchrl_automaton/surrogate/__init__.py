@@ -27,14 +27,14 @@ from torchrl_automaton.surrogate.fidelity import KernelFidelity, kernel_fidelity
 from torchrl_automaton.surrogate.transition_model import SUPPORTS, TransitionModel
 
 __all__ = [
+    "SOURCES",
+    "SUPPORTS",
     "Abstraction",
     "GridCoarsening",
     "GridDiscretization",
     "Identity",
     "KernelFidelity",
     "PrototypeActions",
-    "SOURCES",
-    "SUPPORTS",
     "SurrogateEnv",
     "TransitionModel",
     "abstraction_from_dict",

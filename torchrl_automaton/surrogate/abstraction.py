@@ -14,7 +14,8 @@ row holds the largest ``y``. Action prototypes follow the grid actions' order: 0
 
 from __future__ import annotations
 
-from typing import Any, Mapping, Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import torch
 
@@ -58,7 +59,17 @@ def _check_index(x, size: int, what: str) -> torch.Tensor:
 
 
 class Abstraction:
-    """Base class: ``size`` abstract values, ``__call__`` on batched tensors, serialisable."""
+    """Base class: ``size`` abstract values, ``__call__`` on batched tensors, serialisable.
+
+    Subclasses set ``kind``, ``size`` (and ``grid_shape`` for grids) and implement
+    ``__call__`` and ``to_dict``; equality compares ``to_dict()``.
+
+    Example:
+        >>> from torchrl_automaton.surrogate import Abstraction, GridCoarsening
+        >>> phi = GridCoarsening((4, 4), 2)
+        >>> isinstance(phi, Abstraction), phi.size, phi == GridCoarsening((4, 4), (2, 2))
+        (True, 4, True)
+    """
 
     kind: str = "abstract"
     size: int
@@ -231,7 +242,7 @@ class PrototypeActions(Abstraction):
         self.size = prototypes.shape[0]
 
     @classmethod
-    def grid_directions(cls) -> "PrototypeActions":
+    def grid_directions(cls) -> PrototypeActions:
         """The four grid moves as unit vectors of the plane, in grid action order."""
         return cls([[0.0, 1.0], [0.0, -1.0], [-1.0, 0.0], [1.0, 0.0]])
 
@@ -241,9 +252,11 @@ class PrototypeActions(Abstraction):
             raise TypeError(f"input of PrototypeActions must be a float tensor [..., {d}]")
         if x.shape[-1:] != (d,):
             raise ValueError(f"input of PrototypeActions must have a trailing dimension of {d}, got {tuple(x.shape)}")
-        protos = self.prototypes.to(x.device, x.dtype)
-        dist = ((x.unsqueeze(-2) - protos) ** 2).sum(-1)
-        return dist.argmin(-1)
+        # ‖x − p‖² minus the per-row constant ‖x‖², in float64: for short actions the
+        # direct difference loses the ordering to float32 cancellation
+        protos = self.prototypes.to(x.device, torch.float64)
+        score = (protos * protos).sum(-1) - 2.0 * (x.double() @ protos.T)
+        return score.argmin(-1)
 
     def to_dict(self) -> dict[str, Any]:
         return {"kind": self.kind, "prototypes": self.prototypes.tolist()}

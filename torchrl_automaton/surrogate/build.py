@@ -14,8 +14,9 @@ that env's.
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
+from typing import TYPE_CHECKING
 
 import torch
 
@@ -29,6 +30,9 @@ from torchrl_automaton.surrogate.abstraction import (
 from torchrl_automaton.surrogate.env import SurrogateEnv
 from torchrl_automaton.surrogate.transition_model import TransitionModel
 
+if TYPE_CHECKING:
+    from torchrl_automaton.data import BehaviourConfig, OfflineDataset
+
 __all__ = ["SOURCES", "build_surrogate", "default_abstractions", "source_role"]
 
 #: valid ``source`` values
@@ -36,7 +40,13 @@ SOURCES = ("student_abstracted", "teacher_env")
 
 
 def source_role(source: str) -> str:
-    """The env role whose data a ``source`` uses (``"student"`` or ``"teacher"``)."""
+    """The env role whose data a ``source`` uses (``"student"`` or ``"teacher"``).
+
+    Example:
+        >>> from torchrl_automaton.surrogate import source_role
+        >>> source_role("student_abstracted"), source_role("teacher_env")
+        ('student', 'teacher')
+    """
     if source not in SOURCES:
         raise ValueError(f"source must be one of {SOURCES}, got {source!r}")
     return "student" if source == "student_abstracted" else "teacher"
@@ -75,9 +85,9 @@ def build_surrogate(
     env_name: str,
     source: str = "student_abstracted",
     *,
-    dataset=None,
+    dataset: OfflineDataset | str | os.PathLike | None = None,
     num_episodes: int | None = None,
-    behaviour=None,
+    behaviour: BehaviourConfig | None = None,
     seed: int = 0,
     alpha: float = 0.0,
     support: str = "observed",

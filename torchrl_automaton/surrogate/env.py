@@ -10,7 +10,7 @@ episode is truncated at ``time_limit`` (a step counter in the state).
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import torch
 from tensordict import TensorDict, TensorDictBase

@@ -13,6 +13,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 import torch
+from torchrl.envs import EnvBase
 
 from torchrl_automaton.surrogate.abstraction import Abstraction, Identity
 from torchrl_automaton.surrogate.transition_model import TransitionModel
@@ -20,7 +21,9 @@ from torchrl_automaton.surrogate.transition_model import TransitionModel
 __all__ = ["KernelFidelity", "kernel_fidelity", "true_abstract_kernel"]
 
 
-def true_abstract_kernel(env, state_abstraction: Abstraction | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+def true_abstract_kernel(
+    env: EnvBase, state_abstraction: Abstraction | None = None
+) -> tuple[torch.Tensor, torch.Tensor]:
     """``(kernel, defined)``: float64 ``[S, A, S]`` true abstract kernel of a ``GridEnv`` and
     bool ``[S]``, the abstract states holding at least one reachable cell (the kernel's rows
     for other states are zero).
@@ -56,7 +59,8 @@ def true_abstract_kernel(env, state_abstraction: Abstraction | None = None) -> t
 
 @dataclass(frozen=True)
 class KernelFidelity:
-    """Distances between T̂ and the true kernel over the pairs ``(s, a)`` the truth defines.
+    """Distances between T̂ and the true kernel over the pairs ``(s, a)`` the truth defines
+    (what :func:`kernel_fidelity` returns).
 
     Attributes:
         pairs: number of defined pairs ``(s, a)``.
@@ -64,6 +68,11 @@ class KernelFidelity:
         unvisited_fraction: ``1 − visited / pairs``.
         tv_mean, tv_max: mean / largest total-variation distance ``½ Σ_s' |T̂ − T|`` over the
             visited pairs (``nan`` when none is visited).
+
+    Example:
+        >>> from torchrl_automaton.surrogate import KernelFidelity
+        >>> KernelFidelity(pairs=4, visited=3, unvisited_fraction=0.25, tv_mean=0.1, tv_max=0.2).to_dict()["visited"]
+        3
     """
 
     pairs: int
@@ -77,7 +86,9 @@ class KernelFidelity:
         return asdict(self)
 
 
-def kernel_fidelity(model: TransitionModel, kernel: torch.Tensor, defined: torch.Tensor | None = None) -> KernelFidelity:
+def kernel_fidelity(
+    model: TransitionModel, kernel: torch.Tensor, defined: torch.Tensor | None = None
+) -> KernelFidelity:
     """Compare ``model.probabilities()`` with a true kernel ``[S, A, S]`` (see :func:`true_abstract_kernel`).
 
     Example:

@@ -23,13 +23,17 @@ from __future__ import annotations
 
 import io
 import os
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import TYPE_CHECKING, Any
 
 import torch
 
 from torchrl_automaton._atomic import write_atomic
 from torchrl_automaton.surrogate.abstraction import Abstraction, Identity, abstraction_from_dict
+
+if TYPE_CHECKING:
+    from torchrl_automaton.data import OfflineDataset
 
 __all__ = ["SUPPORTS", "TransitionModel"]
 
@@ -129,7 +133,7 @@ class TransitionModel:
         num_actions: int,
         alphabet: Sequence[str],
         **kwargs,
-    ) -> "TransitionModel":
+    ) -> TransitionModel:
         """Count abstract transitions (four equally long index tensors) and start states.
 
         ``kwargs`` go to the constructor (``alpha``, ``support``, ``grid_shape``, ``info``).
@@ -159,14 +163,14 @@ class TransitionModel:
     @classmethod
     def from_dataset(
         cls,
-        dataset,
+        dataset: OfflineDataset,
         state_abstraction: Abstraction | None = None,
         action_abstraction: Abstraction | None = None,
         *,
         alpha: float = 0.0,
         support: str = "observed",
         info: Mapping[str, Any] | None = None,
-    ) -> "TransitionModel":
+    ) -> TransitionModel:
         """Counts of an :class:`~torchrl_automaton.data.OfflineDataset` under φ_s, φ_a.
 
         Without an abstraction, grid positions (actions) are taken as they are
@@ -217,7 +221,7 @@ class TransitionModel:
             info=provenance | dict(info or {}),
         )
 
-    def with_smoothing(self, alpha: float | None = None, support: str | None = None) -> "TransitionModel":
+    def with_smoothing(self, alpha: float | None = None, support: str | None = None) -> TransitionModel:
         """The same counts with another α and/or support."""
         return TransitionModel(self.label_counts, self.start_counts, self.alphabet,
                                alpha=self.alpha if alpha is None else alpha,
@@ -306,7 +310,7 @@ class TransitionModel:
         write_atomic(path, buffer.getvalue())
 
     @classmethod
-    def load(cls, path: str | os.PathLike) -> "TransitionModel":
+    def load(cls, path: str | os.PathLike) -> TransitionModel:
         """Read a model written by :meth:`save`; a missing, corrupt or foreign file raises ``ValueError``.
 
         Example:
@@ -324,7 +328,7 @@ class TransitionModel:
             raise ValueError(f"no transition model file at {path}")
         try:
             data = torch.load(path, map_location="cpu", weights_only=True)
-        except Exception as err:  # noqa: BLE001  (any unpickling failure means a damaged file)
+        except Exception as err:  # any unpickling failure means a damaged file
             raise ValueError(f"corrupt transition model file {path}: {type(err).__name__}: {err}") from err
         if not isinstance(data, dict) or data.get("format") != _FORMAT:
             raise ValueError(f"{path} is not a transition model file (format {_FORMAT!r} expected)")
