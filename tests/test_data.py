@@ -300,3 +300,46 @@ def test_command_line_prints_and_saves(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "successes" in out and "wrote 20 episodes" in out
     assert OfflineDataset.load(tmp_path / "d").num_episodes == 20
+
+
+def test_explorer_steps_stay_off_other_labelled_cells():
+    """Greedy and random steps alike enter a labelled cell only if it is the target or the cell
+    just reached, so an OfficeWorld explorer dies only when it heads for a plant."""
+    env = make_env("officeworld")
+    nxt, lab = env.transition_table(), env.label_table()
+    labelled = torch.zeros(env.num_cells, dtype=torch.bool)
+    labelled[nxt[lab != 0]] = True
+    for epsilon in (0.0, 1.0):
+        explorer = subgoal_explorer(env, epsilon=epsilon)
+        g = torch.Generator().manual_seed(1)
+        free = torch.tensor(sorted(r * 12 + c for r, c in env.layout.reachable()))
+        pos = free[torch.randint(len(free), (512,), generator=g)]
+        explorer.begin(torch.ones(512, dtype=torch.bool), g)
+        for _ in range(60):
+            target, previous = explorer.targets[explorer.target].clone(), explorer.previous.clone()
+            arrived = pos == target
+            new = nxt[pos, explorer(pos, g)]
+            # a row that just arrived re-targets inside the call; its previous target is `target`
+            allowed = ~labelled[new] | (new == explorer.targets[explorer.target]) | (new == previous) \
+                | (arrived & (new == target))
+            assert bool(allowed.all())
+            pos = new
+
+
+def test_explorer_draws_each_symbol_equally_often():
+    env = make_env("officeworld")
+    nxt, lab = env.transition_table(), env.label_table()
+    symbol_of = torch.zeros(env.num_cells, dtype=torch.long)
+    symbol_of[nxt[lab != 0]] = lab[lab != 0]
+    explorer = subgoal_explorer(env)
+    g = torch.Generator().manual_seed(0)
+    explorer.begin(torch.ones(40_000, dtype=torch.bool), g)
+    symbols = len(env.alphabet)
+    share = torch.bincount(symbol_of[explorer.targets[explorer.target]], minlength=symbols)[1:].float() / 40_000
+    assert torch.allclose(share, torch.full((symbols - 1,), 1 / (symbols - 1)), atol=0.01)
+
+
+def test_officeworld_dataset_holds_successes():
+    # coffee → mail → office with six plants around: the explorer makes successes occur
+    data = collect_dataset("officeworld", num_episodes=2000, seed=0)
+    assert data.summary().successes >= 20

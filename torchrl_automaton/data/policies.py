@@ -128,16 +128,21 @@ class UniformPolicy:
 class GridSubgoalExplorer:
     """Walk along shortest paths towards randomly chosen target cells, with ε-random actions.
 
-    All-pairs shortest-path distances to each target are precomputed from the true kernel
-    ``next_cell[c, a]`` (a Bellman–Ford sweep, vectorised); at run time, each row takes a
-    uniformly chosen action among those that reduce its distance to its target (so ties
-    between shortest paths are explored too). On arrival it picks a new target, different
-    from the one reached. Rows whose target is unreachable act uniformly.
+    Shortest-path distances to each target are precomputed from the true kernel
+    ``next_cell[c, a]`` (a Bellman–Ford sweep, vectorised). Paths avoid the ``avoid`` cells
+    other than the target where a detour exists, so walking to one labelled cell does not
+    trigger the events of others on the way (a plant in OfficeWorld ends the episode). At run
+    time each row takes a uniformly chosen action among those that reduce its distance to its
+    target (ties between shortest paths are explored too). Targets are drawn with the
+    ``weights`` (default uniform); on arrival a row draws a new target other than the one
+    reached. Rows whose target is unreachable act uniformly.
 
     Args:
         next_cell: long ``[C, A]``, the successor cell of every (cell, action).
         targets: long ``[K]``, the target cells (``K >= 1``).
         epsilon: probability of a uniform random action per step.
+        avoid: optional bool ``[C]``, cells not to pass through on the way to a target.
+        weights: optional positive ``[K]``, relative probabilities of drawing each target.
 
     Example:
         >>> import torch
@@ -151,7 +156,8 @@ class GridSubgoalExplorer:
         [1, 1]
     """
 
-    def __init__(self, next_cell: torch.Tensor, targets: torch.Tensor, epsilon: float = 0.3) -> None:
+    def __init__(self, next_cell: torch.Tensor, targets: torch.Tensor, epsilon: float = 0.1,
+                 avoid: torch.Tensor | None = None, weights: torch.Tensor | None = None) -> None:
         if not isinstance(next_cell, torch.Tensor) or next_cell.ndim != 2 or next_cell.is_floating_point():
             raise TypeError("next_cell must be an integer tensor [num_cells, num_actions]")
         if not isinstance(targets, torch.Tensor) or targets.ndim != 1 or targets.is_floating_point():
@@ -161,48 +167,92 @@ class GridSubgoalExplorer:
             raise ValueError("targets must hold at least one cell")
         if targets.min() < 0 or targets.max() >= num_cells or next_cell.min() < 0 or next_cell.max() >= num_cells:
             raise ValueError(f"cells must lie in [0, {num_cells})")
+        if avoid is None:
+            avoid = torch.zeros(num_cells, dtype=torch.bool)
+        elif not isinstance(avoid, torch.Tensor) or avoid.dtype != torch.bool or avoid.shape != (num_cells,):
+            raise TypeError(f"avoid must be a bool tensor [{num_cells}]")
+        if weights is None:
+            weights = torch.ones(len(targets))
+        elif (not isinstance(weights, torch.Tensor) or weights.shape != targets.shape
+              or not bool((weights > 0).all())):
+            raise ValueError(f"weights must be a positive tensor [{len(targets)}]")
         self.epsilon = _check_probability("epsilon", epsilon)
         self.num_cells, self.num_actions = num_cells, num_actions
         self.targets = targets.long().clone()
+        self.weights = weights.double() / weights.double().sum()
         next_cell = next_cell.long()
         inf = num_cells + 1
-        dist = torch.full((len(targets), num_cells), inf, dtype=torch.long)
-        dist[torch.arange(len(targets)), self.targets] = 0
-        for _ in range(num_cells):
-            relaxed = torch.minimum(dist, dist[:, next_cell].min(-1).values + 1)
-            if torch.equal(relaxed, dist):
-                break
-            dist = relaxed
+        rows = torch.arange(len(targets))
+        is_target = torch.zeros(len(targets), num_cells, dtype=torch.bool)
+        is_target[rows, self.targets] = True
+
+        def sweep(blocked: torch.Tensor) -> torch.Tensor:
+            """Distances ``[K, C]`` to each target, passing through no ``blocked`` cell."""
+            dist = torch.full((len(targets), num_cells), inf, dtype=torch.long)
+            dist[rows, self.targets] = 0
+            for _ in range(num_cells):
+                through = torch.where(blocked, inf, dist)
+                relaxed = torch.minimum(dist, through[:, next_cell].min(-1).values + 1)
+                if torch.equal(relaxed, dist):
+                    break
+                dist = relaxed
+            return torch.where(blocked, inf, dist)
+
+        blocked = avoid.unsqueeze(0) & ~is_target
+        detour = sweep(blocked)
+        plain = sweep(torch.zeros_like(blocked))
+        # a start cell that is itself blocked can still leave: its own distance is the best next hop
+        detour_from = torch.minimum(detour, detour[:, next_cell].min(-1).values + 1)
+        detour_from = torch.where(is_target, 0, detour_from)
+        use_detour = detour_from < inf
+        dist = torch.where(use_detour, detour_from, plain)
         self.distance = torch.where(dist >= inf, -1, dist)
-        succ = dist[:, next_cell]  # [K, C, A]
+        succ = torch.where(use_detour.unsqueeze(-1), detour[:, next_cell], plain[:, next_cell])  # [K, C, A]
         good = (succ == (dist - 1).unsqueeze(-1)) & (dist < inf).unsqueeze(-1) & (dist > 0).unsqueeze(-1)
         # flat [K*C, A] float mask: one index_select per step picks every row's good actions
         self._good = good.reshape(-1, num_actions).float()
         self._has_good = good.any(-1).reshape(-1)
+        self._next_cell = next_cell
+        self._avoid = avoid.clone()
         self.target = torch.zeros(0, dtype=torch.long)
+        self.previous = torch.zeros(0, dtype=torch.long)
+
+    def _draw(self, shape: torch.Size, generator: torch.Generator, exclude: torch.Tensor | None = None) -> torch.Tensor:
+        weights = self.weights.expand(*shape, len(self.targets)).clone()
+        if exclude is not None and len(self.targets) > 1:
+            weights.scatter_(-1, exclude.unsqueeze(-1), 0.0)
+        return torch.multinomial(weights.reshape(-1, len(self.targets)), 1, generator=generator).view(shape)
 
     def begin(self, rows: torch.Tensor, generator: torch.Generator) -> None:
         """Start new episodes on the rows of the bool mask ``rows`` (``[B]``): fresh targets."""
         if self.target.shape != rows.shape:
             self.target = torch.zeros(rows.shape, dtype=torch.long)
-        fresh = torch.randint(len(self.targets), rows.shape, generator=generator)
-        self.target = torch.where(rows, fresh, self.target)
+            self.previous = torch.full(rows.shape, -1, dtype=torch.long)
+        self.target = torch.where(rows, self._draw(rows.shape, generator), self.target)
+        self.previous = torch.where(rows, -1, self.previous)
 
     def __call__(self, position: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
         """Long ``[B]`` actions for the cells ``position`` ``[B]``."""
         if position.shape != self.target.shape:
             raise ValueError(f"position must have shape {tuple(self.target.shape)} (call begin first), "
                              f"got {tuple(position.shape)}")
-        k = len(self.targets)
         arrived = position == self.targets[self.target]
-        if k > 1 and bool(arrived.any()):
-            hop = torch.randint(1, k, position.shape, generator=generator)
-            self.target = torch.where(arrived, (self.target + hop) % k, self.target)
+        if len(self.targets) > 1 and bool(arrived.any()):
+            self.previous = torch.where(arrived, self.targets[self.target], self.previous)
+            self.target = torch.where(arrived, self._draw(position.shape, generator, exclude=self.target),
+                                      self.target)
         flat = self.target * self.num_cells + position
         scores = torch.rand((len(position), self.num_actions), generator=generator)
         good = self._good.index_select(0, flat)
         greedy = (scores * good).argmax(-1)
-        uniform = (scores[:, 0] * self.num_actions).long().clamp_max(self.num_actions - 1)
+        # random steps stay off the other labelled cells too, but may re-enter the cell just
+        # reached: repeated events (key, key) are data RPNI needs, stray ones (a plant) are not
+        successors = self._next_cell.index_select(0, position)
+        allowed = ~self._avoid[successors] | (successors == self.targets[self.target].unsqueeze(-1)) \
+            | (successors == self.previous.unsqueeze(-1))
+        uniform = (scores * allowed).argmax(-1)
+        uniform = torch.where(allowed.any(-1), uniform,
+                              (scores[:, 0] * self.num_actions).long().clamp_max(self.num_actions - 1))
         explore = torch.rand(len(position), generator=generator) < self.epsilon
         use_uniform = explore | ~self._has_good.index_select(0, flat)
         return torch.where(use_uniform, uniform, greedy)
@@ -290,11 +340,18 @@ def subgoal_explorer(env: EnvBase, epsilon: float = 0.3) -> GridSubgoalExplorer 
 
     base = getattr(env, "base_env", env)
     if isinstance(base, GridEnv):
-        nxt, lab = base.transition_table(), base.label_table()
-        targets = torch.unique(nxt[lab != 0])
+        nxt, lab = base.transition_table().cpu(), base.label_table().cpu()
+        entered = nxt[lab != 0]
+        symbol_of_cell = torch.zeros(base.num_cells, dtype=torch.long)
+        symbol_of_cell[entered] = lab[lab != 0]
+        targets = torch.unique(entered)
         if targets.numel() == 0:
             raise ValueError(f"{base.name}: no labelled cells to explore towards")
-        return GridSubgoalExplorer(nxt.cpu(), targets.cpu(), epsilon)
+        # each symbol equally likely, whatever its number of cells (six plants must not make
+        # OfficeWorld's explorer head for a plant nearly half of the time)
+        symbols = symbol_of_cell[targets]
+        weights = 1.0 / torch.bincount(symbols)[symbols].double()
+        return GridSubgoalExplorer(nxt, targets, epsilon, avoid=symbol_of_cell != 0, weights=weights)
     if isinstance(base, ContinuousEnv):
         return ContinuousSubgoalExplorer(base.dynamics.centers.cpu(), RADIUS, MAX_STEP, epsilon)
     raise TypeError(f"subgoal_explorer needs a GridEnv or ContinuousEnv (possibly transformed), "
