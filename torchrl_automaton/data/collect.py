@@ -30,8 +30,8 @@ from torchrl_automaton.data.policies import BehaviourConfig, UniformPolicy, subg
 
 __all__ = ["DEFAULT_NUM_EPISODES", "collect", "collect_dataset"]
 
-#: default dataset size: RPNI recovers the true Dungeon Quest DFA from it for every seed
-#: tried (see docs/surrogate.md), and collecting it takes well under a second on 2 cores
+#: default dataset size: RPNI recovers the true Dungeon Quest DFA from it for 99 of 100
+#: seeds (see docs/surrogate.md), and collecting it takes well under a second on 2 cores
 DEFAULT_NUM_EPISODES = 2000
 
 
