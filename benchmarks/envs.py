@@ -27,18 +27,7 @@ torch.set_num_threads(1)
 from torchrl.envs import GymEnv  # noqa: E402
 
 from torchrl_automaton.envs import ENV_NAMES, gym_id, make_env  # noqa: E402
-
-
-def _loop_rate(env, steps: int, warmup: int = 20) -> float:
-    td = env.reset()
-    for _ in range(warmup):
-        td = env.rand_action(td)
-        _, td = env.step_and_maybe_reset(td)
-    start = time.perf_counter()
-    for _ in range(steps):
-        td = env.rand_action(td)
-        _, td = env.step_and_maybe_reset(td)
-    return steps * env.batch_size.numel() / (time.perf_counter() - start)
+from collector_rate import loop_rate  # noqa: E402  (benchmarks/ is on sys.path)
 
 
 def _rollout_rate(env, steps: int) -> float:
@@ -56,10 +45,10 @@ def measure(name: str, role: str, steps: int, single_steps: int, repeats: int) -
     gym = GymEnv(gym_id(name, role))
     gym.set_seed(0)
     return {
-        "batch1": best(lambda: _loop_rate(one, single_steps)),
-        "batch1024": best(lambda: _loop_rate(big, steps)),
+        "batch1": best(lambda: loop_rate(one, single_steps)),
+        "batch1024": best(lambda: loop_rate(big, steps)),
         "rollout1024": best(lambda: _rollout_rate(big, steps)),
-        "gym": best(lambda: _loop_rate(gym, single_steps)),
+        "gym": best(lambda: loop_rate(gym, single_steps)),
     }
 
 

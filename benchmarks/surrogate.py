@@ -45,18 +45,7 @@ from torchrl_automaton.surrogate import (  # noqa: E402
     kernel_fidelity,
     true_abstract_kernel,
 )
-
-
-def _loop_rate(env, steps: int, warmup: int = 20) -> float:
-    td = env.reset()
-    for _ in range(warmup):
-        td = env.rand_action(td)
-        _, td = env.step_and_maybe_reset(td)
-    start = time.perf_counter()
-    for _ in range(steps):
-        td = env.rand_action(td)
-        _, td = env.step_and_maybe_reset(td)
-    return steps * env.batch_size.numel() / (time.perf_counter() - start)
+from collector_rate import loop_rate  # noqa: E402  (benchmarks/ is on sys.path)
 
 
 def speed_table(repeats: int, steps: int) -> str:
@@ -71,8 +60,8 @@ def speed_table(repeats: int, steps: int) -> str:
         model = TransitionModel.from_dataset(data, phi, alpha=0.1)
         one = SurrogateEnv(model, time_limit=data.meta["time_limit"], batch_size=[1], seed=0)
         big = SurrogateEnv(model, time_limit=data.meta["time_limit"], batch_size=[1024], seed=0)
-        r1 = max(_loop_rate(one, steps * 4) for _ in range(repeats))
-        r1024 = max(_loop_rate(big, steps) for _ in range(repeats))
+        r1 = max(loop_rate(one, steps * 4) for _ in range(repeats))
+        r1024 = max(loop_rate(big, steps) for _ in range(repeats))
         rows.append(f"| {label} | {r1:,.0f} | {r1024:,.0f} |")
     return "\n".join(rows)
 
