@@ -31,6 +31,13 @@ _EXPORTS = {
     "DistillationDDPGLoss": "torchrl_automaton.objectives",
     "DistillationTD3Loss": "torchrl_automaton.objectives",
     "init_table_from_automaton_q": "torchrl_automaton.objectives",
+    "TrainConfig": "torchrl_automaton.trainers",
+    "TrainResult": "torchrl_automaton.trainers",
+    "train": "torchrl_automaton.trainers",
+    "evaluate": "torchrl_automaton.trainers",
+    "build_agent": "torchrl_automaton.trainers",
+    "make_agent_env": "torchrl_automaton.trainers",
+    "counterfactual_transitions": "torchrl_automaton.trainers",
 }
 
 __all__ = sorted(_EXPORTS)

@@ -7,16 +7,32 @@ subclass of it passed as ``loss_cls`` (the distillation losses of
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from typing import Any
 
 import torch
+from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule, TensorDictModuleBase, TensorDictSequential
 from torch import nn
 from torchrl.data import Binary, Categorical, Composite, OneHot, TensorSpec
 from torchrl.envs import EnvBase
-from torchrl.modules import MLP, AdditiveGaussianModule, EGreedyModule, QValueModule, TanhModule, ValueOperator
-from torchrl.objectives import DDPGLoss, DQNLoss, HardUpdate, LossModule, SoftUpdate, TD3Loss
+from torchrl.modules import (
+    MLP,
+    AdditiveGaussianModule,
+    EGreedyModule,
+    QValueModule,
+    TanhModule,
+    ValueOperator,
+)
+from torchrl.objectives import (
+    DDPGLoss,
+    DQNLoss,
+    HardUpdate,
+    LossModule,
+    SoftUpdate,
+    TD3Loss,
+)
 from torchrl.objectives.utils import TargetNetUpdater
 
 from torchrl_automaton.trainers.config import TrainConfig
@@ -130,6 +146,24 @@ class Agent:
     target_updater: TargetNetUpdater | None
     in_keys: tuple[str, ...] = field(default_factory=tuple)
 
+    def update(self, batch: TensorDictBase, step: int = 0) -> float:
+        """One gradient step on ``batch``; ``step`` (the gradient-step count) drives the periods.
+
+        Sums the loss entries of the optimizers due at ``step``, backpropagates once, steps
+        them and then the target updater. Returns the summed loss.
+        """
+        out = self.loss(batch)
+        active = [(opt, keys) for opt, keys, period in self.optimizers if step % period == 0]
+        total = sum(out.get(k) for _, keys in active for k in keys)
+        for opt, _ in active:
+            opt.zero_grad(set_to_none=True)
+        total.backward()
+        for opt, _ in active:
+            opt.step()
+        if self.target_updater is not None:
+            self.target_updater.step()
+        return float(total.detach())
+
 
 def _discrete_size(spec: TensorSpec, key: str) -> int:
     if isinstance(spec, Binary):
@@ -184,7 +218,8 @@ def build_agent(
         >>> from torchrl_automaton.envs import make_env
         >>> from torchrl_automaton.trainers import TrainConfig, build_agent, make_agent_env
         >>> cfg = TrainConfig(algo="qlearning", target_update="none")
-        >>> env = make_agent_env(make_env("dungeon_quest", role="teacher", batch_size=[2]), cfg)
+        >>> base = make_env("dungeon_quest", role="teacher", batch_size=[2])
+        >>> env = make_agent_env(base, cfg, base.task_dfa())
         >>> agent = build_agent(env, cfg)
         >>> agent.policy(env.reset())["action"].shape
         torch.Size([2])
@@ -205,18 +240,18 @@ def build_agent(
             num_actions = int(action_spec.space.n)
         if cfg.algo == "qlearning":
             sizes = [_discrete_size(observation_spec[k], k) for k in in_keys]
-            net: nn.Module = TabularQ(sizes, num_actions)
+            net: nn.Module = TabularQ(sizes, num_actions, init=cfg.q_init)
         else:
             net = ConcatMLP(num_actions, cfg.hidden)
         value = TensorDictModule(net, in_keys=list(in_keys), out_keys=["action_value"])
         policy = TensorDictSequential(value, QValueModule(spec=action_spec))
         policy(env.fake_tensordict().reshape(-1)[:1])  # materialise lazy layers before copying params
         tabular = cfg.algo == "qlearning"
-        loss = _make_loss(DQNLoss, loss_cls, (policy,), dict(
-            loss_function="l2", delay_value=cfg.target_update != "none", double_dqn=cfg.double_dqn,
-            action_space=action_spec, reduction="sum" if tabular else "mean"), loss_kwargs)
+        loss = _make_loss(DQNLoss, loss_cls, (policy,), {
+            "loss_function": "l2", "delay_value": cfg.target_update != "none", "double_dqn": cfg.double_dqn,
+            "action_space": action_spec, "reduction": "sum" if tabular else "mean"}, loss_kwargs)
         loss.make_value_estimator(gamma=cfg.gamma)
-        params = list(loss.value_network_params.values(True, True))
+        params = list(loss.parameters())
         optimizer = (torch.optim.SGD(params, lr=cfg.lr / 2) if tabular else torch.optim.Adam(params, lr=cfg.lr))
         optimizers = [(optimizer, ("loss",), 1)]
         exploration = EGreedyModule(action_spec, eps_init=cfg.eps_init, eps_end=cfg.eps_end,
@@ -229,14 +264,14 @@ def build_agent(
         fake = env.fake_tensordict().reshape(-1)[:1]
         critic(policy(fake))
         if cfg.algo == "ddpg":
-            loss = _make_loss(DDPGLoss, loss_cls, (policy, critic), dict(
-                loss_function="l2", delay_actor=True, delay_value=True), loss_kwargs)
+            loss = _make_loss(DDPGLoss, loss_cls, (policy, critic), {
+                "loss_function": "l2", "delay_actor": True, "delay_value": True}, loss_kwargs)
             critic_key, period = "loss_value", 1
             critic_params = loss.value_network_params
         else:
-            loss = _make_loss(TD3Loss, loss_cls, (policy, critic), dict(
-                action_spec=action_spec, num_qvalue_nets=2, policy_noise=cfg.policy_noise,
-                noise_clip=cfg.noise_clip, loss_function="l2", delay_actor=True, delay_qvalue=True), loss_kwargs)
+            loss = _make_loss(TD3Loss, loss_cls, (policy, critic), {
+                "action_spec": action_spec, "num_qvalue_nets": 2, "policy_noise": cfg.policy_noise,
+                "noise_clip": cfg.noise_clip, "loss_function": "l2", "delay_actor": True, "delay_qvalue": True}, loss_kwargs)
             critic_key, period = "loss_qvalue", cfg.policy_delay
             critic_params = loss.qvalue_network_params
         loss.make_value_estimator(gamma=cfg.gamma)
@@ -247,13 +282,12 @@ def build_agent(
         exploration = AdditiveGaussianModule(action_spec, sigma_init=cfg.noise_sigma_init,
                                              sigma_end=cfg.noise_sigma_end,
                                              annealing_num_steps=max(cfg.noise_frames, 1))
-    if cfg.target_update == "none" or not loss.target_names if hasattr(loss, "target_names") else False:
+    updater: TargetNetUpdater | None
+    if cfg.target_update == "none":
         updater = None
     elif cfg.target_update == "hard":
         updater = HardUpdate(loss, value_network_update_interval=cfg.hard_update_period)
     else:
         updater = SoftUpdate(loss, tau=cfg.tau)
-    if cfg.target_update == "none":
-        updater = None
     exploration_policy = TensorDictSequential(policy, exploration)
     return Agent(policy, exploration_policy, exploration, loss, optimizers, updater, in_keys)

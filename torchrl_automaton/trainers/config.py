@@ -42,6 +42,7 @@ class TrainConfig:
         target_update: ``"hard"`` (every ``hard_update_period`` gradient steps), ``"soft"``
             (Polyak ``tau``) or ``"none"`` (target = online network; what ``qlearning`` uses).
         double_dqn: double DQN target (``dqn`` only).
+        q_init: initial value of every Q-table entry (``qlearning``; > 0 is optimistic exploration).
         hidden: hidden layer widths of the MLPs.
         policy_delay, policy_noise, noise_clip: TD3.
         eval_every: frames between greedy evaluations (0: only at the end).
@@ -81,6 +82,7 @@ class TrainConfig:
     hard_update_period: int = 200
     tau: float = 0.005
     double_dqn: bool = False
+    q_init: float = 0.0
     hidden: tuple[int, ...] = field(default_factory=lambda: (64, 64))
     policy_delay: int = 2
     policy_noise: float = 0.2
@@ -95,7 +97,7 @@ class TrainConfig:
         """Whether the algorithm acts in a discrete action space."""
         return self.algo in _DISCRETE
 
-    def validate(self) -> "TrainConfig":
+    def validate(self) -> TrainConfig:
         """Check every field; raise ``ValueError``/``TypeError`` naming the bad one. Returns ``self``."""
         if self.algo not in ALGOS:
             raise ValueError(f"TrainConfig.algo must be one of {ALGOS}, got {self.algo!r}")
@@ -116,7 +118,7 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.frames_per_batch ({self.frames_per_batch}) must be a multiple of "
                              f"num_envs ({self.num_envs}): the collector steps all rows together")
         for name in ("lr", "gamma", "eps_init", "eps_end", "noise_sigma_init", "noise_sigma_end", "tau",
-                     "policy_noise", "noise_clip"):
+                     "policy_noise", "noise_clip", "q_init"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise TypeError(f"TrainConfig.{name} must be a real number, got {type(value).__name__}")
@@ -132,4 +134,7 @@ class TrainConfig:
         if self.algo == "qlearning" and self.target_update == "soft":
             raise ValueError("TrainConfig.target_update='soft' is not tabular Q-learning; use 'none' "
                              "(target = online) or 'hard' for algo='qlearning'")
+        if self.algo in ("ddpg", "td3") and self.target_update == "none":
+            raise ValueError(f"TrainConfig.target_update must be 'soft' or 'hard' for algo={self.algo!r} "
+                             "(its loss always keeps target networks), got 'none'")
         return self

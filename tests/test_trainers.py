@@ -1,0 +1,329 @@
+"""Fast tests of the training loop, builders and baselines (tiny budgets; learning checks are slow)."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from tensordict import TensorDict
+from torchrl.objectives import DQNLoss
+from torchrl.record.loggers import CSVLogger
+
+from torchrl_automaton.envs import make_env
+from torchrl_automaton.trainers import (
+    EVAL_METRICS,
+    TabularQ,
+    TrainConfig,
+    build_agent,
+    counterfactual_transitions,
+    evaluate,
+    find_automaton_transform,
+    make_agent_env,
+    train,
+)
+
+torch.set_num_threads(1)
+
+TINY = {"total_frames": 64, "frames_per_batch": 16, "num_envs": 4, "batch_size": 8, "eval_episodes": 2, "eval_every": 32}
+
+
+def env_factory(name: str, cfg: TrainConfig, role: str = "teacher", **transform_kwargs):
+    def env_fn(batch_size: int, seed: int):
+        base = make_env(name, role=role, batch_size=[batch_size], seed=seed)
+        dfa = base.task_dfa() if cfg.baseline in ("distill", "no_distill", "crm") else None
+        return make_agent_env(base, cfg, dfa, **transform_kwargs)
+
+    return env_fn
+
+
+# ---------------------------------------------------------------- end to end, every algo
+@pytest.mark.parametrize("algo, env_name, extra", [
+    ("qlearning", "dungeon_quest", {"target_update": "none", "replay": False, "batch_size": 1, "lr": 0.5}),
+    ("qlearning", "dungeon_quest", {"target_update": "hard", "hard_update_period": 4}),
+    ("dqn", "dungeon_quest", {"double_dqn": True}),
+    ("dqn", "officeworld", {"target_update": "soft"}),
+    ("ddpg", "dungeon_quest_continuous", {"target_update": "soft"}),
+    ("td3", "dungeon_quest_continuous", {"target_update": "soft", "init_random_frames": 16}),
+])
+def test_loop_runs_end_to_end(algo, env_name, extra):
+    cfg = TrainConfig(algo=algo, **{**TINY, **extra})
+    role = "student" if env_name == "dungeon_quest_continuous" else "teacher"
+    result = train(env_factory(env_name, cfg, role), cfg)
+    assert result.frames == 64
+    assert [m["frames"] for m in result.metrics] == [0, 32, 64]
+    assert result.grad_steps > 0
+    for m in result.metrics:
+        assert set(EVAL_METRICS) <= set(m)
+        assert 0.0 <= m["success_rate"] <= 1.0
+
+
+@pytest.mark.parametrize("baseline", ["no_automaton", "qas", "crm"])
+@pytest.mark.parametrize("algo", ["qlearning", "dqn"])
+def test_baselines_run(baseline, algo):
+    cfg = TrainConfig(algo=algo, baseline=baseline, **TINY,
+                      **({"target_update": "none"} if algo == "qlearning" else {}))
+    result = train(env_factory("dungeon_quest", cfg), cfg)
+    assert result.frames == 64
+    if baseline == "crm":  # 8 automaton states: 8 stored transitions per real frame
+        assert len(result.replay_buffer) == 64 * 8
+
+
+def test_td3_crm_continuous():
+    cfg = TrainConfig(algo="td3", baseline="crm", target_update="soft", **TINY)
+    assert train(env_factory("dungeon_quest_continuous", cfg, "student"), cfg).frames == 64
+
+
+# ---------------------------------------------------------------- determinism
+def test_same_seed_same_metrics():
+    cfg = TrainConfig(algo="dqn", seed=3, eps_frames=64, **{**TINY, "total_frames": 96})
+    a = train(env_factory("dungeon_quest", cfg), cfg)
+    b = train(env_factory("dungeon_quest", cfg), cfg)
+    assert a.metrics == b.metrics
+    for pa, pb in zip(a.agent.policy.parameters(), b.agent.policy.parameters()):
+        assert torch.equal(pa, pb)
+    other = TrainConfig(algo="dqn", seed=4, eps_frames=64, **{**TINY, "total_frames": 96})
+    c = train(env_factory("dungeon_quest", other), other)
+    assert any(not torch.equal(pa, pc) for pa, pc in zip(a.agent.policy.parameters(), c.agent.policy.parameters()))
+
+
+def test_same_seed_same_metrics_td3():
+    cfg = TrainConfig(algo="td3", target_update="soft", seed=1, **TINY)
+    a = train(env_factory("dungeon_quest_continuous", cfg, "student"), cfg)
+    b = train(env_factory("dungeon_quest_continuous", cfg, "student"), cfg)
+    assert a.metrics == b.metrics
+
+
+# ---------------------------------------------------------------- tabular = DQNLoss + SGD
+def _transition(position, omega, action, reward, next_position, next_omega, terminated):
+    B = len(position)
+    term = torch.tensor(terminated).reshape(B, 1)
+    return TensorDict({
+        "position": torch.tensor(position), "automaton_state": torch.tensor(omega), "action": torch.tensor(action),
+        "next": {"position": torch.tensor(next_position), "automaton_state": torch.tensor(next_omega),
+                 "reward": torch.tensor(reward).reshape(B, 1), "terminated": term, "done": term.clone(),
+                 "truncated": torch.zeros(B, 1, dtype=torch.bool)},
+    }, [B])
+
+
+@pytest.mark.parametrize("terminated", [False, True])
+def test_tabular_step_equals_q_learning_update(terminated):
+    alpha, gamma = 0.3, 0.9
+    cfg = TrainConfig(algo="qlearning", target_update="none", replay=False, batch_size=1, lr=alpha, gamma=gamma)
+    base = make_env("dungeon_quest", role="teacher", batch_size=[1])
+    agent = build_agent(make_agent_env(base, cfg, base.task_dfa()), cfg)
+    table: TabularQ = agent.policy[0].module
+    with torch.no_grad():
+        table.table.copy_(torch.randn_like(table.table, generator=torch.Generator().manual_seed(0)))
+    Q = table.table.detach().clone()
+    s, w, a, r, s2, w2 = 7, 1, 2, 0.25, 8, 4
+    expected = Q.clone()
+    target = r + (0.0 if terminated else gamma * Q[s2, w2].max())
+    expected[s, w, a] = Q[s, w, a] + alpha * (target - Q[s, w, a])
+
+    optimizer = agent.optimizers[0][0]
+    optimizer.zero_grad()
+    agent.loss(_transition([s], [w], [a], [r], [s2], [w2], [terminated]))["loss"].backward()
+    optimizer.step()
+    torch.testing.assert_close(table.table.detach(), expected, rtol=0, atol=1e-6)
+
+
+def test_tabular_batch_sums_per_sample_updates():
+    # Distinct (s, ω, a) rows of one batch: each gets its own full α-update (reduction="sum").
+    alpha, gamma = 0.5, 0.95
+    cfg = TrainConfig(algo="qlearning", target_update="none", lr=alpha, gamma=gamma)
+    base = make_env("dungeon_quest", role="teacher", batch_size=[1])
+    agent = build_agent(make_agent_env(base, cfg, base.task_dfa()), cfg)
+    table = agent.policy[0].module.table
+    with torch.no_grad():
+        table.uniform_(-1, 1, generator=torch.Generator().manual_seed(1))
+    Q = table.detach().clone()
+    batch = _transition([0, 3], [0, 2], [3, 1], [0.0, 1.0], [1, 8], [0, 7], [False, True])
+    expected = Q.clone()
+    expected[0, 0, 3] += alpha * (gamma * Q[1, 0].max() - Q[0, 0, 3])
+    expected[3, 2, 1] += alpha * (1.0 - Q[3, 2, 1])
+    optimizer = agent.optimizers[0][0]
+    optimizer.zero_grad()
+    agent.loss(batch)["loss"].backward()
+    optimizer.step()
+    torch.testing.assert_close(table.detach(), expected, rtol=0, atol=1e-6)
+
+
+# ---------------------------------------------------------------- CRM
+def test_counterfactual_transitions_one_per_automaton_state():
+    base = make_env("dungeon_quest", role="teacher", batch_size=[4], seed=0)
+    env = make_agent_env(base, TrainConfig(baseline="crm"), base.task_dfa())
+    transform = find_automaton_transform(env)
+    torch.manual_seed(0)
+    real = env.rollout(60, break_when_any_done=False).reshape(-1)
+    B, Q, S = real.shape[0], transform.num_states, transform.num_symbols
+    cf = counterfactual_transitions(real, transform)
+    assert cf.shape == (Q * B,)
+    dfa = base.task_dfa()
+    sigma = real["next", "label"]
+    for q in range(Q):
+        rows = cf[q * B:(q + 1) * B]
+        assert (rows["automaton_state"] == q).all()
+        torch.testing.assert_close(rows["next", "automaton_state"], dfa.delta[q, sigma])
+        torch.testing.assert_close(rows["automaton_onehot"], torch.eye(Q)[[q] * B])
+        torch.testing.assert_close(rows["next", "reward"].squeeze(-1), transform.reward_table[q * S + sigma])
+        # the env part is unchanged
+        assert torch.equal(rows["next", "position"], real["next", "position"])
+        assert torch.equal(rows["action"], real["action"])
+    # the real transitions are among them, unchanged
+    index = real["automaton_state"] * B + torch.arange(B)
+    for key in (("next", "reward"), ("next", "automaton_state"), ("next", "terminated"), ("next", "done")):
+        assert torch.equal(cf[index][key], real[key])
+
+
+def test_counterfactual_rejects_bad_input():
+    dfa = make_env("dungeon_quest").task_dfa()
+    from torchrl_automaton.transforms import AutomatonTransform
+
+    with pytest.raises(TypeError, match="AutomatonTransform"):
+        counterfactual_transitions(TensorDict({}, [2]), dfa)
+    with pytest.raises(ValueError, match="automaton_state"):
+        counterfactual_transitions(TensorDict({}, [2]), AutomatonTransform(dfa, product_reward=True))
+    with pytest.raises(ValueError, match="flat"):
+        counterfactual_transitions(TensorDict({}, [2, 3]), AutomatonTransform(dfa))
+
+
+# ---------------------------------------------------------------- evaluation on a scripted policy
+# Teacher map:  @...K / .#... / S..C. / ..#.. / ....D ; 0 up, 1 down, 2 left, 3 right.
+SCRIPT = [3, 3, 3, 3, 1, 1, 2, 2, 2, 2, 1, 1, 3, 3, 3, 3]  # key, chest, shield, dragon: 16 steps
+
+
+def _scripted(td):
+    # Row 0 follows the script, row 1 bumps the top wall forever.
+    t = td["elapsed_steps"].clamp(max=len(SCRIPT) - 1)
+    action = torch.tensor(SCRIPT)[t]
+    action[1] = 0
+    return td.set("action", action)
+
+
+@pytest.mark.parametrize("wrapped", [False, True])
+def test_evaluate_scripted(wrapped):
+    base = make_env("dungeon_quest", role="teacher", batch_size=[2])
+    env = make_agent_env(base, TrainConfig(), base.task_dfa()) if wrapped else base
+    metrics = evaluate(env, _scripted)
+    # reward is the env's (+1 at completion), not the product reward, in both cases
+    assert metrics == {"success_rate": 0.5, "reward_per_episode": 0.5, "steps_per_episode": (16 + 50) / 2,
+                       "reward_per_step": (1 / 16) / 2}
+
+
+def test_evaluate_counts_first_episode_only():
+    base = make_env("dungeon_quest", role="teacher", batch_size=[2])
+    # 100 steps: row 0 succeeds at step 16 and is reset; the rest must not count.
+    metrics = evaluate(base, _scripted, max_steps=100)
+    assert metrics["steps_per_episode"] == (16 + 50) / 2
+
+
+# ---------------------------------------------------------------- loss injection, logger
+def test_loss_class_is_injectable():
+    calls = []
+
+    class RecordingDQNLoss(DQNLoss):
+        def __init__(self, value_network, marker, **kwargs):
+            super().__init__(value_network, **kwargs)
+            self.marker = marker
+
+        def forward(self, tensordict):
+            calls.append(self.marker)
+            return super().forward(tensordict)
+
+    cfg = TrainConfig(algo="dqn", baseline="distill", **TINY)
+    result = train(env_factory("dungeon_quest", cfg), cfg, loss_cls=RecordingDQNLoss, loss_kwargs={"marker": "x"})
+    assert isinstance(result.agent.loss, RecordingDQNLoss)
+    assert calls and set(calls) == {"x"} and len(calls) == result.grad_steps
+
+
+def test_csv_logger(tmp_path):
+    cfg = TrainConfig(algo="dqn", **TINY)
+    logger = CSVLogger("run", log_dir=str(tmp_path))
+    train(env_factory("dungeon_quest", cfg), cfg, logger=logger)
+    files = {p.name for p in tmp_path.rglob("*.csv")}
+    assert {"success_rate.csv", "reward_per_step.csv"} <= files
+
+
+# ---------------------------------------------------------------- errors
+@pytest.mark.parametrize("field, value, error", [
+    ("algo", "ppo", ValueError), ("baseline", "magic", ValueError), ("num_envs", 0, ValueError),
+    ("frames_per_batch", 10, ValueError), ("lr", -1.0, ValueError), ("gamma", 1.5, ValueError),
+    ("total_frames", 1.5, TypeError), ("target_update", "polyak", ValueError), ("hidden", (), ValueError),
+    ("double_dqn", True, ValueError),
+])
+def test_bad_config_names_field(field, value, error):
+    kwargs = {"algo": "qlearning" if field == "double_dqn" else "dqn", "num_envs": 4, field: value}
+    cfg = TrainConfig(**kwargs)
+    with pytest.raises(error, match=field):
+        cfg.validate()
+
+
+def test_bad_inputs():
+    cfg = TrainConfig(algo="dqn", **TINY)
+    base = make_env("dungeon_quest", role="teacher", batch_size=[4])
+    with pytest.raises(ValueError, match="eval_env"):
+        train(make_agent_env(base, cfg, base.task_dfa()), cfg)
+    with pytest.raises(ValueError, match="automaton_onehot"):
+        build_agent(base, cfg)  # not wrapped in the AutomatonTransform
+    with pytest.raises(ValueError, match="ignore"):
+        make_agent_env(base, TrainConfig(baseline="no_automaton"), base.task_dfa())
+    with pytest.raises(ValueError, match="distillation loss"):
+        distill = TrainConfig(algo="dqn", baseline="distill", **TINY)
+        train(env_factory("dungeon_quest", distill), distill)
+    with pytest.raises(ValueError, match="continuous"):
+        cont = TrainConfig(algo="td3", target_update="soft", baseline="no_automaton", **TINY)
+        build_agent(base, cont)
+    with pytest.raises(ValueError, match="num_envs"):
+        other = TrainConfig(algo="dqn", **{**TINY, "num_envs": 8})
+        train(make_agent_env(base, other, base.task_dfa()), other, eval_env=base)
+
+
+# ---------------------------------------------------------------- integration with the objectives package
+def test_distillation_losses_drop_in():
+    from torchrl_automaton.objectives import (
+        AutomatonQ,
+        DistillationDQNLoss,
+        DistillationTD3Loss,
+    )
+
+    teacher_cfg = TrainConfig(algo="qlearning", target_update="none", replay=False, batch_size=1, lr=0.5, **{
+        k: v for k, v in TINY.items() if k != "batch_size"})
+    teacher = train(env_factory("dungeon_quest", teacher_cfg), teacher_cfg)
+    dfa = make_env("dungeon_quest").task_dfa()
+    aq = AutomatonQ.from_experience(teacher.replay_buffer[:], teacher.agent.policy[0], dfa.num_states,
+                                    dfa.alphabet_size)
+    assert int(aq.counts.sum()) == 64
+
+    cfg = TrainConfig(algo="qlearning", baseline="distill", target_update="none", replay=False, batch_size=1,
+                      lr=0.5, **{k: v for k, v in TINY.items() if k != "batch_size"})
+    student = train(env_factory("dungeon_quest", cfg, role="student"), cfg, loss_cls=DistillationDQNLoss,
+                    loss_kwargs={"automaton_q": aq, "rho": 0.9})
+    assert isinstance(student.agent.loss, DistillationDQNLoss)
+    # η counts the (ω, σ) pairs the student trained on: one per gradient step of batch 1
+    assert int(student.agent.loss.value_estimator.eta.sum()) == student.grad_steps
+
+    cont = TrainConfig(algo="td3", baseline="distill", target_update="soft", **TINY)
+    result = train(env_factory("dungeon_quest_continuous", cont, role="student"), cont,
+                   loss_cls=DistillationTD3Loss, loss_kwargs={"automaton_q": aq, "rho": 0.9})
+    assert isinstance(result.agent.loss, DistillationTD3Loss)
+
+
+def test_distillation_with_empty_teacher_equals_plain_tabular_step():
+    from torchrl_automaton.objectives import AutomatonQ, DistillationDQNLoss
+
+    dfa = make_env("dungeon_quest").task_dfa()
+    base = make_env("dungeon_quest", role="teacher", batch_size=[1])
+    updates = []
+    for distill in (False, True):
+        cfg = TrainConfig(algo="qlearning", baseline="distill" if distill else "no_distill", target_update="none",
+                          lr=0.5, gamma=0.9)
+        kwargs = {"loss_cls": DistillationDQNLoss, "loss_kwargs": {
+            "automaton_q": AutomatonQ.zeros(dfa.num_states, dfa.alphabet_size), "rho": 0.5}} if distill else {}
+        agent = build_agent(make_agent_env(base, cfg, dfa), cfg, **kwargs)
+        table = agent.policy[0].module.table
+        with torch.no_grad():
+            table.copy_(torch.arange(table.numel(), dtype=torch.float).reshape(table.shape) / 1000)
+        batch = _transition([7], [1], [2], [0.25], [8], [4], [False])
+        batch["next", "label"] = torch.tensor([2])
+        agent.update(batch)
+        updates.append(table.detach().clone())
+    torch.testing.assert_close(updates[0], updates[1], rtol=0, atol=0)

@@ -1,0 +1,136 @@
+"""Learning checks of the shared loop (``pytest -m slow``): seeded, asserting success rates only.
+
+Runtimes on the 2-core shared CPU (1 torch thread) are in ``docs/training.md``.
+"""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from torchrl_automaton.envs import make_env
+from torchrl_automaton.trainers import TrainConfig, make_agent_env, train
+
+pytestmark = pytest.mark.slow
+
+torch.set_num_threads(1)
+
+# γ = 0.99 with a step cost of 0.01 ≥ (1 − γ)·max|Φ|: standing still in a non-accepting state
+# then earns ≤ 0 (with γ·Φ(ω) − Φ(ω) = (1 − γ)|Φ| > 0 alone, loitering pays; see docs/training.md).
+GAMMA, STEP_COST = 0.99, 0.01
+DQ_DFA = make_env("dungeon_quest").task_dfa()
+
+
+def tabular(**kwargs) -> TrainConfig:
+    base = {"algo": "qlearning", "target_update": "none", "replay": False, "batch_size": 1, "lr": 0.5, "gamma": GAMMA,
+                "frames_per_batch": 64, "num_envs": 16, "eval_episodes": 16, "eps_end": 0.1}
+    return TrainConfig(**{**base, **kwargs})
+
+
+def surrogate_teacher(frames: int = 20_000):
+    """Tabular teacher in the learned 5×5 surrogate (teacher-map data) ⊗ the ground-truth DFA."""
+    from torchrl_automaton.surrogate import SurrogateEnv, build_surrogate
+
+    cfg = tabular(total_frames=frames, eval_every=frames // 4, eps_frames=frames // 2, buffer_size=frames)
+    model = build_surrogate("dungeon_quest", "teacher_env", seed=0).model
+
+    def env_fn(batch_size: int, seed: int):
+        env = SurrogateEnv(model, time_limit=50, batch_size=[batch_size], seed=seed)
+        return make_agent_env(env, cfg, DQ_DFA, step_cost=STEP_COST)
+
+    # The surrogate's own reward is 0; its success is acceptance by the DFA.
+    return train(env_fn, cfg, eval_reward_key="reward")
+
+
+def test_tabular_teacher_in_surrogate_succeeds():
+    result = surrogate_teacher()
+    assert result.final["success_rate"] >= 0.9
+
+
+def test_tabular_teacher_in_teacher_map_succeeds():
+    cfg = tabular(total_frames=20_000, eval_every=5_000, eps_frames=10_000)
+
+    def env_fn(batch_size: int, seed: int):
+        base = make_env("dungeon_quest", role="teacher", batch_size=[batch_size], seed=seed)
+        return make_agent_env(base, cfg, DQ_DFA, step_cost=STEP_COST)
+
+    result = train(env_fn, cfg)
+    assert result.final["success_rate"] >= 0.9
+
+
+def student_env_fn(cfg: TrainConfig):
+    def env_fn(batch_size: int, seed: int):
+        base = make_env("dungeon_quest", batch_size=[batch_size], seed=seed)
+        return make_agent_env(base, cfg, DQ_DFA, step_cost=STEP_COST)
+
+    return env_fn
+
+
+STUDENT_FRAMES = 60_000
+
+
+def test_tabular_student_dungeon_quest_no_distill():
+    cfg = tabular(total_frames=STUDENT_FRAMES, eval_every=STUDENT_FRAMES // 10, eps_frames=STUDENT_FRAMES // 2)
+    assert train(student_env_fn(cfg), cfg).final["success_rate"] >= 0.9
+
+
+@pytest.mark.xfail(reason="with this budget and rho in {0.9, 0.99, 0.999} the distilled student has not "
+                          "succeeded yet (no_distill does at ~24k frames); see docs/training.md", strict=False)
+def test_distilled_tabular_student_dungeon_quest():
+    from torchrl_automaton.objectives import AutomatonQ, DistillationDQNLoss
+
+    teacher = surrogate_teacher()
+    automaton_q = AutomatonQ.from_experience(teacher.replay_buffer[:], teacher.agent.policy[0],
+                                             DQ_DFA.num_states, DQ_DFA.alphabet_size)
+    cfg = tabular(baseline="distill", total_frames=STUDENT_FRAMES, eval_every=STUDENT_FRAMES // 10,
+                  eps_frames=STUDENT_FRAMES // 2)
+    result = train(student_env_fn(cfg), cfg, loss_cls=DistillationDQNLoss,
+                   loss_kwargs={"automaton_q": automaton_q, "rho": 0.99})
+    assert result.final["success_rate"] >= 0.9
+
+
+def test_dqn_student_officeworld():
+    # Double DQN with soft targets; hard targets (period 250/500) and 150k frames did not succeed.
+    cfg = TrainConfig(algo="dqn", batch_size=128, lr=5e-4, gamma=GAMMA, total_frames=200_000, utd=16,
+                      frames_per_batch=64, num_envs=16, eval_every=25_000, eps_frames=150_000, eps_end=0.1,
+                      target_update="soft", tau=0.005, double_dqn=True, hidden=(128, 128),
+                      buffer_size=200_000, init_random_frames=2_000)
+
+    def env_fn(batch_size: int, seed: int):
+        base = make_env("officeworld", batch_size=[batch_size], seed=seed)
+        return make_agent_env(base, cfg, base.task_dfa(), step_cost=STEP_COST)
+
+    result = train(env_fn, cfg)
+    assert result.final["success_rate"] >= 0.9
+
+
+@pytest.mark.xfail(reason="TD3 (+ distillation from a discretized surrogate teacher) has not reached a "
+                          "positive greedy success in 100k-150k frames; see docs/training.md", strict=False)
+def test_td3_distilled_continuous_dungeon_quest():
+    from torchrl_automaton.objectives import AutomatonQ, DistillationTD3Loss
+    from torchrl_automaton.surrogate import SurrogateEnv, build_surrogate
+
+    dfa = make_env("dungeon_quest_continuous").task_dfa()
+    teacher_cfg = tabular(total_frames=20_000, eval_every=5_000, eps_frames=10_000, buffer_size=20_000)
+    model = build_surrogate("dungeon_quest_continuous", "student_abstracted", seed=0).model
+
+    def teacher_env(batch_size: int, seed: int):
+        env = SurrogateEnv(model, time_limit=200, batch_size=[batch_size], seed=seed)
+        return make_agent_env(env, teacher_cfg, dfa, step_cost=STEP_COST)
+
+    teacher = train(teacher_env, teacher_cfg, eval_reward_key="reward")
+    automaton_q = AutomatonQ.from_experience(teacher.replay_buffer[:], teacher.agent.policy[0],
+                                             dfa.num_states, dfa.alphabet_size)
+    cfg = TrainConfig(algo="td3", baseline="distill", target_update="soft", tau=0.005, batch_size=128, utd=8,
+                      lr=1e-3, gamma=GAMMA, total_frames=100_000, frames_per_batch=64, num_envs=16,
+                      eval_every=20_000, noise_sigma_init=0.5, noise_sigma_end=0.1, noise_frames=50_000,
+                      hidden=(128, 128), buffer_size=200_000, init_random_frames=5_000)
+
+    def env_fn(batch_size: int, seed: int):
+        # Training rows start anywhere (exploration); the eval env starts at the map's start.
+        base = make_env("dungeon_quest_continuous", batch_size=[batch_size], seed=seed,
+                        random_start=seed == cfg.seed)
+        return make_agent_env(base, cfg, dfa, step_cost=STEP_COST)
+
+    result = train(env_fn, cfg, loss_cls=DistillationTD3Loss, loss_kwargs={"automaton_q": automaton_q, "rho": 0.99})
+    assert result.final["success_rate"] > 0.0

@@ -1,0 +1,53 @@
+"""One training loop for teacher and student (paper §4.3), per-algorithm builders, baselines.
+
+``train(env_fn, cfg)`` runs ``Collector`` → replay buffer → TorchRL loss (``DQNLoss`` for
+tabular Q-learning and DQN, ``DDPGLoss``, ``TD3Loss``, or a distillation subclass passed as
+``loss_cls``) with a periodic greedy evaluation (success rate, reward per episode, steps per
+episode, reward per step against env frames). See ``docs/training.md``.
+
+Example:
+    >>> from torchrl_automaton.envs import make_env
+    >>> from torchrl_automaton.trainers import TrainConfig, make_agent_env, train
+    >>> cfg = TrainConfig(algo="dqn", total_frames=32, frames_per_batch=16, num_envs=4,
+    ...                   batch_size=8, eval_episodes=2)
+    >>> env_fn = lambda n, seed: make_agent_env(
+    ...     make_env("dungeon_quest", role="teacher", batch_size=[n], seed=seed), cfg,
+    ...     make_env("dungeon_quest").task_dfa())
+    >>> train(env_fn, cfg).frames
+    32
+"""
+
+from torchrl_automaton.trainers.baselines import (
+    AUTOMATON_BASELINES,
+    counterfactual_transitions,
+    find_automaton_transform,
+    make_agent_env,
+)
+from torchrl_automaton.trainers.builders import (
+    Agent,
+    ConcatMLP,
+    TabularQ,
+    agent_in_keys,
+    build_agent,
+)
+from torchrl_automaton.trainers.config import ALGOS, BASELINES, TrainConfig
+from torchrl_automaton.trainers.loop import EVAL_METRICS, TrainResult, evaluate, train
+
+__all__ = [
+    "ALGOS",
+    "AUTOMATON_BASELINES",
+    "BASELINES",
+    "EVAL_METRICS",
+    "Agent",
+    "ConcatMLP",
+    "TabularQ",
+    "TrainConfig",
+    "TrainResult",
+    "agent_in_keys",
+    "build_agent",
+    "counterfactual_transitions",
+    "evaluate",
+    "find_automaton_transform",
+    "make_agent_env",
+    "train",
+]

@@ -1,0 +1,275 @@
+"""One training loop for teacher and student, tabular and deep, every baseline.
+
+``Collector`` over a batched env → (CRM relabelling) → ``TensorDictReplayBuffer(LazyTensorStorage)``
+→ ``utd`` gradient steps of the agent's TorchRL loss → target update → exploration annealing,
+with a periodic greedy evaluation on a separate M-row env.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from torchrl.collectors import Collector
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.envs import EnvBase, ExplorationType, TransformedEnv, set_exploration_type
+from torchrl.objectives import LossModule
+
+from torchrl_automaton.trainers.baselines import (
+    counterfactual_transitions,
+    find_automaton_transform,
+)
+from torchrl_automaton.trainers.builders import Agent, build_agent
+from torchrl_automaton.trainers.config import TrainConfig
+
+__all__ = ["EVAL_METRICS", "TrainResult", "evaluate", "train"]
+
+#: the entries of an evaluation record (besides ``frames`` and ``grad_steps``)
+EVAL_METRICS: tuple[str, ...] = ("success_rate", "reward_per_episode", "steps_per_episode", "reward_per_step")
+
+
+@dataclass
+class TrainResult:
+    """What :func:`train` returns.
+
+    Attributes:
+        agent: the trained :class:`~torchrl_automaton.trainers.Agent`.
+        metrics: one dict per evaluation: ``frames``, ``grad_steps`` and :data:`EVAL_METRICS`
+            (deterministic for a seed; wall time is kept apart in ``seconds``).
+        frames: env frames collected; grad_steps: gradient steps taken.
+        replay_buffer: the last ``cfg.buffer_size`` collected transitions (the teacher's
+            experience, for ``AutomatonQ.from_experience``; with CRM, counterfactuals included),
+            filled with ``replay=False`` too.
+        seconds: wall-clock time of the run.
+    """
+
+    agent: Agent
+    metrics: list[dict[str, float]] = field(default_factory=list)
+    frames: int = 0
+    grad_steps: int = 0
+    replay_buffer: TensorDictReplayBuffer | None = None
+    seconds: float = 0.0
+
+    @property
+    def final(self) -> dict[str, float]:
+        """The last evaluation record."""
+        if not self.metrics:
+            raise ValueError("this TrainResult holds no evaluation record")
+        return self.metrics[-1]
+
+
+def _time_limit(env: EnvBase) -> int | None:
+    while True:
+        limit = getattr(env, "time_limit", None)
+        if isinstance(limit, int):
+            return limit
+        if not isinstance(env, TransformedEnv):
+            return None
+        env = env.base_env
+
+
+@torch.no_grad()
+def evaluate(env: EnvBase, policy: TensorDictModuleBase | Callable[[TensorDictBase], TensorDictBase],
+             max_steps: int | None = None, reward_key: str | None = None) -> dict[str, float]:
+    """Greedy evaluation: one episode per row of the batched ``env`` (M rows = M episodes).
+
+    Reads ``("next", "success")`` at each episode's last step (absent: the episode ending in an
+    accepting automaton state if the env has an AutomatonTransform, as in a surrogate, else
+    failure) and
+    the *true task reward* ``("next", "env_reward")`` if present (an env ⊗ DFA keeps the env's
+    reward there) else ``("next", "reward")``. Returns the means over the M episodes of
+    ``success_rate``, ``reward_per_episode``, ``steps_per_episode`` and ``reward_per_step``
+    (each episode's reward divided by its length). An episode still running after
+    ``max_steps`` (default: the env's ``time_limit``) ends there, unsuccessful. ``reward_key``
+    overrides the reward read (e.g. ``"reward"``: the product reward, for a surrogate whose own
+    reward is always 0).
+
+    Example:
+        >>> import torch
+        >>> from torchrl_automaton.envs import make_env
+        >>> env = make_env("dungeon_quest", role="teacher", batch_size=[3])
+        >>> up = lambda td: td.set("action", torch.zeros(3, dtype=torch.long))  # bumps the wall
+        >>> evaluate(env, up)
+        {'success_rate': 0.0, 'reward_per_episode': 0.0, 'steps_per_episode': 50.0, 'reward_per_step': 0.0}
+    """
+    if not isinstance(env, EnvBase) or env.batch_dims != 1:
+        raise ValueError(f"evaluate needs a batched EnvBase with batch_size [M], got "
+                         f"{getattr(env, 'batch_size', type(env).__name__)}")
+    max_steps = _time_limit(env) if max_steps is None else max_steps
+    if not isinstance(max_steps, int) or max_steps < 1:
+        raise ValueError(f"max_steps must be a positive int (the env has no time_limit attribute), got {max_steps!r}")
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        rollout = env.rollout(max_steps, policy, break_when_any_done=False)
+    nxt = rollout.get("next")
+    M = env.batch_size[0]
+    done = nxt.get("done").reshape(M, -1)
+    # Rows are reset inside the rollout; only each row's first episode counts.
+    ended_before = done.long().cumsum(1) - done.long()
+    in_episode = ended_before == 0
+    if reward_key is None:
+        reward_key = "env_reward" if "env_reward" in nxt else "reward"
+    elif reward_key not in nxt:
+        raise ValueError(f"reward_key {reward_key!r} is not in the rollout's 'next' entries {sorted(nxt.keys())}")
+    reward = nxt.get(reward_key).reshape(M, -1).float()
+    steps = in_episode.sum(1).float()
+    returns = (reward * in_episode).sum(1)
+    success = nxt.get("success", None)
+    automaton = find_automaton_transform(env)
+    if success is None and automaton is not None:
+        # A surrogate has no ground truth: success is the episode ending in an accepting ω.
+        success = automaton.dfa.accepting[nxt.get(automaton.tensor_keys.automaton_state).reshape(M, -1)]
+    if success is None:
+        succeeded = torch.zeros(M, dtype=torch.bool)
+    else:
+        succeeded = (success.reshape(M, -1) & done & in_episode).any(1)
+    return {
+        "success_rate": float(succeeded.float().mean()),
+        "reward_per_episode": float(returns.mean()),
+        "steps_per_episode": float(steps.mean()),
+        "reward_per_step": float((returns / steps).mean()),
+    }
+
+
+def train(
+    env: EnvBase | Callable[[int, int], EnvBase],
+    cfg: TrainConfig,
+    *,
+    eval_env: EnvBase | None = None,
+    agent: Agent | None = None,
+    loss_cls: type[LossModule] | None = None,
+    loss_kwargs: dict[str, Any] | None = None,
+    logger: Any = None,
+    eval_reward_key: str | None = None,
+) -> TrainResult:
+    """Train ``cfg.algo`` on ``env`` and evaluate it greedily on ``eval_env``.
+
+    Args:
+        env: the agent's env with ``batch_size=[cfg.num_envs]`` (already wrapped for the
+            baseline, see :func:`~torchrl_automaton.trainers.make_agent_env`), or a factory
+            ``env_fn(batch_size, seed) -> EnvBase`` from which the loop builds the training env
+            (``num_envs`` rows, ``cfg.seed``) and the eval env (``cfg.eval_episodes`` rows,
+            ``cfg.seed + 1``).
+        cfg: the configuration (validated).
+        eval_env: the M-row eval env (required when ``env`` is an env instance).
+        agent: a prebuilt agent; by default :func:`~torchrl_automaton.trainers.build_agent`
+            builds one after seeding torch with ``cfg.seed``.
+        loss_cls, loss_kwargs: passed to ``build_agent`` (e.g. ``DistillationDQNLoss`` and
+            ``{"automaton_q": q, "rho": 0.99}``); ``cfg.baseline="distill"`` requires them.
+        logger: a ``torchrl.record.loggers`` logger (e.g. ``CSVLogger``); every metric is logged
+            with ``log_scalar(name, value, step=frames)``.
+        eval_reward_key: the reward :func:`evaluate` reads (default: ``env_reward``, else ``reward``).
+
+    Evaluation happens before training, every ``cfg.eval_every`` frames and at the end.
+    With the same seed (and a fresh env from the factory or an identically seeded env), the
+    metrics are identical.
+
+    Example:
+        >>> import torch
+        >>> from torchrl_automaton.envs import make_env
+        >>> from torchrl_automaton.trainers import TrainConfig, make_agent_env, train
+        >>> cfg = TrainConfig(algo="qlearning", target_update="none", replay=False, batch_size=1,
+        ...                   lr=0.5, total_frames=64, frames_per_batch=16, num_envs=4, eval_episodes=2)
+        >>> def env_fn(batch_size, seed):
+        ...     base = make_env("dungeon_quest", role="teacher", batch_size=[batch_size], seed=seed)
+        ...     return make_agent_env(base, cfg, base.task_dfa())
+        >>> result = train(env_fn, cfg)
+        >>> result.frames, result.grad_steps, sorted(result.final)[:2]
+        (64, 64, ['frames', 'grad_steps'])
+    """
+    if not isinstance(cfg, TrainConfig):
+        raise TypeError(f"cfg must be a TrainConfig, got {type(cfg).__name__}")
+    cfg.validate()
+    torch.manual_seed(cfg.seed)
+    if isinstance(env, EnvBase):
+        if eval_env is None:
+            raise ValueError("eval_env is required when env is an env instance (pass a factory "
+                             "env_fn(batch_size, seed) to have both built)")
+    elif callable(env):
+        env_fn = env
+        env = env_fn(cfg.num_envs, cfg.seed)
+        if eval_env is None:
+            eval_env = env_fn(cfg.eval_episodes, cfg.seed + 1)
+    else:
+        raise TypeError(f"env must be an EnvBase or a factory env_fn(batch_size, seed), got {type(env).__name__}")
+    if tuple(env.batch_size) != (cfg.num_envs,):
+        raise ValueError(f"env.batch_size must be [cfg.num_envs] = [{cfg.num_envs}], got {list(env.batch_size)}")
+    if not isinstance(eval_env, EnvBase) or eval_env.batch_dims != 1:
+        raise ValueError(f"eval_env must be a batched EnvBase [M], got {getattr(eval_env, 'batch_size', eval_env)}")
+    if cfg.baseline == "distill" and loss_cls is None and agent is None:
+        raise ValueError("baseline 'distill' needs the distillation loss: pass loss_cls (e.g. "
+                         "DistillationDQNLoss) and loss_kwargs={'automaton_q': ..., 'rho': ...}")
+    automaton = find_automaton_transform(env)
+    if cfg.baseline == "crm" and automaton is None:
+        raise ValueError("baseline 'crm' needs an env wrapped in AutomatonTransform (see make_agent_env)")
+    if agent is None:
+        agent = build_agent(env, cfg, loss_cls=loss_cls, loss_kwargs=loss_kwargs)
+    elif not isinstance(agent, Agent):
+        raise TypeError(f"agent must be a trainers.Agent, got {type(agent).__name__}")
+
+    collector = Collector(env, agent.exploration_policy, frames_per_batch=cfg.frames_per_batch,
+                          total_frames=cfg.total_frames, init_random_frames=cfg.init_random_frames,
+                          # The policies are stateless: they need no InitTracker on the env.
+                          auto_register_policy_transforms=False)
+    # With CRM every real frame becomes |Ω| stored transitions; the buffer holds as many real steps.
+    copies = automaton.num_states if cfg.baseline == "crm" else 1
+    # Without replay the buffer is still filled: it is the agent's experience (a teacher's, for
+    # AutomatonQ.from_experience), only never sampled.
+    buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(cfg.buffer_size * copies), batch_size=cfg.batch_size)
+    result = TrainResult(agent=agent, replay_buffer=buffer)
+
+    def record() -> None:
+        row = {"frames": result.frames, "grad_steps": result.grad_steps, **evaluate(eval_env, agent.policy, reward_key=eval_reward_key)}
+        result.metrics.append(row)
+        if logger is not None:
+            for name, value in row.items():
+                if name != "frames":
+                    logger.log_scalar(name, value, step=result.frames)
+
+    bar = None
+    if cfg.progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=cfg.total_frames, unit="frame")
+    start = time.perf_counter()
+    record()
+    last_eval = 0
+    try:
+        for data in collector:
+            frames = data.numel()
+            result.frames += frames
+            flat = data.reshape(-1)
+            if cfg.baseline == "crm":
+                flat = counterfactual_transitions(flat, automaton)
+            learning = result.frames > cfg.init_random_frames
+            buffer.extend(flat)
+            if cfg.replay:
+                if learning and len(buffer) >= cfg.batch_size:
+                    for _ in range(cfg.utd):
+                        agent.update(buffer.sample(), result.grad_steps)
+                        result.grad_steps += 1
+            elif learning:
+                for _ in range(cfg.utd):
+                    # Chunks in collection order: with batch_size=1 this is online Q-learning.
+                    for chunk in flat.split(cfg.batch_size):
+                        agent.update(chunk, result.grad_steps)
+                        result.grad_steps += 1
+            agent.exploration.step(frames)
+            collector.update_policy_weights_()
+            if bar is not None:
+                bar.update(frames)
+            if cfg.eval_every and result.frames - last_eval >= cfg.eval_every:
+                last_eval = result.frames
+                record()
+    finally:
+        collector.shutdown()
+        if bar is not None:
+            bar.close()
+    if result.metrics[-1]["frames"] != result.frames:
+        record()
+    result.seconds = time.perf_counter() - start
+    return result
