@@ -327,3 +327,61 @@ def test_distillation_with_empty_teacher_equals_plain_tabular_step():
         agent.update(batch)
         updates.append(table.detach().clone())
     torch.testing.assert_close(updates[0], updates[1], rtol=0, atol=0)
+
+
+# ---------------------------------------------------------------- checkpoint and resume
+class _Crash(RuntimeError):
+    pass
+
+
+class _CrashingLogger:
+    """Dies at the evaluation of frame ``at``, after the loop has checkpointed earlier frames."""
+
+    def __init__(self, at: int) -> None:
+        self.at = at
+
+    def log_scalar(self, name, value, step=None):
+        if step == self.at:
+            raise _Crash(step)
+
+
+@pytest.mark.parametrize("algo, extra", [
+    ("qlearning", {"target_update": "none", "replay": False, "batch_size": 1, "lr": 0.5}),
+    ("dqn", {"target_update": "hard", "hard_update_period": 3}),
+    ("td3", {"target_update": "soft", "init_random_frames": 32}),
+])
+def test_resume_continues_from_the_checkpoint(algo, extra, tmp_path):
+    from torchrl_automaton.trainers import load_checkpoint
+
+    env_name = "dungeon_quest_continuous" if algo == "td3" else "dungeon_quest"
+    role = "student" if algo == "td3" else "teacher"
+    cfg = TrainConfig(algo=algo, **{**TINY, "total_frames": 160, "eval_every": 16, **extra})
+    path = tmp_path / "checkpoint.pt"
+    with pytest.raises(_Crash):
+        train(env_factory(env_name, cfg, role), cfg, checkpoint_path=path, checkpoint_every=64,
+              logger=_CrashingLogger(at=96))
+    saved = load_checkpoint(path)["counters"]
+    assert saved["frames"] == 64 and [m["frames"] for m in saved["metrics"]] == [0, 16, 32, 48, 64]
+
+    resumed = train(env_factory(env_name, cfg, role), cfg, checkpoint_path=path, resume=True)
+    frames = [m["frames"] for m in resumed.metrics]
+    assert frames == list(range(0, 161, 16))  # every evaluation once, none lost
+    assert resumed.metrics[:5] == saved["metrics"]
+    assert resumed.frames == 160 and len(resumed.replay_buffer) == 160
+    uninterrupted = train(env_factory(env_name, cfg, role), cfg)
+    assert resumed.grad_steps == uninterrupted.grad_steps
+    assert load_checkpoint(path)["counters"]["frames"] == 160
+
+
+def test_resume_refuses_another_configuration(tmp_path):
+    cfg = TrainConfig(algo="dqn", **TINY)
+    path = tmp_path / "checkpoint.pt"
+    train(env_factory("dungeon_quest", cfg), cfg, checkpoint_path=path)
+    other = TrainConfig(algo="dqn", **{**TINY, "lr": 0.1})
+    with pytest.raises(ValueError, match=r"lr: 0.001 → 0.1"):
+        train(env_factory("dungeon_quest", other), other, checkpoint_path=path, resume=True)
+    (tmp_path / "junk.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(ValueError, match="junk.pt"):
+        train(env_factory("dungeon_quest", cfg), cfg, checkpoint_path=tmp_path / "junk.pt", resume=True)
+    with pytest.raises(ValueError, match="checkpoint_path"):
+        train(env_factory("dungeon_quest", cfg), cfg, resume=True)

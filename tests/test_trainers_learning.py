@@ -74,18 +74,25 @@ def test_tabular_student_dungeon_quest_no_distill():
     assert train(student_env_fn(cfg), cfg).final["success_rate"] >= 0.9
 
 
-@pytest.mark.xfail(reason="with this budget and rho in {0.9, 0.99, 0.999} the distilled student has not "
-                          "succeeded yet (no_distill does at ~24k frames); see docs/training.md", strict=False)
 def test_distilled_tabular_student_dungeon_quest():
-    from torchrl_automaton.objectives import AutomatonQ, DistillationDQNLoss
+    # Paper §4.3: the student's table starts from the teacher's automaton-level values and its
+    # targets blend in Q_avg. Without the initialisation (distillation targets alone) the student
+    # stayed at 0% for 60k frames: visited entries were pulled up to Q_avg while unvisited ones
+    # stayed at 0, which ends exploration (docs/training.md).
+    from torchrl_automaton.objectives import AutomatonQ, DistillationDQNLoss, init_table_from_automaton_q
+    from torchrl_automaton.trainers import build_agent
 
     teacher = surrogate_teacher()
     automaton_q = AutomatonQ.from_experience(teacher.replay_buffer[:], teacher.agent.policy[0],
                                              DQ_DFA.num_states, DQ_DFA.alphabet_size)
     cfg = tabular(baseline="distill", total_frames=STUDENT_FRAMES, eval_every=STUDENT_FRAMES // 10,
                   eps_frames=STUDENT_FRAMES // 2)
-    result = train(student_env_fn(cfg), cfg, loss_cls=DistillationDQNLoss,
-                   loss_kwargs={"automaton_q": automaton_q, "rho": 0.99})
+    env_fn = student_env_fn(cfg)
+    torch.manual_seed(cfg.seed)
+    env = env_fn(cfg.num_envs, cfg.seed)
+    agent = build_agent(env, cfg, loss_cls=DistillationDQNLoss, loss_kwargs={"automaton_q": automaton_q, "rho": 0.99})
+    init_table_from_automaton_q(agent.policy[0].module, automaton_q)
+    result = train(env, cfg, eval_env=env_fn(cfg.eval_episodes, cfg.seed + 1), agent=agent)
     assert result.final["success_rate"] >= 0.9
 
 

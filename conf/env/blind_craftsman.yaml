@@ -1,8 +1,16 @@
+# blind_craftsman: 12×12 student, 6×6 teacher map
 name: blind_craftsman
-# where the surrogate teacher's data comes from (paper: Dungeon Quest abstracts the student's
-# data, the appendix domains use their small teacher map)
+time_limit: null          # the student env's episode length; null: the env's default
+step_cost: 0.01           # product reward per non-terminal step (see docs/training.md)
+random_start: false       # training rows start anywhere (evaluation always from the map's start)
+# where the surrogate teacher's data comes from: student_abstracted (student data through φ_s)
+# or teacher_env (the small teacher map)
 surrogate_source: teacher_env
-# φ_s of student_abstracted: grid coarsening factor (grids), plane discretization (continuous)
-factor: 2
-grid_shape: [5, 5]
-time_limit: null   # null: the env's default
+factor: 2                 # φ_s of student_abstracted on a grid: coarsening factor
+grid_shape: [5, 5]        # φ_s of student_abstracted on the plane: discretization
+teacher_frames: 20000     # tabular teacher in surrogate ⊗ DFA
+frames:                   # student env frames per algo
+  qlearning: 100000
+  dqn: 150000
+  ddpg: 100000
+  td3: 100000

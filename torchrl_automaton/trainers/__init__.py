@@ -31,6 +31,7 @@ from torchrl_automaton.trainers.builders import (
     build_agent,
 )
 from torchrl_automaton.trainers.config import ALGOS, BASELINES, TrainConfig
+from torchrl_automaton.trainers.checkpoint import load_checkpoint
 from torchrl_automaton.trainers.loop import EVAL_METRICS, TrainResult, evaluate, train
 
 __all__ = [
@@ -48,6 +49,7 @@ __all__ = [
     "counterfactual_transitions",
     "evaluate",
     "find_automaton_transform",
+    "load_checkpoint",
     "make_agent_env",
     "train",
 ]

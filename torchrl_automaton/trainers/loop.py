@@ -7,6 +7,7 @@ with a periodic greedy evaluation on a separate M-row env.
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -25,6 +26,7 @@ from torchrl_automaton.trainers.baselines import (
     find_automaton_transform,
 )
 from torchrl_automaton.trainers.builders import Agent, build_agent
+from torchrl_automaton.trainers.checkpoint import load_checkpoint, restore_checkpoint, save_checkpoint
 from torchrl_automaton.trainers.config import TrainConfig
 
 __all__ = ["EVAL_METRICS", "TrainResult", "evaluate", "train"]
@@ -145,6 +147,10 @@ def train(
     loss_kwargs: dict[str, Any] | None = None,
     logger: Any = None,
     eval_reward_key: str | None = None,
+    checkpoint_path: str | os.PathLike | None = None,
+    checkpoint_every: int = 0,
+    resume: bool = False,
+    description: str | None = None,
 ) -> TrainResult:
     """Train ``cfg.algo`` on ``env`` and evaluate it greedily on ``eval_env``.
 
@@ -163,6 +169,17 @@ def train(
         logger: a ``torchrl.record.loggers`` logger (e.g. ``CSVLogger``); every metric is logged
             with ``log_scalar(name, value, step=frames)``.
         eval_reward_key: the reward :func:`evaluate` reads (default: ``env_reward``, else ``reward``).
+        checkpoint_path: where the resumable state is written (see
+            :mod:`~torchrl_automaton.trainers.checkpoint`): every ``checkpoint_every`` frames
+            (0: only at the end), always after a whole collection batch and its updates.
+        resume: continue from ``checkpoint_path`` if it exists (a fresh run otherwise). The
+            checkpoint's frame and gradient-step counts, evaluation records, networks,
+            optimizers, exploration schedule, replay buffer and torch RNG state are restored and
+            the collector runs the remaining ``total_frames - frames``: no frame is counted twice
+            or lost. The env restarts its episodes at the checkpoint (reseeded with
+            ``cfg.seed + frames``), so a resumed run is reproducible for a given kill point but
+            not bit-identical to an uninterrupted one.
+        description: the progress bar's label.
 
     Evaluation happens before training, every ``cfg.eval_every`` frames and at the end.
     With the same seed (and a fresh env from the factory or an identically seeded env), the
@@ -211,16 +228,26 @@ def train(
     elif not isinstance(agent, Agent):
         raise TypeError(f"agent must be a trainers.Agent, got {type(agent).__name__}")
 
-    collector = Collector(env, agent.exploration_policy, frames_per_batch=cfg.frames_per_batch,
-                          total_frames=cfg.total_frames, init_random_frames=cfg.init_random_frames,
-                          # The policies are stateless: they need no InitTracker on the env.
-                          auto_register_policy_transforms=False)
+    if checkpoint_every and checkpoint_path is None:
+        raise ValueError("checkpoint_every needs a checkpoint_path")
+    if resume and checkpoint_path is None:
+        raise ValueError("resume=True needs the checkpoint_path to resume from")
+    if isinstance(checkpoint_every, bool) or not isinstance(checkpoint_every, int) or checkpoint_every < 0:
+        raise ValueError(f"checkpoint_every must be an int >= 0, got {checkpoint_every!r}")
     # With CRM every real frame becomes |Ω| stored transitions; the buffer holds as many real steps.
     copies = automaton.num_states if cfg.baseline == "crm" else 1
     # Without replay the buffer is still filled: it is the agent's experience (a teacher's, for
     # AutomatonQ.from_experience), only never sampled.
     buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(cfg.buffer_size * copies), batch_size=cfg.batch_size)
     result = TrainResult(agent=agent, replay_buffer=buffer)
+    last_eval = last_checkpoint = 0
+    resumed = resume and os.path.exists(checkpoint_path)
+    if resumed:
+        counters = restore_checkpoint(load_checkpoint(checkpoint_path), cfg, agent, buffer)
+        result.frames, result.grad_steps = counters["frames"], counters["grad_steps"]
+        result.metrics = list(counters["metrics"])
+        last_eval, last_checkpoint = counters["last_eval"], result.frames
+        env.set_seed(cfg.seed + result.frames)
 
     def record() -> None:
         row = {"frames": result.frames, "grad_steps": result.grad_steps, **evaluate(eval_env, agent.policy, reward_key=eval_reward_key)}
@@ -229,17 +256,33 @@ def train(
             for name, value in row.items():
                 if name != "frames":
                     logger.log_scalar(name, value, step=result.frames)
+        if bar is not None:
+            bar.set_postfix(success=f"{row['success_rate']:.2f}", loss=f"{loss_ema:.3g}", refresh=False)
 
+    def save() -> None:
+        save_checkpoint(checkpoint_path, cfg, agent, buffer, {
+            "frames": result.frames, "grad_steps": result.grad_steps, "metrics": result.metrics,
+            "last_eval": last_eval})
+
+    remaining = cfg.total_frames - result.frames
     bar = None
+    loss_ema = float("nan")
     if cfg.progress:
         from tqdm.auto import tqdm
 
-        bar = tqdm(total=cfg.total_frames, unit="frame")
+        bar = tqdm(total=cfg.total_frames, initial=result.frames, unit="frame", desc=description)
     start = time.perf_counter()
-    record()
-    last_eval = 0
+    if not resumed:
+        record()
+    collector = None
+    if remaining > 0:
+        collector = Collector(env, agent.exploration_policy, frames_per_batch=cfg.frames_per_batch,
+                              total_frames=remaining,
+                              init_random_frames=max(cfg.init_random_frames - result.frames, 0),
+                              # The policies are stateless: they need no InitTracker on the env.
+                              auto_register_policy_transforms=False)
     try:
-        for data in collector:
+        for data in collector or ():
             frames = data.numel()
             result.frames += frames
             flat = data.reshape(-1)
@@ -247,17 +290,21 @@ def train(
                 flat = counterfactual_transitions(flat, automaton)
             learning = result.frames > cfg.init_random_frames
             buffer.extend(flat)
+            losses = []
             if cfg.replay:
                 if learning and len(buffer) >= cfg.batch_size:
                     for _ in range(cfg.utd):
-                        agent.update(buffer.sample(), result.grad_steps)
+                        losses.append(agent.update(buffer.sample(), result.grad_steps))
                         result.grad_steps += 1
             elif learning:
                 for _ in range(cfg.utd):
                     # Chunks in collection order: with batch_size=1 this is online Q-learning.
                     for chunk in flat.split(cfg.batch_size):
-                        agent.update(chunk, result.grad_steps)
+                        losses.append(agent.update(chunk, result.grad_steps))
                         result.grad_steps += 1
+            if losses:
+                mean = sum(losses) / len(losses)
+                loss_ema = mean if loss_ema != loss_ema else 0.9 * loss_ema + 0.1 * mean
             agent.exploration.step(frames)
             collector.update_policy_weights_()
             if bar is not None:
@@ -265,11 +312,17 @@ def train(
             if cfg.eval_every and result.frames - last_eval >= cfg.eval_every:
                 last_eval = result.frames
                 record()
+            if checkpoint_every and result.frames - last_checkpoint >= checkpoint_every:
+                last_checkpoint = result.frames
+                save()
     finally:
-        collector.shutdown()
+        if collector is not None:
+            collector.shutdown()
         if bar is not None:
             bar.close()
     if result.metrics[-1]["frames"] != result.frames:
         record()
+    if checkpoint_path is not None:
+        save()
     result.seconds = time.perf_counter() - start
     return result

@@ -1,0 +1,15 @@
+# Tabular Q-learning over (position, ω): DQNLoss with a table, SGD at lr = α, online updates.
+algo: qlearning
+total_frames: ${env.frames.qlearning}
+target_update: none
+replay: false
+batch_size: 1
+lr: 0.5
+gamma: 0.99
+frames_per_batch: 64
+num_envs: 16
+eps_init: 1.0
+eps_end: 0.1
+eps_frames: ${fraction:${.total_frames},0.5}
+eval_every: ${fraction:${.total_frames},0.1}
+eval_episodes: 16

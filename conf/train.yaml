@@ -1,0 +1,57 @@
+# python experiments/train.py [env=NAME] [algo=qlearning|dqn|ddpg|td3] [distill=true|false]
+#                             [baseline=automaton|crm|no_automaton|qas] [seed=N] ...
+# Defaults: OfficeWorld, a DQN student distilled from a tabular teacher in the learned surrogate.
+defaults:
+  - train_schema
+  - env: officeworld
+  - algo: dqn
+  - _self_
+
+seed: 0
+baseline: automaton       # automaton (env ⊗ DFA) | crm | no_automaton | qas
+distill: true             # distil the teacher's Q_avg into the student (baseline=automaton only)
+distill_rho: 0.99         # β = ρ^η: the teacher's weight decays with the student's visits of (ω, σ)
+distill_init: true        # qlearning student: start the Q-table from Q_avg (paper §4.3)
+dfa_source: learned       # learned (RPNI) | ground_truth (ablation)
+dataset:
+  episodes: 2000          # student-env episodes for RPNI (and the surrogate when abstracted)
+  batch_size: 1024        # env rows collecting in parallel
+  explorer_fraction: 0.75 # share of episodes driven by the subgoal explorer (rest: uniform)
+  epsilon: 0.3            # random-action rate of explorer episodes
+collapse_repeats: false   # RPNI traces: merge repeated symbols
+surrogate:
+  episodes: 2000          # teacher-map episodes when env.surrogate_source=teacher_env
+  alpha: 0.0              # Laplace smoothing of the counts
+  support: observed       # all | observed
+teacher:                  # tabular Q-learning in surrogate ⊗ DFA
+  algo: qlearning
+  total_frames: ${env.teacher_frames}
+  target_update: none
+  replay: false
+  batch_size: 1
+  buffer_size: ${env.teacher_frames}   # its whole experience feeds AutomatonQ
+  lr: 0.5
+  gamma: ${algo.gamma}
+  frames_per_batch: 64
+  num_envs: 16
+  eps_end: 0.1
+  eps_frames: ${fraction:${.total_frames},0.5}
+  eval_every: ${fraction:${.total_frames},0.25}
+  eval_episodes: 16
+dataset_path: null        # reuse: an earlier run's dataset/ folder
+dfa_path: null            # reuse: an earlier run's dfa.json
+teacher_path: null        # reuse: an earlier run's teacher.pt (holds its AutomatonQ)
+stop_after: null          # collect | rpni | surrogate | teacher: run the stages up to it only
+logger: csv               # csv | tensorboard | none (torchrl.record.loggers, under logs/)
+checkpoint_every: 50000   # student frames between resumable checkpoints
+resume: false            # continue the run in this run directory from its student checkpoint
+progress: true            # tqdm bar per training stage
+
+hydra:
+  run:
+    dir: outputs/train/${env.name}/${algo.algo}-${baseline}-distill_${distill}-${dfa_source}/seed${seed}
+  sweep:
+    dir: multirun/train
+    subdir: ${hydra.job.override_dirname}
+  job:
+    chdir: false

@@ -1,0 +1,185 @@
+"""Aggregate ``train.py`` runs (a sweep directory) into tables and figures across seeds.
+
+    python experiments/report.py multirun/train                      # table on stdout
+    python experiments/report.py multirun/results --out docs/RESULTS_tables.md --figures docs/img/results
+
+Statistics in the style of rliable (Agarwal et al., 2021): per (env, algo, method) the
+interquartile mean (IQM) over seeds with a 95% percentile-bootstrap confidence interval
+(2,000 resamples of the seeds, fixed generator seed, so the report is reproducible), of
+
+* ``frames_to_90``: student env frames until the first greedy evaluation with ≥ 90% success.
+  A run that never gets there is counted at its frame budget (a lower bound on the truth) and
+  the ``reached`` column says how many runs did;
+* ``final success``: the last evaluation's success rate;
+* ``AUC``: the area under the success curve divided by the frames (1 = success from the start).
+
+The aggregate over envs (per algo and method) uses the stratified bootstrap: seeds are
+resampled within each env. Beside the student's frames the table gives the offline dataset's
+frames, which a fair comparison counts too. Every run's row goes to ``runs.csv`` next to
+``--out``; one figure per env shows the IQM of each evaluation metric with its 95% band.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import json
+import sys
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from torchrl_automaton._atomic import write_atomic
+from torchrl_automaton.trainers.curves import ROWS, plot_bands
+
+RESAMPLES = 2000
+
+
+def iqm(values: np.ndarray, axis: int = -1) -> np.ndarray:
+    """Interquartile mean: the mean of the middle 50% (25% trimmed from each end)."""
+    values = np.sort(np.asarray(values, dtype=float), axis=axis)
+    n = values.shape[axis]
+    low, high = int(np.floor(0.25 * n)), n - int(np.floor(0.25 * n))
+    return np.take(values, range(low, high), axis=axis).mean(axis=axis)
+
+
+def bootstrap_ci(strata: list[np.ndarray], statistic=iqm, rng_seed: int = 0) -> tuple[float, float, float]:
+    """The statistic of the pooled runs and its stratified 95% percentile-bootstrap interval.
+
+    ``strata`` holds one array of per-seed values per task; each resample draws seeds with
+    replacement within every task, then pools them.
+    """
+    rng = np.random.default_rng(rng_seed)
+    pooled = np.concatenate(strata)
+    draws = np.concatenate([s[rng.integers(0, len(s), size=(RESAMPLES, len(s)))] for s in strata], axis=1)
+    stats = statistic(draws, axis=1)
+    return float(statistic(pooled)), float(np.percentile(stats, 2.5)), float(np.percentile(stats, 97.5))
+
+
+def method_name(config: dict) -> str:
+    name = config["baseline"]
+    if config["baseline"] == "automaton":
+        name = "distill" if config["distill"] else "no_distill"
+    if config["baseline"] in ("automaton", "crm") and config["dfa_source"] == "ground_truth":
+        name += " (true DFA)"
+    return name
+
+
+def load_runs(roots: list[Path]) -> list[dict]:
+    runs = []
+    for root in roots:
+        for path in sorted(root.rglob("summary.json")):
+            summary = json.loads(path.read_text())
+            if "student" not in summary:
+                continue  # a stop_after run
+            metrics_path = path.parent / "student_metrics.csv"
+            with open(metrics_path, newline="") as f:
+                curve = [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
+            timings = path.parent / "timings.json"
+            config = summary["config"]
+            student = summary["student"]
+            runs.append({
+                "dir": str(path.parent), "env": config["env"]["name"], "algo": config["algo"]["algo"],
+                "method": method_name(config), "seed": config["seed"],
+                "budget": student["frames"],
+                "frames_to_90": student["frames_to_90"] if student["frames_to_90"] is not None else student["frames"],
+                "reached": student["frames_to_90"] is not None,
+                "final_success": student["success_rate"], "auc": student["success_auc"],
+                "dataset_frames": summary.get("dataset", {}).get("steps", 0),
+                "dfa_states": summary.get("dfa", {}).get("states"),
+                "dfa_equivalent": summary.get("dfa", {}).get("equivalent_to_truth"),
+                "seconds": json.loads(timings.read_text()) if timings.exists() else {},
+                "curve": curve,
+            })
+    return runs
+
+
+def fmt(centre: float, low: float, high: float, digits: int = 2, thousands: bool = False) -> str:
+    if thousands:
+        return f"{centre / 1e3:.0f}k [{low / 1e3:.0f}k, {high / 1e3:.0f}k]"
+    return f"{centre:.{digits}f} [{low:.{digits}f}, {high:.{digits}f}]"
+
+
+def tables(runs: list[dict]) -> str:
+    groups: dict[tuple, list[dict]] = defaultdict(list)
+    for run in runs:
+        groups[(run["env"], run["algo"], run["method"])].append(run)
+    lines = ["| env | algo | method | seeds | frames to 90% (IQM, 95% CI) | reached | final success | AUC | "
+             "dataset frames | DFA states (= truth) | student s |",
+             "|---|---|---|---:|---|---:|---|---|---:|---|---:|"]
+    for (env, algo, method), group in sorted(groups.items()):
+        group.sort(key=lambda r: r["seed"])
+        col = {k: np.array([r[k] for r in group], dtype=float) for k in ("frames_to_90", "final_success", "auc")}
+        dfa = [r for r in group if r["dfa_states"] is not None]
+        dfa_text = (f"{sorted({r['dfa_states'] for r in dfa})} ({sum(bool(r['dfa_equivalent']) for r in dfa)}/{len(dfa)})"
+                    if dfa else "—")
+        seconds = np.median([r["seconds"].get("student", float("nan")) for r in group])
+        lines.append(
+            f"| {env} | {algo} | {method} | {len(group)} | {fmt(*bootstrap_ci([col['frames_to_90']]), thousands=True)} "
+            f"| {sum(r['reached'] for r in group)}/{len(group)} | {fmt(*bootstrap_ci([col['final_success']]))} "
+            f"| {fmt(*bootstrap_ci([col['auc']]))} | {int(np.median([r['dataset_frames'] for r in group])):,} "
+            f"| {dfa_text} | {seconds:.0f} |")
+    # Across envs: stratified bootstrap over each env's seeds.
+    across: dict[tuple, dict[str, list[dict]]] = defaultdict(lambda: defaultdict(list))
+    for run in runs:
+        across[(run["algo"], run["method"])][run["env"]].append(run)
+    lines += ["", "| algo | method | envs | runs | final success (IQM, stratified 95% CI) | AUC |", "|---|---|---:|---:|---|---|"]
+    for (algo, method), by_env in sorted(across.items()):
+        strata = {k: [np.array([r[k] for r in rs], dtype=float) for rs in by_env.values()] for k in ("final_success", "auc")}
+        lines.append(f"| {algo} | {method} | {len(by_env)} | {sum(len(v) for v in by_env.values())} "
+                     f"| {fmt(*bootstrap_ci(strata['final_success']))} | {fmt(*bootstrap_ci(strata['auc']))} |")
+    return "\n".join(lines) + "\n"
+
+
+def curve_bands(runs: list[dict]) -> dict[str, dict[str, tuple]]:
+    """Per method: for every metric, (frames, IQM, CI low, CI high) over the seeds' curves."""
+    by_method: dict[str, list[dict]] = defaultdict(list)
+    for run in runs:
+        by_method[f"{run['algo']} {run['method']}"].append(run)
+    bands = {}
+    for label, group in sorted(by_method.items()):
+        length = min(len(r["curve"]) for r in group)  # same config ⇒ same evaluation points
+        frames = [row["frames"] for row in group[0]["curve"][:length]]
+        bands[label] = {}
+        for metric, _ in ROWS:
+            values = np.array([[row[metric] for row in r["curve"][:length]] for r in group])
+            stats = [bootstrap_ci([values[:, i]]) for i in range(length)]
+            bands[label][metric] = (frames, *map(list, zip(*stats)))
+    return bands
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("roots", nargs="+", type=Path, help="sweep (or run) directories to search for summary.json")
+    parser.add_argument("--out", type=Path, help="write the tables here (markdown) and runs.csv beside it")
+    parser.add_argument("--figures", type=Path, help="write one learning-curve figure per env into this folder")
+    args = parser.parse_args(argv)
+    for root in args.roots:
+        if not root.is_dir():
+            parser.error(f"{root} is not a directory")
+    runs = load_runs(args.roots)
+    if not runs:
+        parser.error(f"no finished train.py run (summary.json with a student stage) under {[str(r) for r in args.roots]}")
+    text = tables(runs)
+    print(text)
+    if args.out is not None:
+        write_atomic(args.out, text.encode())
+        stream = io.StringIO()
+        fields = ["env", "algo", "method", "seed", "budget", "frames_to_90", "reached", "final_success", "auc",
+                  "dataset_frames", "dfa_states", "dfa_equivalent", "dir"]
+        writer = csv.DictWriter(stream, fieldnames=fields, extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(sorted(runs, key=lambda r: (r["env"], r["algo"], r["method"], r["seed"])))
+        write_atomic(args.out.with_name("runs.csv"), stream.getvalue().encode())
+    if args.figures is not None:
+        args.figures.mkdir(parents=True, exist_ok=True)
+        for env in sorted({r["env"] for r in runs}):
+            plot_bands(curve_bands([r for r in runs if r["env"] == env]), args.figures / f"{env}.png",
+                       f"{env}: IQM over seeds, 95% bootstrap CI")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

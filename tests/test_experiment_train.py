@@ -1,0 +1,224 @@
+"""``experiments/train.py``, run as a user runs it: every artifact, reproducibility, schema
+errors, kill-and-resume, and sweeps with the basic, joblib and submitit_local launchers."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+
+from torchrl_automaton.automata import DFA
+from torchrl_automaton.data import OfflineDataset
+from torchrl_automaton.objectives import AutomatonQ
+from torchrl_automaton.surrogate.transition_model import TransitionModel
+from torchrl_automaton.trainers import load_checkpoint
+
+ROOT = Path(__file__).resolve().parents[1]
+SCRIPT = ROOT / "experiments" / "train.py"
+# A small tabular run on Dungeon Quest: every stage, a few seconds each.
+TINY = ("env=dungeon_quest", "algo=qlearning", "dataset.episodes=1500", "surrogate.episodes=300",
+        "env.teacher_frames=2048", "env.frames.qlearning=2048", "progress=false")
+
+
+def run(*overrides, check=True, timeout=300):
+    result = subprocess.run([sys.executable, str(SCRIPT), *overrides], cwd=ROOT, capture_output=True, text=True,
+                            timeout=timeout)
+    if check and result.returncode != 0:
+        raise AssertionError(f"train.py {' '.join(overrides)} failed:\n{result.stdout[-3000:]}\n{result.stderr[-3000:]}")
+    return result
+
+
+def read_csv(path: Path) -> list[dict[str, float]]:
+    with open(path, newline="") as f:
+        return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("tiny") / "run"
+    run(*TINY, f"hydra.run.dir={out}")
+    return out
+
+
+def test_whole_pipeline_writes_every_artifact_and_is_reproducible(tiny_run, tmp_path):
+    out = tiny_run
+    run(*TINY, f"hydra.run.dir={tmp_path / 'again'}")
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary == json.loads((tmp_path / "again" / "summary.json").read_text())  # same seed ⇒ same file
+
+    dataset = OfflineDataset.load(out / "dataset")
+    assert dataset.num_episodes == 1500 == json.loads((out / "dataset_summary.json").read_text())["episodes"]
+    dfa = DFA.load(out / "dfa.json")
+    assert summary["dfa"] == {"states": dfa.num_states, "true_states": 8, "equivalent_to_truth": True,
+                              "counterexample": None}
+    assert (out / "dfa.dot").read_text().startswith("digraph")
+    assert TransitionModel.load(out / "surrogate_model.pt").num_states == 25  # 10×10 coarsened by 2
+    teacher = torch.load(out / "teacher.pt", weights_only=False)
+    automaton_q = AutomatonQ.load(out / "automaton_q.pt")
+    assert torch.equal(AutomatonQ.from_state_dict(teacher["automaton_q"]).q_avg, automaton_q.q_avg)
+    assert automaton_q.num_states == dfa.num_states and int(automaton_q.counts.sum()) == 2048
+    assert "Q_avg" in (out / "automaton_q.txt").read_text()
+    student = torch.load(out / "student.pt", weights_only=False)
+    assert student["config"]["baseline"] == "distill" and student["config"]["algo"] == "qlearning"
+    for name in ("teacher_metrics.csv", "student_metrics.csv"):
+        rows = read_csv(out / name)
+        assert rows[0]["frames"] == 0 and rows[-1]["frames"] == 2048
+        assert {"success_rate", "reward_per_episode", "steps_per_episode", "reward_per_step"} <= set(rows[0])
+    assert summary["student"]["frames"] == 2048
+    assert summary["student"]["success_rate"] == read_csv(out / "student_metrics.csv")[-1]["success_rate"]
+    for figure in ("dfa.png", "curves.png", "teacher_curves.png"):
+        assert (out / figure).read_bytes()[:4] == b"\x89PNG", figure
+    assert set(json.loads((out / "timings.json").read_text())) == {"collect", "rpni", "surrogate", "teacher",
+                                                                  "student"}
+    # the torchrl CSVLogger's own files
+    assert (out / "logs" / "student" / "scalars" / "success_rate.csv").is_file()
+
+
+def test_reuses_the_stages_of_an_earlier_run(tiny_run, tmp_path):
+    first, second = tiny_run, tmp_path / "second"
+    result = run(*TINY, f"dataset_path={first / 'dataset'}", f"dfa_path={first / 'dfa.json'}",
+                 f"teacher_path={first / 'teacher.pt'}", f"hydra.run.dir={second}")
+    assert "[teacher]" in result.stdout
+    assert json.loads((first / "summary.json").read_text()) == json.loads((second / "summary.json").read_text())
+    assert not (second / "dataset").exists()  # reused, not copied
+
+
+def test_baselines_skip_the_stages_they_do_not_need(tmp_path):
+    run(*TINY, "baseline=qas", "distill=false", f"hydra.run.dir={tmp_path / 'qas'}")
+    assert set(json.loads((tmp_path / "qas" / "timings.json").read_text())) == {"student"}
+    run(*TINY, "distill=false", "dfa_source=ground_truth", f"hydra.run.dir={tmp_path / 'truth'}")
+    assert set(json.loads((tmp_path / "truth" / "timings.json").read_text())) == {"student"}
+    run(*TINY, "stop_after=surrogate", f"hydra.run.dir={tmp_path / 'half'}")
+    assert (tmp_path / "half" / "surrogate_model.pt").is_file()
+    assert not (tmp_path / "half" / "teacher.pt").exists() and "student" not in json.loads(
+        (tmp_path / "half" / "summary.json").read_text())
+
+
+def compose(*overrides):
+    """The run's config as Hydra composes it for the command line (schema registered by train.py)."""
+    import importlib.util
+
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+
+    module = sys.modules.get("train_script")
+    if module is None:
+        spec = importlib.util.spec_from_file_location("train_script", SCRIPT)
+        module = sys.modules["train_script"] = importlib.util.module_from_spec(spec)  # dataclasses look it up
+        spec.loader.exec_module(module)
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+        return module, hydra_compose("train", overrides=list(overrides))
+
+
+def error_text(err: BaseException) -> str:
+    text = []
+    while err is not None:
+        text.append(str(err))
+        err = err.__cause__
+    return "\n".join(text)
+
+
+def test_bad_config_on_the_command_line_fails_with_hydras_error(tmp_path):
+    result = run("distill=maybe", f"hydra.run.dir={tmp_path}", check=False)
+    assert result.returncode != 0
+    assert "distill" in result.stderr and "maybe" in result.stderr
+    assert "[collect]" not in result.stdout  # nothing ran
+
+
+@pytest.mark.parametrize("override, message", [
+    ("distill=maybe", "distill"),
+    ("collapse_repeats=maybe", "collapse_repeats"),
+    ("datset.episodes=3", "datset"),
+    ("env=nowhere", "officeworld"),   # Hydra lists the valid choices
+    ("algo=ppo", "qlearning"),
+    ("dataset.episodes=many", "episodes"),
+    ("algo.lr=fast", "lr"),
+])
+def test_bad_config_fails_in_hydra(override, message):
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
+
+    with pytest.raises((HydraException, OmegaConfBaseException)) as info:
+        _, cfg = compose(override)
+        from omegaconf import OmegaConf
+
+        OmegaConf.to_container(cfg, resolve=True)
+    assert message in error_text(info.value)
+
+
+def test_default_config_composes_and_passes_the_checks():
+    module, cfg = compose()
+    module.check(cfg)
+    assert (cfg.env.name, cfg.algo.algo, cfg.distill, cfg.baseline) == ("officeworld", "dqn", True, "automaton")
+    assert cfg.algo.total_frames == cfg.env.frames.dqn and cfg.algo.eps_frames == int(cfg.algo.total_frames * 0.75)
+
+
+@pytest.mark.parametrize("overrides, message", [
+    (("baseline=qas",), "distill=false"),
+    (("baseline=crw", "distill=false"), "baseline must be one of"),
+    (("stop_after=student",), "stop_after"),
+    (("distill=false", "algo.lr=-1"), "TrainConfig.lr"),
+    (("distill=false", "algo=td3", "algo.double_dqn=true"), "double_dqn"),
+    (("baseline=qas", "distill=false", "dfa_source=ground_truth"), "dfa_source"),
+])
+def test_inconsistent_options_are_refused(overrides, message):
+    module, cfg = compose(*overrides)
+    with pytest.raises(ValueError, match=message):
+        module.check(cfg)
+
+
+def test_resume_after_sigkill_counts_every_frame_once(tmp_path):
+    # Tabular online Q-learning makes one gradient step per frame: a lost or repeated frame shows
+    # as grad_steps != frames.
+    overrides = ("env=dungeon_quest", "algo=qlearning", "distill=false", "dfa_source=ground_truth",
+                 "env.frames.qlearning=16000", "checkpoint_every=2048", "progress=false",
+                 f"hydra.run.dir={tmp_path}")
+    checkpoint = tmp_path / "student_checkpoint.pt"
+    process = subprocess.Popen([sys.executable, str(SCRIPT), *overrides], cwd=ROOT, stdout=subprocess.DEVNULL,
+                               stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 240
+        while not checkpoint.exists() and process.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert process.poll() is None, f"the run ended before its first checkpoint:\n{process.stderr.read()[-2000:]}"
+        os.killpg(process.pid, signal.SIGKILL)
+    finally:
+        process.wait()
+    killed_at = load_checkpoint(checkpoint)["counters"]
+    assert 0 < killed_at["frames"] < 16_000
+    assert not (tmp_path / "summary.json").exists()
+
+    run(*overrides, "resume=true")
+    rows = read_csv(tmp_path / "student_metrics.csv")
+    frames = [row["frames"] for row in rows]
+    assert frames == sorted(set(frames))  # no evaluation repeated
+    assert frames[-1] == 16_000 and all(row["grad_steps"] == row["frames"] for row in rows)
+    assert [r for r in rows if r["frames"] <= killed_at["frames"]] == killed_at["metrics"]
+    final = load_checkpoint(checkpoint)["counters"]
+    assert final["frames"] == final["grad_steps"] == 16_000
+    assert json.loads((tmp_path / "summary.json").read_text())["student"]["frames"] == 16_000
+
+
+@pytest.mark.parametrize("launcher", ["basic", "joblib", "submitit_local"])
+def test_multirun_sweeps(launcher, tmp_path):
+    extra = [] if launcher == "basic" else [f"hydra/launcher={launcher}"]
+    if launcher == "joblib":
+        extra.append("hydra.launcher.n_jobs=2")
+    if launcher == "submitit_local":
+        extra += ["hydra.launcher.timeout_min=5", "hydra.launcher.cpus_per_task=1"]
+    run("--multirun", *TINY, "distill=false", "dfa_source=ground_truth", "seed=0,1", *extra,
+        f"hydra.sweep.dir={tmp_path}")
+    runs = sorted(p.parent for p in tmp_path.rglob("summary.json"))
+    assert [json.loads((p / "summary.json").read_text())["config"]["seed"] for p in runs] == [0, 1]
+    if launcher == "basic":  # the sweep's report: one row over both seeds
+        table = subprocess.run([sys.executable, str(ROOT / "experiments" / "report.py"), str(tmp_path)], cwd=ROOT,
+                               capture_output=True, text=True, check=True).stdout
+        assert "| dungeon_quest | qlearning | no_distill (true DFA) | 2 |" in table

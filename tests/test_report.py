@@ -1,0 +1,93 @@
+"""``experiments/report.py``: rliable-style statistics across seeds, on hand-made runs."""
+
+from __future__ import annotations
+
+import csv
+import importlib.util
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+ROOT = Path(__file__).resolve().parents[1]
+spec = importlib.util.spec_from_file_location("report_script", ROOT / "experiments" / "report.py")
+report = sys.modules.setdefault("report_script", importlib.util.module_from_spec(spec))
+spec.loader.exec_module(report)
+
+finite = st.floats(-1e6, 1e6, allow_nan=False)
+
+
+@given(st.lists(finite, min_size=1, max_size=40))
+def test_iqm_lies_between_the_quartiles_and_ignores_order(values):
+    x = np.array(values)
+    result = report.iqm(x)
+    assert np.quantile(x, 0.25) - 1e-6 <= result <= np.quantile(x, 0.75) + 1e-6
+    assert report.iqm(x[::-1]) == pytest.approx(result)
+
+
+def test_iqm_trims_a_quarter_from_each_end():
+    assert report.iqm(np.array([100.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, -100.0])) == pytest.approx(3.5)
+    assert report.iqm(np.array([[1.0, 2.0, 3.0, 4.0], [0.0, 0.0, 0.0, 8.0]]), axis=1).tolist() == [2.5, 0.0]
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.lists(st.lists(finite, min_size=1, max_size=12), min_size=1, max_size=4))
+def test_bootstrap_interval_brackets_resampled_statistics(strata):
+    arrays = [np.array(s) for s in strata]
+    centre, low, high = report.bootstrap_ci(arrays)
+    pooled = np.concatenate(arrays)
+    assert low <= high
+    assert pooled.min() - 1e-6 <= low and high <= pooled.max() + 1e-6
+    assert report.bootstrap_ci(arrays) == (centre, low, high)  # fixed generator: reproducible
+
+
+def test_bootstrap_of_constant_runs_is_a_point():
+    assert report.bootstrap_ci([np.full(5, 0.9), np.full(3, 0.9)]) == pytest.approx((0.9, 0.9, 0.9))
+
+
+def fake_run(root: Path, env: str, method: dict, seed: int, success: list[float]) -> None:
+    out = root / f"{env}-{method['baseline']}-{method['distill']}-{seed}"
+    out.mkdir(parents=True)
+    frames = [i * 1000 for i in range(len(success))]
+    first = next((f for f, s in zip(frames, success) if s >= 0.9), None)
+    rows = [{"frames": f, "grad_steps": f, "success_rate": s, "reward_per_episode": s, "steps_per_episode": 10.0,
+             "reward_per_step": s / 10} for f, s in zip(frames, success)]
+    with open(out / "student_metrics.csv", "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    summary = {"config": {"env": {"name": env}, "algo": {"algo": "qlearning"}, "seed": seed, "dfa_source": "learned",
+                          **method},
+               "dataset": {"steps": 5000}, "dfa": {"states": 8, "equivalent_to_truth": seed != 2},
+               "student": {"frames_to_90": first, "success_auc": 0.5, **rows[-1]}}
+    (out / "summary.json").write_text(json.dumps(summary))
+    (out / "timings.json").write_text(json.dumps({"student": 12.0}))
+
+
+def test_report_tables_figures_and_per_seed_csv(tmp_path, capsys):
+    distill, plain = {"baseline": "automaton", "distill": True}, {"baseline": "automaton", "distill": False}
+    for seed in range(3):
+        fake_run(tmp_path / "sweep", "dungeon_quest", distill, seed, [0.0, 1.0, 1.0])
+        fake_run(tmp_path / "sweep", "dungeon_quest", plain, seed, [0.0, 0.0, 1.0 if seed else 0.0])
+    out = tmp_path / "docs" / "tables.md"
+    out.parent.mkdir()
+    assert report.main([str(tmp_path / "sweep"), "--out", str(out), "--figures", str(tmp_path / "fig")]) == 0
+    text = out.read_text()
+    assert text == capsys.readouterr().out.rstrip("\n") + "\n"
+    distill_row = next(line for line in text.splitlines() if "| distill |" in line)
+    plain_row = next(line for line in text.splitlines() if "| no_distill |" in line)
+    assert "| 1k [1k, 1k] | 3/3 |" in distill_row
+    assert "| 2/3 |" in plain_row and "[8] (2/3)" in plain_row  # seed 2's DFA differs from the truth
+    with open(out.with_name("runs.csv"), newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 6 and {r["frames_to_90"] for r in rows if r["method"] == "no_distill"} == {"2000"}
+    assert (tmp_path / "fig" / "dungeon_quest.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_report_refuses_a_directory_without_runs(tmp_path):
+    with pytest.raises(SystemExit):
+        report.main([str(tmp_path)])

@@ -1,0 +1,101 @@
+"""Training checkpoints: everything :func:`~torchrl_automaton.trainers.train` needs to resume.
+
+A checkpoint holds the loss module's ``state_dict`` (networks, target networks, the
+distillation tables and η), every optimizer, the exploration module (ε / σ annealing), the
+target updater's counter, the replay buffer, the frame and gradient-step counts, the evaluation
+records so far and the torch RNG state. It is written atomically (a kill while writing leaves
+the previous checkpoint intact) and refuses to resume a run with a different configuration.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+from dataclasses import asdict
+from typing import Any
+
+import torch
+from torchrl.data import TensorDictReplayBuffer
+
+from torchrl_automaton._atomic import write_atomic
+from torchrl_automaton.trainers.builders import Agent
+from torchrl_automaton.trainers.config import TrainConfig
+
+__all__ = ["load_checkpoint", "restore_checkpoint", "save_checkpoint"]
+
+_FORMAT = "torchrl_automaton.train_checkpoint"
+_VERSION = 1
+# Fields that may differ between the killed run and its resumption without changing its numbers.
+_FREE_FIELDS = ("progress",)
+
+
+def _config_dict(cfg: TrainConfig) -> dict[str, Any]:
+    data = asdict(cfg)
+    data["hidden"] = list(data["hidden"])
+    for name in _FREE_FIELDS:
+        data.pop(name)
+    return data
+
+
+def save_checkpoint(path: str | os.PathLike, cfg: TrainConfig, agent: Agent, buffer: TensorDictReplayBuffer,
+                    counters: dict[str, Any]) -> None:
+    """Write the resumable state of a run to ``path`` atomically.
+
+    ``counters`` holds the loop's own state (``frames``, ``grad_steps``, ``metrics``,
+    ``last_eval``, ...); it is returned as is by :func:`restore_checkpoint`.
+    """
+    updater = agent.target_updater
+    state = {
+        "format": _FORMAT,
+        "version": _VERSION,
+        "config": _config_dict(cfg),
+        "loss": agent.loss.state_dict(),
+        "optimizers": [opt.state_dict() for opt, _, _ in agent.optimizers],
+        "exploration": agent.exploration.state_dict(),
+        "updater_counter": getattr(updater, "counter", None),
+        "buffer": buffer.state_dict(),
+        "counters": counters,
+        "torch_rng": torch.get_rng_state(),
+    }
+    stream = io.BytesIO()
+    torch.save(state, stream)
+    write_atomic(path, stream.getvalue())
+
+
+def load_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
+    """Read a checkpoint written by :func:`save_checkpoint` (raises ``ValueError`` if it is not one)."""
+    if not os.path.isfile(path):
+        raise ValueError(f"checkpoint {os.fspath(path)!r} does not exist")
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as err:  # torch raises many types on a truncated or foreign file
+        raise ValueError(f"{os.fspath(path)!r} is not a readable training checkpoint: {err}") from err
+    if not isinstance(state, dict) or state.get("format") != _FORMAT:
+        raise ValueError(f"{os.fspath(path)!r} is not a torchrl_automaton training checkpoint")
+    if state.get("version") != _VERSION:
+        raise ValueError(f"checkpoint {os.fspath(path)!r} has version {state.get('version')!r}, "
+                         f"this library reads version {_VERSION}")
+    return state
+
+
+def restore_checkpoint(state: dict[str, Any], cfg: TrainConfig, agent: Agent,
+                       buffer: TensorDictReplayBuffer) -> dict[str, Any]:
+    """Load a checkpoint into a freshly built ``agent`` and ``buffer``; return its counters.
+
+    Raises ``ValueError`` naming the fields if ``cfg`` differs from the checkpoint's
+    configuration (a resumed run must be the run that was interrupted).
+    """
+    saved, current = state["config"], _config_dict(cfg)
+    changed = sorted(k for k in saved.keys() | current.keys() if saved.get(k) != current.get(k))
+    if changed:
+        detail = ", ".join(f"{k}: {saved.get(k)!r} → {current.get(k)!r}" for k in changed)
+        raise ValueError(f"cannot resume: the configuration differs from the checkpoint's ({detail})")
+    agent.loss.load_state_dict(state["loss"])
+    for (opt, _, _), opt_state in zip(agent.optimizers, state["optimizers"], strict=True):
+        opt.load_state_dict(opt_state)
+    agent.exploration.load_state_dict(state["exploration"])
+    if state["updater_counter"] is not None:
+        agent.target_updater.counter = state["updater_counter"]
+    buffer.load_state_dict(state["buffer"])
+    torch.set_rng_state(state["torch_rng"])
+    return state["counters"]

@@ -1,0 +1,83 @@
+"""Learning-curve figures in the style of the paper: reward/episode, steps/episode, reward/step
+and success rate against env frames, from :attr:`TrainResult.metrics` records. Used by
+``experiments/train.py`` (one run) and ``experiments/report.py`` (a band across seeds)."""
+
+from __future__ import annotations
+
+import io
+import os
+from collections.abc import Mapping, Sequence
+
+from torchrl_automaton._atomic import write_atomic
+
+__all__ = ["ROWS", "plot_bands", "plot_runs"]
+
+#: (metric, axis label) of each row, top to bottom
+ROWS: tuple[tuple[str, str], ...] = (
+    ("reward_per_episode", "reward / episode"),
+    ("steps_per_episode", "steps / episode"),
+    ("reward_per_step", "reward / step"),
+    ("success_rate", "success rate"),
+)
+
+
+def _pyplot():
+    # Imported on first use, with a non-interactive backend: training never needs a display.
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, path: str | os.PathLike) -> None:
+    stream = io.BytesIO()
+    fig.savefig(stream, format="png", dpi=110, bbox_inches="tight")
+    _pyplot().close(fig)
+    write_atomic(path, stream.getvalue())
+
+
+def plot_runs(curves: Mapping[str, Sequence[Mapping[str, float]]], path: str | os.PathLike, title: str) -> None:
+    """One line per labelled run; each run is a list of evaluation records (``frames`` + :data:`ROWS`).
+
+    Example:
+        >>> import tempfile, os
+        >>> records = [{"frames": 0, "success_rate": 0.0, "reward_per_episode": 0.0, "steps_per_episode": 50.0,
+        ...             "reward_per_step": 0.0}, {"frames": 100, "success_rate": 1.0, "reward_per_episode": 1.0,
+        ...             "steps_per_episode": 14.0, "reward_per_step": 0.07}]
+        >>> path = os.path.join(tempfile.mkdtemp(), "curves.png")
+        >>> plot_runs({"teacher": records}, path, "a run")
+        >>> open(path, "rb").read(4)
+        b'\x89PNG'
+    """
+    fig, axes = _pyplot().subplots(len(ROWS), 1, figsize=(6, 8), sharex=False)
+    for label, records in curves.items():
+        frames = [r["frames"] for r in records]
+        for ax, (metric, _) in zip(axes, ROWS):
+            ax.plot(frames, [r[metric] for r in records], marker=".", label=label)
+    for ax, (_, name) in zip(axes, ROWS):
+        ax.set_ylabel(name)
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("env frames")
+    axes[0].set_title(title)
+    axes[0].legend(fontsize=8)
+    _save(fig, path)
+
+
+def plot_bands(bands: Mapping[str, Mapping[str, tuple[Sequence[float], Sequence[float], Sequence[float], Sequence[float]]]],
+               path: str | os.PathLike, title: str) -> None:
+    """One line and band per method: ``bands[method][metric] = (frames, centre, low, high)``."""
+    fig, axes = _pyplot().subplots(len(ROWS), 1, figsize=(6, 8))
+    for label, metrics in bands.items():
+        for ax, (metric, _) in zip(axes, ROWS):
+            frames, centre, low, high = metrics[metric]
+            (line,) = ax.plot(frames, centre, label=label)
+            ax.fill_between(frames, low, high, color=line.get_color(), alpha=0.2)
+    for ax, (_, name) in zip(axes, ROWS):
+        ax.set_ylabel(name)
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("env frames (student)")
+    axes[0].set_title(title)
+    axes[0].legend(fontsize=8)
+    _save(fig, path)
