@@ -354,10 +354,31 @@ def main(cfg: Config) -> dict:
 
     write_json(out / "summary.json", summary)
     write_json(out / "timings.json", {k: round(v, 3) for k, v in seconds.items()})
-    written = sorted(p.name + ("/" if p.is_dir() else "") for p in out.iterdir() if p.name != ".hydra")
-    print(f"Done in {sum(seconds.values()):.0f} s ({', '.join(f'{k} {v:.0f} s' for k, v in seconds.items())}). "
-        f"Wrote {out}: {', '.join(written)}.")
+    print(report_paragraph(cfg, summary, seconds, out))
     return summary
+
+
+def report_paragraph(cfg: Config, summary: dict, seconds: dict[str, float], out: Path) -> str:
+    """The end-of-run report: what was learned, how well the student did, where it all is."""
+    parts = []
+    if "dataset" in summary:
+        parts.append(f"{summary['dataset']['episodes']:,} offline episodes ({summary['dataset']['steps']:,} frames)")
+    if "dfa" in summary:
+        parts.append(f"a {summary['dfa']['states']}-state DFA "
+                     f"({'equivalent to' if summary['dfa']['equivalent_to_truth'] else 'different from'} the true one)")
+    if "teacher" in summary:
+        parts.append(f"a teacher at {summary['teacher']['success_rate']:.0%} success in the surrogate")
+    if "student" in summary:
+        student = summary["student"]
+        reached = (f"first reached 90% at {student['frames_to_90']:,} frames" if student["frames_to_90"] is not None
+                   else "never reached 90%")
+        method = cfg.baseline + (" + distillation" if cfg.distill else "")
+        parts.append(f"a {cfg.algo.algo} student ({method}) at {student['success_rate']:.0%} greedy success after "
+                     f"{student['frames']:,} frames ({reached}; {student['steps_per_episode']:.1f} steps per episode)")
+    written = sorted(p.name + ("/" if p.is_dir() else "") for p in out.iterdir() if p.name != ".hydra")
+    timing = ", ".join(f"{k} {v:.0f} s" for k, v in seconds.items())
+    return (f"{cfg.env.name}, seed {cfg.seed}: " + "; ".join(parts) + f". Took {sum(seconds.values()):.0f} s "
+            f"({timing}). Wrote {out}: {', '.join(written)}.")
 
 
 if __name__ == "__main__":

@@ -158,7 +158,10 @@ def test_default_config_composes_and_passes_the_checks():
     module, cfg = compose()
     module.check(cfg)
     assert (cfg.env.name, cfg.algo.algo, cfg.distill, cfg.baseline) == ("officeworld", "dqn", True, "automaton")
-    assert cfg.algo.total_frames == cfg.env.frames.dqn and cfg.algo.eps_frames == int(cfg.algo.total_frames * 0.75)
+    # the ${fraction:...} interpolations resolve to frame counts within the budget
+    assert cfg.algo.total_frames == cfg.env.frames.dqn
+    assert 0 < cfg.algo.eps_frames < cfg.algo.total_frames and 0 < cfg.algo.eval_every < cfg.algo.total_frames
+    assert cfg.teacher.total_frames == cfg.env.teacher_frames == cfg.teacher.buffer_size
 
 
 @pytest.mark.parametrize("overrides, message", [
@@ -222,3 +225,19 @@ def test_multirun_sweeps(launcher, tmp_path):
         table = subprocess.run([sys.executable, str(ROOT / "experiments" / "report.py"), str(tmp_path)], cwd=ROOT,
                                capture_output=True, text=True, check=True).stdout
         assert "| dungeon_quest | qlearning | no_distill (true DFA) | 2 |" in table
+
+
+def test_logger_choice(tmp_path):
+    module, _ = compose()
+    logger = module.make_logger("csv", tmp_path, "student")
+    logger.log_scalar("success_rate", 0.5, step=64)
+    assert "0.5" in (tmp_path / "logs" / "student" / "scalars" / "success_rate.csv").read_text()
+    assert module.make_logger("none", tmp_path, "student") is None
+    try:
+        import tensorboard  # noqa: F401
+    except ImportError:
+        with pytest.raises(ValueError, match=r"tensorboard.*\[tensorboard\]"):
+            module.make_logger("tensorboard", tmp_path, "student")
+    else:
+        module.make_logger("tensorboard", tmp_path, "teacher").log_scalar("loss", 1.0, step=1)
+        assert list((tmp_path / "logs" / "teacher").rglob("events.out.tfevents*"))

@@ -111,8 +111,10 @@ def test_dqn_student_officeworld():
     assert result.final["success_rate"] >= 0.9
 
 
-@pytest.mark.xfail(reason="TD3 (+ distillation from a discretized surrogate teacher) has not reached a "
-                          "positive greedy success in 100k-150k frames; see docs/training.md", strict=False)
+@pytest.mark.xfail(reason="TD3/DDPG (+ distillation from a discretized surrogate teacher) have not reached a "
+                          "positive greedy success in 100k-150k frames (<= 24k gradient steps): with Gaussian "
+                          "noise exploration never reaches sword+shield and the saturated actor parks at a "
+                          "wall or a fixed point; see docs/training.md", strict=False)
 def test_td3_distilled_continuous_dungeon_quest():
     from torchrl_automaton.objectives import AutomatonQ, DistillationTD3Loss
     from torchrl_automaton.surrogate import SurrogateEnv, build_surrogate

@@ -1,4 +1,6 @@
-# Double DQN over observation ⊕ one-hot ω, soft target updates, 16 gradient steps per 64 frames.
+# Double DQN over observation ⊕ one-hot ω, soft target updates, 4 gradient steps per 64 frames.
+# OfficeWorld needs ε to stay high (0.3) for the agent to find mail and then the office; with
+# eps_end 0.1 it never reached the office in 300k frames.
 algo: dqn
 total_frames: ${env.frames.dqn}
 target_update: soft
@@ -7,7 +9,7 @@ double_dqn: true
 replay: true
 buffer_size: 200000
 batch_size: 128
-utd: 16
+utd: 4
 lr: 5.0e-4
 gamma: 0.99
 hidden: [128, 128]
@@ -15,7 +17,7 @@ frames_per_batch: 64
 num_envs: 16
 init_random_frames: 2000
 eps_init: 1.0
-eps_end: 0.1
-eps_frames: ${fraction:${.total_frames},0.75}
-eval_every: ${fraction:${.total_frames},0.1}
+eps_end: 0.3
+eps_frames: ${fraction:${.total_frames},0.25}
+eval_every: ${fraction:${.total_frames},0.05}
 eval_episodes: 16

@@ -11,6 +11,6 @@ grid_shape: [5, 5]        # φ_s of student_abstracted on the plane: discretizat
 teacher_frames: 20000     # tabular teacher in surrogate ⊗ DFA
 frames:                   # student env frames per algo
   qlearning: 60000
-  dqn: 200000
+  dqn: 600000
   ddpg: 100000
   td3: 100000
