@@ -74,6 +74,7 @@ class EnvConfig:
     name: str = MISSING
     time_limit: int | None = None          # the student env's; null: the env's default
     step_cost: float = 0.01                # product-reward cost per non-terminal step
+    shaping: bool = True                   # product reward: potential shaping from the DFA
     random_start: bool = False             # training rows start anywhere (evaluation: the map's start)
     surrogate_source: str = "teacher_env"  # teacher_env | student_abstracted
     factor: int = 2                        # φ_s of student_abstracted (grid coarsening)
@@ -285,7 +286,7 @@ def main(cfg: Config) -> dict:
 
             def teacher_env(batch_size: int, seed: int):
                 env = SurrogateEnv(model, time_limit=teacher_time_limit, batch_size=[batch_size], seed=seed)
-                return make_agent_env(env, teacher_cfg, dfa, step_cost=cfg.env.step_cost)
+                return make_agent_env(env, teacher_cfg, dfa, step_cost=cfg.env.step_cost, shaping=cfg.env.shaping)
 
             teacher = train(teacher_env, teacher_cfg, eval_reward_key="reward",
                             logger=make_logger(cfg.logger, out, "teacher"), description="teacher")
@@ -323,7 +324,8 @@ def main(cfg: Config) -> dict:
             base = make_env(cfg.env.name, batch_size=[batch_size], seed=seed, **env_kwargs, **start_anywhere)
             if not automaton_method:
                 return make_agent_env(base, student_cfg)
-            return make_agent_env(base, student_cfg, dfa, step_cost=cfg.env.step_cost)
+            return make_agent_env(base, student_cfg, dfa, step_cost=cfg.env.step_cost,
+                                  shaping=cfg.env.shaping)
 
         loss_cls, loss_kwargs = None, None
         if cfg.distill:
