@@ -59,12 +59,20 @@ def bootstrap_ci(strata: list[np.ndarray], statistic=iqm, rng_seed: int = 0) -> 
 
 
 def method_name(config: dict) -> str:
+    """The method and any deviation from the defaults that changes it (ablations)."""
     name = config["baseline"]
     if config["baseline"] == "automaton":
         name = "distill" if config["distill"] else "no_distill"
+    variants = []
     if config["baseline"] in ("automaton", "crm") and config["dfa_source"] == "ground_truth":
-        name += " (true DFA)"
-    return name
+        variants.append("true DFA")
+    if config["distill"] and config.get("distill_rho", 0.99) != 0.99:
+        variants.append(f"ρ={config['distill_rho']}")
+    if config["distill"] and not config.get("distill_init", True) and config["algo"]["algo"] == "qlearning":
+        variants.append("no table init")
+    if not config["env"].get("shaping", True):
+        variants.append("no shaping")
+    return name + (f" ({', '.join(variants)})" if variants else "")
 
 
 def load_runs(roots: list[Path]) -> list[dict]:

@@ -88,6 +88,15 @@ def test_report_tables_figures_and_per_seed_csv(tmp_path, capsys):
     assert (tmp_path / "fig" / "dungeon_quest.png").read_bytes()[:4] == b"\x89PNG"
 
 
+def test_method_names_spell_out_ablations():
+    base = {"baseline": "automaton", "distill": True, "dfa_source": "learned", "distill_rho": 0.99,
+            "distill_init": True, "algo": {"algo": "qlearning"}, "env": {"shaping": True}}
+    assert report.method_name(base) == "distill"
+    assert report.method_name({**base, "distill": False, "dfa_source": "ground_truth"}) == "no_distill (true DFA)"
+    assert report.method_name({**base, "distill_rho": 0.9, "env": {"shaping": False}}) == "distill (ρ=0.9, no shaping)"
+    assert report.method_name({**base, "baseline": "qas", "distill": False}) == "qas"
+
+
 def test_report_refuses_a_directory_without_runs(tmp_path):
     with pytest.raises(SystemExit):
         report.main([str(tmp_path)])
