@@ -3,7 +3,8 @@
 ``train(env_fn, cfg)`` runs ``Collector`` → replay buffer → TorchRL loss (``DQNLoss`` for
 tabular Q-learning and DQN, ``DDPGLoss``, ``TD3Loss``, or a distillation subclass passed as
 ``loss_cls``) with a periodic greedy evaluation (success rate, reward per episode, steps per
-episode, reward per step against env frames). See ``docs/training.md``.
+episode, reward per step against env frames), atomic checkpoints and ``resume=True``
+(:mod:`~torchrl_automaton.trainers.checkpoint`). See ``docs/training.md``.
 
 Example:
     >>> from torchrl_automaton.envs import make_env
