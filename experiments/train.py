@@ -44,6 +44,7 @@ from hydra.core.config_store import ConfigStore
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import MISSING, OmegaConf
 
+from torchrl_automaton._atomic import write_atomic
 from torchrl_automaton.automata import DFA, rpni
 from torchrl_automaton.data import BehaviourConfig, OfflineDataset, collect_dataset
 from torchrl_automaton.envs import ENV_NAMES, make_env
@@ -146,14 +147,10 @@ def check(cfg: Config) -> None:
 
 
 def write_json(path: Path, data: dict) -> None:
-    from torchrl_automaton._atomic import write_atomic
-
     write_atomic(path, (json.dumps(data, indent=1, sort_keys=True) + "\n").encode())
 
 
 def write_csv(path: Path, rows: list[dict[str, float]]) -> None:
-    from torchrl_automaton._atomic import write_atomic
-
     stream = io.StringIO()
     writer = csv.DictWriter(stream, fieldnames=list(rows[0]))
     writer.writeheader()
@@ -293,8 +290,6 @@ def main(cfg: Config) -> dict:
             automaton_q = AutomatonQ.from_experience(teacher.replay_buffer[:], teacher.agent.policy[0],
                                                      dfa.num_states, dfa.alphabet_size, alphabet=dfa.alphabet)
             teacher_metrics = teacher.metrics
-            from torchrl_automaton._atomic import write_atomic
-
             stream = io.BytesIO()
             torch.save({"loss": teacher.agent.loss.state_dict(), "automaton_q": automaton_q.state_dict(),
                         "metrics": teacher_metrics, "config": dataclasses.asdict(teacher_cfg)}, stream)
@@ -340,8 +335,6 @@ def main(cfg: Config) -> dict:
         student = train(env, student_cfg, eval_env=student_env(student_cfg.eval_episodes, student_cfg.seed + 1),
                         agent=agent, logger=make_logger(cfg.logger, out, "student"), description="student",
                         checkpoint_path=checkpoint, checkpoint_every=cfg.checkpoint_every, resume=cfg.resume)
-        from torchrl_automaton._atomic import write_atomic
-
         stream = io.BytesIO()
         torch.save({"loss": student.agent.loss.state_dict(), "config": dataclasses.asdict(student_cfg)}, stream)
         write_atomic(out / "student.pt", stream.getvalue())
