@@ -5,9 +5,8 @@ from __future__ import annotations
 import random
 from collections import deque
 
-import torch
 
-from torchrl_automaton.automata.dfa import DFA, Output
+from torchrl_automaton.automata.dfa import DFA
 
 __all__ = ["random_dfa", "label_prefixes", "characteristic_sample", "random_strings"]
 
