@@ -44,7 +44,7 @@ from hydra.core.config_store import ConfigStore
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import MISSING, OmegaConf
 
-from torchrl_automaton._atomic import write_atomic
+from torchrl_automaton._atomic import torch_save_atomic, write_atomic
 from torchrl_automaton.automata import DFA, rpni
 from torchrl_automaton.data import BehaviourConfig, OfflineDataset, collect_dataset
 from torchrl_automaton.envs import ENV_NAMES, make_env
@@ -290,10 +290,8 @@ def main(cfg: Config) -> dict:
             automaton_q = AutomatonQ.from_experience(teacher.replay_buffer[:], teacher.agent.policy[0],
                                                      dfa.num_states, dfa.alphabet_size, alphabet=dfa.alphabet)
             teacher_metrics = teacher.metrics
-            stream = io.BytesIO()
-            torch.save({"loss": teacher.agent.loss.state_dict(), "automaton_q": automaton_q.state_dict(),
-                        "metrics": teacher_metrics, "config": dataclasses.asdict(teacher_cfg)}, stream)
-            write_atomic(out / "teacher.pt", stream.getvalue())
+            torch_save_atomic({"loss": teacher.agent.loss.state_dict(), "automaton_q": automaton_q.state_dict(),
+                               "metrics": teacher_metrics, "config": dataclasses.asdict(teacher_cfg)}, out / "teacher.pt")
         if automaton_q.num_states != dfa.num_states or automaton_q.alphabet_size != dfa.alphabet_size:
             raise ValueError(f"the teacher's AutomatonQ is {automaton_q.num_states}×{automaton_q.alphabet_size} but "
                              f"the DFA has {dfa.num_states} states × {dfa.alphabet_size} symbols (teacher_path from "
@@ -335,9 +333,8 @@ def main(cfg: Config) -> dict:
         student = train(env, student_cfg, eval_env=student_env(student_cfg.eval_episodes, student_cfg.seed + 1),
                         agent=agent, logger=make_logger(cfg.logger, out, "student"), description="student",
                         checkpoint_path=checkpoint, checkpoint_every=cfg.checkpoint_every, resume=cfg.resume)
-        stream = io.BytesIO()
-        torch.save({"loss": student.agent.loss.state_dict(), "config": dataclasses.asdict(student_cfg)}, stream)
-        write_atomic(out / "student.pt", stream.getvalue())
+        torch_save_atomic({"loss": student.agent.loss.state_dict(), "config": dataclasses.asdict(student_cfg)},
+                          out / "student.pt")
         write_csv(out / "student_metrics.csv", student.metrics)
         label = f"{student_cfg.algo} {cfg.baseline}" + (" + distillation" if cfg.distill else "")
         plot_runs({label: student.metrics}, out / "curves.png", f"{cfg.env.name}: student")

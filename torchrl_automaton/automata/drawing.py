@@ -27,15 +27,14 @@ def _layers(dfa: "DFA") -> list[int]:
 def draw_dfa(dfa: "DFA", path: Path, hide_self_loops: bool = True) -> None:
     """Columns by BFS depth, one circle per state, one arrow per (state, successor) pair
     labelled with all the symbols that take it; written atomically as PNG."""
-    import io
-
+    
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from matplotlib.patches import Circle, FancyArrowPatch
 
-    from torchrl_automaton._atomic import write_atomic
+    from torchrl_automaton._atomic import savefig_atomic
 
     depth = _layers(dfa)
     columns: dict[int, list[int]] = {}
@@ -82,7 +81,5 @@ def draw_dfa(dfa: "DFA", path: Path, hide_self_loops: bool = True) -> None:
     ax.set_ylim(-height / 2, height / 2)
     ax.set_aspect("equal")
     ax.axis("off")
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=100, bbox_inches="tight")
+    savefig_atomic(fig, path, dpi=100)
     plt.close(fig)
-    write_atomic(path, buffer.getvalue())

@@ -9,7 +9,6 @@ pair with count 0 was never seen and gets no weight in distillation (β = 0).
 
 from __future__ import annotations
 
-import io
 import os
 from collections.abc import Callable, Sequence
 
@@ -18,7 +17,7 @@ from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from tensordict.utils import NestedKey, unravel_key
 
-from torchrl_automaton._atomic import write_atomic
+from torchrl_automaton._atomic import torch_save_atomic
 
 __all__ = ["AutomatonQ"]
 
@@ -342,9 +341,7 @@ class AutomatonQ:
 
     def save(self, path: str | os.PathLike) -> None:
         """Write the table to ``path`` (a torch file) atomically."""
-        buffer = io.BytesIO()
-        torch.save(self.state_dict(), buffer)
-        write_atomic(path, buffer.getvalue())
+        torch_save_atomic(self.state_dict(), path)
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> AutomatonQ:

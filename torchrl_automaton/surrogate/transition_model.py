@@ -21,7 +21,6 @@ Decisions where the paper is silent (documented in ``docs/surrogate.md``):
 
 from __future__ import annotations
 
-import io
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -29,7 +28,7 @@ from typing import TYPE_CHECKING, Any
 
 import torch
 
-from torchrl_automaton._atomic import write_atomic
+from torchrl_automaton._atomic import torch_save_atomic
 from torchrl_automaton.surrogate.abstraction import Abstraction, Identity, abstraction_from_dict
 
 if TYPE_CHECKING:
@@ -300,14 +299,12 @@ class TransitionModel:
     # ------------------------------------------------------------------ disk
     def save(self, path: str | os.PathLike) -> None:
         """Write the model (counts, α, support, grid, info) to one file, atomically."""
-        buffer = io.BytesIO()
-        torch.save({
+        torch_save_atomic({
             "format": _FORMAT, "version": _VERSION,
             "label_counts": self.label_counts, "start_counts": self.start_counts,
             "alphabet": list(self.alphabet), "alpha": self.alpha, "support": self.support,
             "grid_shape": list(self.grid_shape) if self.grid_shape else None, "info": self.info,
-        }, buffer)
-        write_atomic(path, buffer.getvalue())
+        }, path)
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> TransitionModel:

@@ -9,7 +9,6 @@ the previous checkpoint intact) and refuses to resume a run with a different con
 
 from __future__ import annotations
 
-import io
 import os
 from dataclasses import asdict
 from typing import Any
@@ -17,7 +16,7 @@ from typing import Any
 import torch
 from torchrl.data import TensorDictReplayBuffer
 
-from torchrl_automaton._atomic import write_atomic
+from torchrl_automaton._atomic import torch_save_atomic
 from torchrl_automaton.trainers.builders import Agent
 from torchrl_automaton.trainers.config import TrainConfig
 
@@ -57,9 +56,7 @@ def save_checkpoint(path: str | os.PathLike, cfg: TrainConfig, agent: Agent, buf
         "counters": counters,
         "torch_rng": torch.get_rng_state(),
     }
-    stream = io.BytesIO()
-    torch.save(state, stream)
-    write_atomic(path, stream.getvalue())
+    torch_save_atomic(state, path)
 
 
 def load_checkpoint(path: str | os.PathLike) -> dict[str, Any]:

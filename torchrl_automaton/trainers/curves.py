@@ -4,11 +4,10 @@ and success rate against env frames, from :attr:`TrainResult.metrics` records. U
 
 from __future__ import annotations
 
-import io
 import os
 from collections.abc import Mapping, Sequence
 
-from torchrl_automaton._atomic import write_atomic
+from torchrl_automaton._atomic import savefig_atomic
 
 __all__ = ["ROWS", "plot_bands", "plot_runs"]
 
@@ -31,11 +30,16 @@ def _pyplot():
     return plt
 
 
-def _save(fig, path: str | os.PathLike) -> None:
-    stream = io.BytesIO()
-    fig.savefig(stream, format="png", dpi=110, bbox_inches="tight")
+def _finish(fig, axes, path: str | os.PathLike, title: str, xlabel: str) -> None:
+    """Label the :data:`ROWS` axes, write the PNG atomically and close the figure."""
+    for ax, (_, name) in zip(axes, ROWS):
+        ax.set_ylabel(name)
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel(xlabel)
+    axes[0].set_title(title)
+    axes[0].legend(fontsize=8)
+    savefig_atomic(fig, path, dpi=110)
     _pyplot().close(fig)
-    write_atomic(path, stream.getvalue())
 
 
 def plot_runs(curves: Mapping[str, Sequence[Mapping[str, float]]], path: str | os.PathLike, title: str) -> None:
@@ -51,18 +55,12 @@ def plot_runs(curves: Mapping[str, Sequence[Mapping[str, float]]], path: str | o
         >>> open(path, "rb").read(4)
         b'\x89PNG'
     """
-    fig, axes = _pyplot().subplots(len(ROWS), 1, figsize=(6, 8), sharex=False)
+    fig, axes = _pyplot().subplots(len(ROWS), 1, figsize=(6, 8))
     for label, records in curves.items():
         frames = [r["frames"] for r in records]
         for ax, (metric, _) in zip(axes, ROWS):
             ax.plot(frames, [r[metric] for r in records], marker=".", label=label)
-    for ax, (_, name) in zip(axes, ROWS):
-        ax.set_ylabel(name)
-        ax.grid(alpha=0.3)
-    axes[-1].set_xlabel("env frames")
-    axes[0].set_title(title)
-    axes[0].legend(fontsize=8)
-    _save(fig, path)
+    _finish(fig, axes, path, title, "env frames")
 
 
 def plot_bands(bands: Mapping[str, Mapping[str, tuple[Sequence[float], Sequence[float], Sequence[float], Sequence[float]]]],
@@ -74,10 +72,4 @@ def plot_bands(bands: Mapping[str, Mapping[str, tuple[Sequence[float], Sequence[
             frames, centre, low, high = metrics[metric]
             (line,) = ax.plot(frames, centre, label=label)
             ax.fill_between(frames, low, high, color=line.get_color(), alpha=0.2)
-    for ax, (_, name) in zip(axes, ROWS):
-        ax.set_ylabel(name)
-        ax.grid(alpha=0.3)
-    axes[-1].set_xlabel("env frames (student)")
-    axes[0].set_title(title)
-    axes[0].legend(fontsize=8)
-    _save(fig, path)
+    _finish(fig, axes, path, title, "env frames (student)")
