@@ -45,6 +45,7 @@ stop_after: null          # collect | rpni | surrogate | teacher: run the stages
 logger: csv               # csv | tensorboard | none (torchrl.record.loggers, under logs/)
 checkpoint_every: 50000   # student frames between resumable checkpoints
 resume: false            # continue the run in this run directory from its student checkpoint
+skip_done: false         # return at once if this run directory's summary.json has this config
 progress: true            # tqdm bar per training stage
 
 hydra:

@@ -24,7 +24,8 @@ data or DFA for ``no_automaton``/``qas`` or with ``dfa_source=ground_truth`` and
 ``dataset_path=``, ``dfa_path=`` and ``teacher_path=`` reuse an earlier run's artifacts;
 ``stop_after=surrogate`` ends after stage 3 (the automaton-learning half alone);
 ``resume=true`` continues an interrupted run in its run directory from the last student
-checkpoint.
+checkpoint; ``skip_done=true`` returns at once where the run directory's ``summary.json``
+already holds this configuration (a re-launched sweep runs only what is missing).
 """
 
 from __future__ import annotations
@@ -120,6 +121,7 @@ class Config:
     logger: str = "csv"
     checkpoint_every: int = 50_000
     resume: bool = False
+    skip_done: bool = False
     progress: bool = True
 
 
@@ -200,6 +202,12 @@ def main(cfg: Config) -> dict:
     summary: dict[str, Any] = {"config": OmegaConf.to_container(cfg, resolve=True)}
     for key in ("dataset_path", "dfa_path", "teacher_path", "resume", "progress", "checkpoint_every", "logger"):
         summary["config"].pop(key)  # where artifacts come from and how runs are logged change no number
+    summary["config"].pop("skip_done")
+    if cfg.skip_done and (out / "summary.json").exists():
+        done = json.loads((out / "summary.json").read_text())
+        if done.get("config") == summary["config"]:
+            print(f"skip_done: {out} already holds this configuration's summary.json")
+            return done
     env_kwargs = {} if cfg.env.time_limit is None else {"time_limit": cfg.env.time_limit}
     truth = make_env(cfg.env.name, **env_kwargs).task_dfa()
     automaton_method = cfg.baseline in ("automaton", "crm")

@@ -91,6 +91,21 @@ def test_reuses_the_stages_of_an_earlier_run(tiny_run, tmp_path):
     assert not (second / "dataset").exists()  # reused, not copied
 
 
+def test_skip_done_skips_only_a_finished_run_of_the_same_config(tiny_run, tmp_path):
+    done = tiny_run / "summary.json"
+    before = done.stat().st_mtime_ns
+    result = run(*TINY, "skip_done=true", f"hydra.run.dir={tiny_run}")
+    assert "skip_done:" in result.stdout and "[student]" not in result.stdout
+    assert done.stat().st_mtime_ns == before
+    # another seed in the same directory is a different run: it trains and replaces the summary
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "summary.json").write_text(done.read_text())
+    result = run(*TINY, "seed=1", "skip_done=true", "stop_after=rpni", f"hydra.run.dir={other}")
+    assert "skip_done:" not in result.stdout
+    assert json.loads((other / "summary.json").read_text())["config"]["seed"] == 1
+
+
 def test_baselines_skip_the_stages_they_do_not_need(tmp_path):
     run(*TINY, "baseline=qas", "distill=false", f"hydra.run.dir={tmp_path / 'qas'}")
     assert set(json.loads((tmp_path / "qas" / "timings.json").read_text())) == {"student"}

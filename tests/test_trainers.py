@@ -174,6 +174,30 @@ def test_counterfactual_transitions_one_per_automaton_state():
         assert torch.equal(cf[index][key], real[key])
 
 
+def test_crm_online_update_is_one_synchronous_update_per_real_transition():
+    # Tabular CRM without replay: the |Ω| counterfactuals of each real transition form one
+    # summed-loss step, in collection order; replayed by hand from the stored transitions.
+    alpha, gamma = 0.5, 0.9
+    cfg = TrainConfig(algo="qlearning", baseline="crm", target_update="none", replay=False, batch_size=1,
+                      lr=alpha, gamma=gamma, total_frames=32, frames_per_batch=32, num_envs=4,
+                      init_random_frames=0, eval_every=0, eval_episodes=1)
+    result = train(env_factory("dungeon_quest", cfg), cfg)
+    table = result.agent.policy[0].module.table.detach()
+    stored = result.replay_buffer[:]
+    copies = make_env("dungeon_quest", role="teacher").task_dfa().num_states
+    assert stored.shape[0] == 32 * copies and result.grad_steps == 32
+    expected = torch.zeros_like(table)  # the table's initial value (q_init 0)
+    real_major = stored.reshape(copies, 32).transpose(0, 1)
+    for row in real_major.unbind(0):  # one real transition: its |Ω| copies at once
+        s, w, a = row["position"], row["automaton_state"], row["action"]
+        s2, w2 = row["next", "position"], row["next", "automaton_state"]
+        r, term = row["next", "reward"].squeeze(-1), row["next", "terminated"].squeeze(-1)
+        target = r + gamma * (~term) * expected[s2, w2].max(-1).values
+        expected[s, w, a] += alpha * (target - expected[s, w, a])
+    torch.testing.assert_close(table, expected, rtol=0, atol=1e-5)
+    assert (table != 0).any()
+
+
 def test_counterfactual_rejects_bad_input():
     dfa = make_env("dungeon_quest").task_dfa()
     from torchrl_automaton.transforms import AutomatonTransform

@@ -297,9 +297,12 @@ def train(
                         losses.append(agent.update(buffer.sample(), result.grad_steps))
                         result.grad_steps += 1
             elif learning:
+                # Chunks in collection order: with batch_size=1 this is online Q-learning. CRM's
+                # |Ω| copies of a real transition touch distinct (s, ω̃, a) entries, so they share
+                # a chunk: with the tabular summed loss, one synchronous update per real transition.
+                online = flat if copies == 1 else flat.reshape(copies, -1).transpose(0, 1).reshape(-1)
                 for _ in range(cfg.utd):
-                    # Chunks in collection order: with batch_size=1 this is online Q-learning.
-                    for chunk in flat.split(cfg.batch_size):
+                    for chunk in online.split(cfg.batch_size * copies):
                         losses.append(agent.update(chunk, result.grad_steps))
                         result.grad_steps += 1
             if losses:

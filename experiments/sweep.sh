@@ -1,0 +1,69 @@
+#!/usr/bin/env bash
+# The results sweep of docs/RESULTS.md, in resumable parts, then the report.
+#
+#   bash experiments/sweep.sh all            # every part, then the report (pip install -e '.[sweep]')
+#   bash experiments/sweep.sh dq_qlearning   # one part; `bash experiments/sweep.sh list` names them
+#   bash experiments/sweep.sh report         # tables, runs.csv and figures from what has finished
+#
+# Every run has skip_done=true: a part that is started again skips the runs whose summary.json
+# already holds their configuration, so an interrupted sweep goes on where it stopped.
+# Environment: JOBS runs at a time through the joblib launcher (default 2); SWEEPS holds the
+# runs (default sweeps/); DOCS receives the report (default docs/); TEN and FIVE are the seed
+# lists; EXTRA adds overrides to every run (e.g. a smaller frame budget, which then changes
+# the run directories and must be reported).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+JOBS=${JOBS:-2}
+SWEEPS=${SWEEPS:-sweeps}
+DOCS=${DOCS:-docs}
+TEN=${TEN:-0,1,2,3,4,5,6,7,8,9}
+FIVE=${FIVE:-0,1,2,3,4}
+read -r -a EXTRA <<< "${EXTRA:-}"
+
+multirun() {  # multirun PART OVERRIDES...: one Hydra multirun into $SWEEPS/PART
+    local part=$1
+    shift
+    python experiments/train.py -m "$@" "${EXTRA[@]}" progress=false skip_done=true logger=none \
+        hydra/launcher=joblib hydra.launcher.n_jobs="$JOBS" hydra.sweep.dir="$SWEEPS/$part"
+}
+
+methods() {  # methods PART ENV ALGO SEEDS: the five methods of the comparison
+    local part=$1 env=$2 algo=$3 seeds=$4
+    multirun "$part/automaton" env="$env" algo="$algo" seed="$seeds" distill=true,false
+    multirun "$part/baselines" env="$env" algo="$algo" seed="$seeds" distill=false baseline=qas,crm
+    multirun "$part/true_dfa" env="$env" algo="$algo" seed="$seeds" distill=true dfa_source=ground_truth
+}
+
+part() {
+    case $1 in
+        dq_qlearning) methods "$1" dungeon_quest qlearning "$TEN" ;;
+        ow_qlearning) methods "$1" officeworld qlearning "$TEN" ;;
+        bc_qlearning) methods "$1" blind_craftsman qlearning "$FIVE" ;;
+        bb_qlearning) methods "$1" building_bridge qlearning "$FIVE" ;;
+        dq_dqn) methods "$1" dungeon_quest dqn "$TEN" ;;
+        ow_dqn) methods "$1" officeworld dqn "$TEN" ;;
+        bc_dqn) methods "$1" blind_craftsman dqn "$FIVE" ;;
+        bb_dqn) methods "$1" building_bridge dqn "$FIVE" ;;
+        continuous_td3) methods "$1" dungeon_quest_continuous td3 "$FIVE" ;;
+        continuous_ddpg) methods "$1" dungeon_quest_continuous ddpg "$FIVE" ;;
+        ablations)  # why distillation helps or not: reward shaping, β schedule, table initialisation
+            multirun "$1/sparse" env=dungeon_quest,officeworld algo=qlearning seed="$TEN" env.shaping=false \
+                distill=true,false
+            multirun "$1/sparse_5" env=blind_craftsman,building_bridge algo=qlearning seed="$FIVE" \
+                env.shaping=false distill=true,false
+            multirun "$1/sparse_noinit" env=dungeon_quest algo=qlearning seed="$TEN" env.shaping=false \
+                distill=true distill_init=false
+            multirun "$1/rho" env=dungeon_quest algo=qlearning seed="$TEN" distill=true distill_rho=0.9,0.999 ;;
+        report)
+            python experiments/report.py "$SWEEPS" --out "$DOCS/results/tables.md" --figures "$DOCS/img/results" ;;
+        *) echo "unknown part '$1'; the parts: $PARTS report" >&2; exit 2 ;;
+    esac
+}
+
+PARTS="dq_qlearning ow_qlearning bc_qlearning bb_qlearning ablations dq_dqn ow_dqn bc_dqn bb_dqn continuous_td3 continuous_ddpg"
+case ${1:-} in
+    all) for p in $PARTS report; do part "$p"; done ;;
+    list) echo "$PARTS report" ;;
+    "") echo "usage: bash experiments/sweep.sh all|list|PART..." >&2; exit 2 ;;
+    *) for p in "$@"; do part "$p"; done ;;
+esac
