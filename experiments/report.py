@@ -138,7 +138,25 @@ def tables(runs: list[dict]) -> str:
         strata = {k: [np.array([r[k] for r in rs], dtype=float) for rs in by_env.values()] for k in ("final_success", "auc")}
         lines.append(f"| {algo} | {method} | {len(by_env)} | {sum(len(v) for v in by_env.values())} "
                      f"| {fmt(*bootstrap_ci(strata['final_success']))} | {fmt(*bootstrap_ci(strata['auc']))} |")
+    lines += ["", stage_seconds(groups)]
     return "\n".join(lines) + "\n"
+
+
+STAGES = ("collect", "rpni", "surrogate", "teacher", "student")
+
+
+def stage_seconds(groups: dict[tuple, list[dict]]) -> str:
+    """Median wall-clock seconds per stage of each (env, algo, method); — where a method skips it."""
+    lines = ["| env | algo | method | " + " | ".join(f"{s} s" for s in STAGES) + " | total s |",
+             "|---|---|---|" + "---:|" * (len(STAGES) + 1)]
+    for (env, algo, method), group in sorted(groups.items()):
+        cells = []
+        for stage in STAGES:
+            times = [r["seconds"][stage] for r in group if stage in r["seconds"]]
+            cells.append(f"{np.median(times):.1f}" if times else "—")
+        total = np.median([sum(r["seconds"].values()) for r in group])
+        lines.append(f"| {env} | {algo} | {method} | " + " | ".join(cells) + f" | {total:.0f} |")
+    return "\n".join(lines)
 
 
 def curve_bands(runs: list[dict]) -> dict[str, dict[str, tuple]]:
@@ -176,10 +194,11 @@ def main(argv: list[str] | None = None) -> int:
         write_atomic(args.out, text.encode())
         stream = io.StringIO()
         fields = ["env", "algo", "method", "seed", "budget", "frames_to_90", "reached", "final_success", "auc",
-                  "dataset_frames", "dfa_states", "dfa_equivalent", "dir"]
+                  "dataset_frames", "dfa_states", "dfa_equivalent", *(f"{s}_s" for s in STAGES), "dir"]
         writer = csv.DictWriter(stream, fieldnames=fields, extrasaction="ignore")
         writer.writeheader()
-        writer.writerows(sorted(runs, key=lambda r: (r["env"], r["algo"], r["method"], r["seed"])))
+        for run in sorted(runs, key=lambda r: (r["env"], r["algo"], r["method"], r["seed"])):
+            writer.writerow({**run, **{f"{s}_s": run["seconds"].get(s, "") for s in STAGES}})
         write_atomic(args.out.with_name("runs.csv"), stream.getvalue().encode())
     if args.figures is not None:
         args.figures.mkdir(parents=True, exist_ok=True)

@@ -65,7 +65,7 @@ def fake_run(root: Path, env: str, method: dict, seed: int, success: list[float]
                "dataset": {"steps": 5000}, "dfa": {"states": 8, "equivalent_to_truth": seed != 2},
                "student": {"frames_to_90": first, "success_auc": 0.5, **rows[-1]}}
     (out / "summary.json").write_text(json.dumps(summary))
-    (out / "timings.json").write_text(json.dumps({"student": 12.0}))
+    (out / "timings.json").write_text(json.dumps({"teacher": 3.0, "student": 12.0 + seed}))
 
 
 def test_report_tables_figures_and_per_seed_csv(tmp_path, capsys):
@@ -85,6 +85,10 @@ def test_report_tables_figures_and_per_seed_csv(tmp_path, capsys):
     with open(out.with_name("runs.csv"), newline="") as fh:
         rows = list(csv.DictReader(fh))
     assert len(rows) == 6 and {r["frames_to_90"] for r in rows if r["method"] == "no_distill"} == {"2000"}
+    assert {r["student_s"] for r in rows} == {"12.0", "13.0", "14.0"} and {r["collect_s"] for r in rows} == {""}
+    stage_row = next(line for line in text.splitlines() if line.startswith("| dungeon_quest | qlearning | distill |")
+                     and line.count("|") == 10)
+    assert stage_row.endswith("| — | — | — | 3.0 | 13.0 | 16 |")  # medians; collect/rpni/surrogate not run
     assert (tmp_path / "fig" / "dungeon_quest.png").read_bytes()[:4] == b"\x89PNG"
 
 

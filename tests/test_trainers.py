@@ -72,6 +72,23 @@ def test_td3_crm_continuous():
     assert train(env_factory("dungeon_quest_continuous", cfg, "student"), cfg).frames == 64
 
 
+@pytest.mark.parametrize("noise", ["gaussian", "ou"])
+def test_continuous_exploration_noise(noise):
+    # The noise is the collected action minus the greedy one (the policy barely moves at lr 1e-12):
+    # OU is temporally correlated, Gaussian is not.
+    cfg = TrainConfig(algo="td3", target_update="soft", noise=noise, ou_theta=3.0, noise_sigma_init=0.5,
+                      noise_sigma_end=0.5, lr=1e-12, total_frames=512, frames_per_batch=64, num_envs=1,
+                      batch_size=8, eval_episodes=1, seed=3)
+    result = train(env_factory("dungeon_quest_continuous", cfg, "student"), cfg)
+    data = result.replay_buffer[:]
+    with torch.no_grad():
+        eps = (data["action"] - result.agent.policy(data.clone())["action"])[:, 0]
+    lag1 = torch.corrcoef(torch.stack([eps[:-1], eps[1:]]))[0, 1]
+    assert (lag1 > 0.8) if noise == "ou" else (abs(lag1) < 0.2), float(lag1)
+    if noise == "ou":
+        assert "is_init" in data.keys()  # the loop added the InitTracker OU resets on
+
+
 # ---------------------------------------------------------------- determinism
 def test_same_seed_same_metrics():
     cfg = TrainConfig(algo="dqn", seed=3, eps_frames=64, **{**TINY, "total_frames": 96})
@@ -272,7 +289,8 @@ def test_csv_logger(tmp_path):
     ("algo", "ppo", ValueError), ("baseline", "magic", ValueError), ("num_envs", 0, ValueError),
     ("frames_per_batch", 10, ValueError), ("lr", -1.0, ValueError), ("gamma", 1.5, ValueError),
     ("total_frames", 1.5, TypeError), ("target_update", "polyak", ValueError), ("hidden", (), ValueError),
-    ("double_dqn", True, ValueError),
+    ("double_dqn", True, ValueError), ("noise", "pink", ValueError), ("ou_theta", 0.0, ValueError),
+    ("ou_theta", "fast", TypeError),
 ])
 def test_bad_config_names_field(field, value, error):
     kwargs = {"algo": "qlearning" if field == "double_dqn" else "dqn", "num_envs": 4, field: value}

@@ -20,6 +20,7 @@ from torchrl.envs import EnvBase
 from torchrl.modules import (
     MLP,
     AdditiveGaussianModule,
+    OrnsteinUhlenbeckProcessModule,
     EGreedyModule,
     QValueModule,
     TanhModule,
@@ -279,9 +280,15 @@ def build_agent(
             (torch.optim.Adam(list(critic_params.values(True, True)), lr=cfg.lr), (critic_key,), 1),
             (torch.optim.Adam(list(loss.actor_network_params.values(True, True)), lr=cfg.lr), ("loss_actor",), period),
         ]
-        exploration = AdditiveGaussianModule(action_spec, sigma_init=cfg.noise_sigma_init,
-                                             sigma_end=cfg.noise_sigma_end,
-                                             annealing_num_steps=max(cfg.noise_frames, 1))
+        if cfg.noise == "ou":
+            # OU's own ε scales the process's noise; annealing it to end/init anneals σ as Gaussian does.
+            exploration = OrnsteinUhlenbeckProcessModule(
+                action_spec, eps_init=1.0, eps_end=cfg.noise_sigma_end / cfg.noise_sigma_init,
+                annealing_num_steps=max(cfg.noise_frames, 1), theta=cfg.ou_theta, sigma=cfg.noise_sigma_init)
+        else:
+            exploration = AdditiveGaussianModule(action_spec, sigma_init=cfg.noise_sigma_init,
+                                                 sigma_end=cfg.noise_sigma_end,
+                                                 annealing_num_steps=max(cfg.noise_frames, 1))
     updater: TargetNetUpdater | None
     if cfg.target_update == "none":
         updater = None

@@ -38,7 +38,11 @@ class TrainConfig:
         lr: learning rate (for ``qlearning`` the tabular α).
         gamma: discount (also the AutomatonTransform shaping γ when the loop builds the env).
         eps_init, eps_end, eps_frames: ε-greedy annealing (discrete) over ``eps_frames`` frames.
-        noise_sigma_init, noise_sigma_end, noise_frames: additive Gaussian exploration (continuous).
+        noise: continuous exploration, ``"gaussian"`` (independent per step) or ``"ou"``
+            (Ornstein–Uhlenbeck, temporally correlated, reset at every episode start).
+        noise_sigma_init, noise_sigma_end, noise_frames: the noise scale σ, annealed linearly
+            over ``noise_frames`` frames (OU: the process's σ times an annealed factor 1 → end/init).
+        ou_theta: the OU mean-reversion rate (time step 0.01, TorchRL's; larger θ forgets sooner).
         target_update: ``"hard"`` (every ``hard_update_period`` gradient steps), ``"soft"``
             (Polyak ``tau``) or ``"none"`` (target = online network; what ``qlearning`` uses).
         double_dqn: double DQN target (``dqn`` only).
@@ -78,6 +82,8 @@ class TrainConfig:
     noise_sigma_init: float = 0.5
     noise_sigma_end: float = 0.1
     noise_frames: int = 20_000
+    noise: str = "gaussian"
+    ou_theta: float = 0.15
     target_update: str = "hard"
     hard_update_period: int = 200
     tau: float = 0.005
@@ -103,6 +109,8 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.algo must be one of {ALGOS}, got {self.algo!r}")
         if self.baseline not in BASELINES:
             raise ValueError(f"TrainConfig.baseline must be one of {BASELINES}, got {self.baseline!r}")
+        if self.noise not in ("gaussian", "ou"):
+            raise ValueError(f"TrainConfig.noise must be 'gaussian' or 'ou', got {self.noise!r}")
         if self.target_update not in ("hard", "soft", "none"):
             raise ValueError(f"TrainConfig.target_update must be 'hard', 'soft' or 'none', got {self.target_update!r}")
         positive = ("total_frames", "frames_per_batch", "num_envs", "buffer_size", "batch_size", "utd",
@@ -118,7 +126,7 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.frames_per_batch ({self.frames_per_batch}) must be a multiple of "
                              f"num_envs ({self.num_envs}): the collector steps all rows together")
         for name in ("lr", "gamma", "eps_init", "eps_end", "noise_sigma_init", "noise_sigma_end", "tau",
-                     "policy_noise", "noise_clip", "q_init"):
+                     "policy_noise", "noise_clip", "q_init", "ou_theta"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise TypeError(f"TrainConfig.{name} must be a real number, got {type(value).__name__}")
@@ -127,6 +135,10 @@ class TrainConfig:
         for name in ("gamma", "eps_init", "eps_end", "tau"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"TrainConfig.{name} must lie in [0, 1], got {getattr(self, name)}")
+        if not self.ou_theta > 0:
+            raise ValueError(f"TrainConfig.ou_theta must be > 0, got {self.ou_theta}")
+        if self.noise == "ou" and not self.noise_sigma_init > 0:
+            raise ValueError(f"TrainConfig.noise_sigma_init must be > 0 with noise='ou', got {self.noise_sigma_init}")
         if not self.hidden or not all(isinstance(h, int) and not isinstance(h, bool) and h > 0 for h in self.hidden):
             raise ValueError(f"TrainConfig.hidden must be a non-empty sequence of positive ints, got {self.hidden!r}")
         if self.double_dqn and self.algo != "dqn":

@@ -18,7 +18,7 @@ from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
-from torchrl.envs import EnvBase, ExplorationType, TransformedEnv, set_exploration_type
+from torchrl.envs import EnvBase, ExplorationType, InitTracker, TransformedEnv, set_exploration_type
 from torchrl.objectives import LossModule
 
 from torchrl_automaton.trainers.baselines import (
@@ -213,6 +213,8 @@ def train(
             eval_env = env_fn(cfg.eval_episodes, cfg.seed + 1)
     else:
         raise TypeError(f"env must be an EnvBase or a factory env_fn(batch_size, seed), got {type(env).__name__}")
+    if not cfg.discrete and cfg.noise == "ou" and "is_init" not in env.observation_spec.keys():
+        env = TransformedEnv(env, InitTracker())  # OU restarts its process where an episode starts
     if tuple(env.batch_size) != (cfg.num_envs,):
         raise ValueError(f"env.batch_size must be [cfg.num_envs] = [{cfg.num_envs}], got {list(env.batch_size)}")
     if not isinstance(eval_env, EnvBase) or eval_env.batch_dims != 1:
