@@ -54,7 +54,9 @@ from torchrl_automaton.objectives import (
     DistillationDDPGLoss,
     DistillationDQNLoss,
     DistillationTD3Loss,
+    fit_critic_prior,
     init_table_from_automaton_q,
+    teacher_state_values,
 )
 from torchrl_automaton.surrogate import SurrogateEnv, build_surrogate, source_role
 from torchrl_automaton.trainers import TrainConfig, build_agent, make_agent_env, train
@@ -141,6 +143,11 @@ def check(cfg: Config) -> None:
                          "distill=false")
     if cfg.baseline in ("no_automaton", "qas") and cfg.dfa_source != "learned":
         raise ValueError(f"baseline={cfg.baseline!r} uses no automaton; dfa_source does not apply")
+    if (cfg.distill and cfg.distill_init and cfg.algo.algo in ("ddpg", "td3")
+            and source_role(cfg.env.surrogate_source) != "student"):
+        raise ValueError(f"distill_init=true for a {cfg.algo.algo} student fits its critic to the teacher's values "
+                         "through φ_s of student states: it needs env.surrogate_source=student_abstracted, got "
+                         f"{cfg.env.surrogate_source!r} (or set distill_init=false)")
     for name in ("algo", "teacher"):
         OmegaConf.to_object(cfg[name]).validate()
     if cfg.algo.algo not in cfg.env.frames:
@@ -284,7 +291,7 @@ def main(cfg: Config) -> dict:
         if cfg.teacher_path is not None:
             saved = torch.load(cfg.teacher_path, map_location="cpu", weights_only=False)
             automaton_q = AutomatonQ.from_state_dict(saved["automaton_q"], source=cfg.teacher_path)
-            teacher_metrics = saved["metrics"]
+            teacher_metrics, teacher_values = saved["metrics"], saved.get("state_values")
         else:
             teacher_cfg = dataclasses.replace(OmegaConf.to_object(cfg.teacher), baseline="no_distill", seed=cfg.seed,
                                               progress=cfg.progress)
@@ -298,8 +305,10 @@ def main(cfg: Config) -> dict:
             automaton_q = AutomatonQ.from_experience(teacher.replay_buffer[:], teacher.agent.policy[0],
                                                      dfa.num_states, dfa.alphabet_size, alphabet=dfa.alphabet)
             teacher_metrics = teacher.metrics
+            teacher_values = teacher_state_values(teacher.agent.policy[0].module)
             torch_save_atomic({"loss": teacher.agent.loss.state_dict(), "automaton_q": automaton_q.state_dict(),
-                               "metrics": teacher_metrics, "config": dataclasses.asdict(teacher_cfg)}, out / "teacher.pt")
+                               "state_values": teacher_values, "metrics": teacher_metrics,
+                               "config": dataclasses.asdict(teacher_cfg)}, out / "teacher.pt")
         if automaton_q.num_states != dfa.num_states or automaton_q.alphabet_size != dfa.alphabet_size:
             raise ValueError(f"the teacher's AutomatonQ is {automaton_q.num_states}×{automaton_q.alphabet_size} but "
                              f"the DFA has {dfa.num_states} states × {dfa.alphabet_size} symbols (teacher_path from "
@@ -338,6 +347,17 @@ def main(cfg: Config) -> dict:
         if cfg.distill and cfg.distill_init and student_cfg.algo == "qlearning":
             # Paper §4.3: the student's Q-table starts from the teacher's automaton-level values.
             init_table_from_automaton_q(agent.policy[0].module, automaton_q)
+        elif cfg.distill and cfg.distill_init and student_cfg.algo in ("ddpg", "td3"):
+            # The actor-critic analogue: the critic starts at the teacher's state values through φ_s.
+            if teacher_values is None:
+                raise ValueError(f"{cfg.teacher_path} holds no 'state_values' (written by an older train.py): "
+                                 "rerun the teacher stage or set distill_init=false")
+            positions = dataset.steps["position"]
+            observation = make_env(cfg.env.name, **env_kwargs).dynamics.observe(positions)
+            mse = fit_critic_prior(agent.loss, observation, model.state_abstraction()(positions), teacher_values,
+                                   env.action_spec_unbatched, seed=cfg.seed)
+            summary["critic_prior"] = {"mse": round(mse, 6), "states": positions.shape[0]}
+            print(f"[student] critic prior fitted to the teacher's state values (MSE {mse:.2g})")
         student = train(env, student_cfg, eval_env=student_env(student_cfg.eval_episodes, student_cfg.seed + 1),
                         agent=agent, logger=make_logger(cfg.logger, out, "student"), description="student",
                         checkpoint_path=checkpoint, checkpoint_every=cfg.checkpoint_every, resume=cfg.resume)

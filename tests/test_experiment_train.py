@@ -117,6 +117,18 @@ def test_baselines_skip_the_stages_they_do_not_need(tmp_path):
         (tmp_path / "half" / "summary.json").read_text())
 
 
+def test_td3_student_starts_from_the_teachers_critic_prior(tmp_path):
+    out = tmp_path / "td3"
+    run("env=dungeon_quest_continuous", "algo=td3", "dataset.episodes=300", "env.teacher_frames=1024",
+        "env.frames.td3=1024", "algo.init_random_frames=512", "progress=false", f"hydra.run.dir={out}")
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["critic_prior"]["states"] == summary["dataset"]["steps"]
+    assert 0.0 <= summary["critic_prior"]["mse"] < 0.05
+    teacher = torch.load(out / "teacher.pt", weights_only=False)
+    assert teacher["state_values"].shape == (25, summary["dfa"]["states"])  # 5×5 cells × ω
+    assert summary["student"]["frames"] == 1024
+
+
 def compose(*overrides):
     """The run's config as Hydra composes it for the command line (schema registered by train.py)."""
     import importlib.util
@@ -186,6 +198,7 @@ def test_default_config_composes_and_passes_the_checks():
     (("distill=false", "algo.lr=-1"), "TrainConfig.lr"),
     (("distill=false", "algo=td3", "algo.double_dqn=true"), "double_dqn"),
     (("baseline=qas", "distill=false", "dfa_source=ground_truth"), "dfa_source"),
+    (("env=dungeon_quest", "algo=td3", "env.surrogate_source=teacher_env"), "student_abstracted"),
 ])
 def test_inconsistent_options_are_refused(overrides, message):
     module, cfg = compose(*overrides)

@@ -89,6 +89,28 @@ def test_continuous_exploration_noise(noise):
         assert "is_init" in data.keys()  # the loop added the InitTracker OU resets on
 
 
+def test_actor_penalty_adds_the_squared_pre_activation_when_the_actor_updates():
+    base = make_env("dungeon_quest_continuous", batch_size=[8], seed=0)
+    env = make_agent_env(base, TrainConfig(algo="td3", target_update="soft"), base.task_dfa())
+    batch = env.rollout(4, break_when_any_done=False).reshape(-1)
+    for penalty in (0.0, 0.5):
+        torch.manual_seed(0)
+        agent = build_agent(env, TrainConfig(algo="td3", target_update="soft", actor_penalty=penalty, policy_delay=2))
+        torch.manual_seed(1)  # TD3's target smoothing noise: the same draw in both calls
+        out = agent.loss(batch.clone())
+        with agent.loss.actor_network_params.to_module(agent.loss.actor_network), torch.no_grad():
+            pre = agent.loss.actor_network(batch.select(*agent.in_keys).clone())["param"]
+        expected = float(out["loss_qvalue"] + out["loss_actor"]) + penalty * float(pre.pow(2).mean())
+        torch.manual_seed(1)
+        assert agent.update(batch.clone(), step=0) == pytest.approx(expected, rel=1e-6)  # the actor is due
+        torch.manual_seed(2)
+        critic_only = float(agent.loss(batch.clone())["loss_qvalue"])
+        torch.manual_seed(2)
+        assert agent.update(batch.clone(), step=1) == pytest.approx(critic_only, rel=1e-6)  # no penalty
+    with pytest.raises(ValueError, match="actor_penalty"):
+        TrainConfig(algo="dqn", actor_penalty=0.1).validate()
+
+
 # ---------------------------------------------------------------- determinism
 def test_same_seed_same_metrics():
     cfg = TrainConfig(algo="dqn", seed=3, eps_frames=64, **{**TINY, "total_frames": 96})

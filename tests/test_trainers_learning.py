@@ -111,35 +111,44 @@ def test_dqn_student_officeworld():
     assert result.final["success_rate"] >= 0.9
 
 
-@pytest.mark.xfail(reason="TD3/DDPG (+ distillation from a discretized surrogate teacher) have not reached a "
-                          "positive greedy success in 100k-150k frames (<= 24k gradient steps): with Gaussian "
-                          "noise exploration never reaches sword+shield and the saturated actor parks at a "
-                          "wall or a fixed point; see docs/training.md", strict=False)
 def test_td3_distilled_continuous_dungeon_quest():
-    from torchrl_automaton.objectives import AutomatonQ, DistillationTD3Loss
+    # The recipe of conf/algo/td3.yaml (docs/training.md "TD3 on continuous Dungeon Quest"):
+    # γ = 0.95 with step cost 1 − γ, the critic prior from the teacher's state values, a small
+    # pre-tanh penalty, utd 16 at batch 256, 150k frames.
+    from torchrl_automaton.data import collect_dataset
+    from torchrl_automaton.objectives import (AutomatonQ, DistillationTD3Loss, fit_critic_prior,
+                                              teacher_state_values)
     from torchrl_automaton.surrogate import SurrogateEnv, build_surrogate
+    from torchrl_automaton.trainers import build_agent
 
+    gamma, step_cost = 0.95, 0.05
     dfa = make_env("dungeon_quest_continuous").task_dfa()
-    teacher_cfg = tabular(total_frames=20_000, eval_every=5_000, eps_frames=10_000, buffer_size=20_000)
-    model = build_surrogate("dungeon_quest_continuous", "student_abstracted", seed=0).model
+    dataset = collect_dataset("dungeon_quest_continuous", "student", 2000, seed=0)
+    model = build_surrogate("dungeon_quest_continuous", "student_abstracted", dataset=dataset, seed=0).model
+    teacher_cfg = tabular(total_frames=20_000, eval_every=5_000, eps_frames=10_000, buffer_size=20_000, gamma=gamma)
 
     def teacher_env(batch_size: int, seed: int):
         env = SurrogateEnv(model, time_limit=200, batch_size=[batch_size], seed=seed)
-        return make_agent_env(env, teacher_cfg, dfa, step_cost=STEP_COST)
+        return make_agent_env(env, teacher_cfg, dfa, step_cost=step_cost)
 
     teacher = train(teacher_env, teacher_cfg, eval_reward_key="reward")
     automaton_q = AutomatonQ.from_experience(teacher.replay_buffer[:], teacher.agent.policy[0],
                                              dfa.num_states, dfa.alphabet_size)
-    cfg = TrainConfig(algo="td3", baseline="distill", target_update="soft", tau=0.005, batch_size=128, utd=8,
-                      lr=1e-3, gamma=GAMMA, total_frames=100_000, frames_per_batch=64, num_envs=16,
-                      eval_every=20_000, noise_sigma_init=0.5, noise_sigma_end=0.1, noise_frames=50_000,
-                      hidden=(128, 128), buffer_size=200_000, init_random_frames=5_000)
+    cfg = TrainConfig(algo="td3", baseline="distill", target_update="soft", tau=0.005, batch_size=256, utd=16,
+                      lr=1e-3, gamma=gamma, total_frames=150_000, frames_per_batch=64, num_envs=16,
+                      eval_every=15_000, noise_sigma_init=0.5, noise_sigma_end=0.1, noise_frames=100_000,
+                      actor_penalty=0.01, hidden=(128, 128), buffer_size=200_000, init_random_frames=5_000)
 
     def env_fn(batch_size: int, seed: int):
         # Training rows start anywhere (exploration); the eval env starts at the map's start.
         base = make_env("dungeon_quest_continuous", batch_size=[batch_size], seed=seed,
                         random_start=seed == cfg.seed)
-        return make_agent_env(base, cfg, dfa, step_cost=STEP_COST)
+        return make_agent_env(base, cfg, dfa, step_cost=step_cost)
 
-    result = train(env_fn, cfg, loss_cls=DistillationTD3Loss, loss_kwargs={"automaton_q": automaton_q, "rho": 0.99})
+    env = env_fn(cfg.num_envs, cfg.seed)
+    agent = build_agent(env, cfg, loss_cls=DistillationTD3Loss, loss_kwargs={"automaton_q": automaton_q, "rho": 0.99})
+    positions = dataset.steps["position"]
+    fit_critic_prior(agent.loss, positions / 10, model.state_abstraction()(positions),
+                     teacher_state_values(teacher.agent.policy[0].module), env.action_spec_unbatched)
+    result = train(env, cfg, eval_env=env_fn(cfg.eval_episodes, cfg.seed + 1), agent=agent)
     assert result.final["success_rate"] > 0.0

@@ -31,6 +31,8 @@ _EXPORTS = {
     "DistillationDDPGLoss": "torchrl_automaton.objectives",
     "DistillationTD3Loss": "torchrl_automaton.objectives",
     "init_table_from_automaton_q": "torchrl_automaton.objectives",
+    "fit_critic_prior": "torchrl_automaton.objectives",
+    "teacher_state_values": "torchrl_automaton.objectives",
     "TrainConfig": "torchrl_automaton.trainers",
     "TrainResult": "torchrl_automaton.trainers",
     "train": "torchrl_automaton.trainers",

@@ -1,7 +1,7 @@
 # dungeon_quest_continuous: 10.0×10.0 plane; the surrogate discretizes it on grid_shape
 name: dungeon_quest_continuous
 time_limit: null          # the student env's episode length; null: the env's default
-step_cost: 0.01           # product reward per non-terminal step (see docs/training.md)
+step_cost: 0.05           # = 1 − γ of td3/ddpg: loitering never pays under shaping (docs/training.md)
 shaping: true             # product reward: potential shaping γΦ(ω') − Φ(ω) from the DFA
 random_start: true       # training rows start anywhere (evaluation always from the map's start)
 # where the surrogate teacher's data comes from: student_abstracted (student data through φ_s)
@@ -13,5 +13,5 @@ teacher_frames: 20000     # tabular teacher in surrogate ⊗ DFA
 frames:                   # student env frames per algo
   qlearning: 60000
   dqn: 100000
-  ddpg: 100000
-  td3: 100000
+  ddpg: 150000
+  td3: 150000

@@ -93,6 +93,10 @@ class ContinuousDynamics:
         centers = [_cell_center(rc) for rc, _ in items]
         return cls(_cell_center(layout.start), centers, [sym[name] for _, name in items], task, time_limit, device)
 
+    def observe(self, position: torch.Tensor) -> torch.Tensor:
+        """Float ``[..., 2]`` observation of positions ``[..., 2]``: the position scaled into ``[0, 1]²``."""
+        return position / EXTENT
+
     def inside(self, position: torch.Tensor) -> torch.Tensor:
         """Bool ``[..., I]``: is each position strictly inside each item disc."""
         diff = position.unsqueeze(-2) - self.centers
@@ -286,7 +290,7 @@ class ContinuousEnv(EnvBase):
             position = dyn.start.expand(*B, 2).clone()
         source = {k: v.clone() for k, v in self._reset_template.items()}
         source["position"] = position
-        source["observation"] = position / EXTENT
+        source["observation"] = dyn.observe(position)
         return TensorDict._new_unsafe(source, batch_size=B, device=self.device)
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
@@ -305,7 +309,7 @@ class ContinuousEnv(EnvBase):
         )
         terminated, truncated, success = (x.unsqueeze(-1) for x in (out.terminated, out.truncated, out.success))
         source = {
-            "observation": out.position / EXTENT,
+            "observation": self.dynamics.observe(out.position),
             "position": out.position,
             "label": out.label,
             "success": success,

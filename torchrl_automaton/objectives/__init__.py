@@ -2,11 +2,14 @@
 
 ``AutomatonQ`` holds ``Q_avg[ω, σ]`` and the teacher's counts; ``DistillationEstimator`` blends a
 TorchRL loss's TD target with it; ``DistillationDQNLoss`` / ``DistillationDDPGLoss`` /
-``DistillationTD3Loss`` are TorchRL's losses with that estimator installed. See
+``DistillationTD3Loss`` are TorchRL's losses with that estimator installed. The student starts
+from prior knowledge: a tabular one from ``Q_avg`` (``init_table_from_automaton_q``), a DDPG/TD3
+critic from the teacher's lifted state values (``fit_critic_prior``). See
 ``docs/distillation.md``.
 """
 
 from torchrl_automaton.objectives.automaton_q import AutomatonQ
+from torchrl_automaton.objectives.critic_prior import fit_critic_prior, teacher_state_values
 from torchrl_automaton.objectives.distillation import (
     DistillationDDPGLoss,
     DistillationDQNLoss,
@@ -21,5 +24,7 @@ __all__ = [
     "DistillationDQNLoss",
     "DistillationEstimator",
     "DistillationTD3Loss",
+    "fit_critic_prior",
     "init_table_from_automaton_q",
+    "teacher_state_values",
 ]

@@ -137,6 +137,8 @@ class Agent:
             loss entries every ``period`` gradient steps (TD3's delayed actor has period 2).
         target_updater: ``HardUpdate``/``SoftUpdate`` stepped after every gradient step, or ``None``.
         in_keys: the entries the networks read.
+        actor_penalty: weight of ``mean(param²)``, the tanh actor's squared pre-activation,
+            added whenever the actor is updated (DDPG/TD3; ``TrainConfig.actor_penalty``).
     """
 
     policy: TensorDictModuleBase
@@ -146,6 +148,7 @@ class Agent:
     optimizers: list[tuple[torch.optim.Optimizer, tuple[str, ...], int]]
     target_updater: TargetNetUpdater | None
     in_keys: tuple[str, ...] = field(default_factory=tuple)
+    actor_penalty: float = 0.0
 
     def update(self, batch: TensorDictBase, step: int = 0) -> float:
         """One gradient step on ``batch``; ``step`` (the gradient-step count) drives the periods.
@@ -156,6 +159,11 @@ class Agent:
         out = self.loss(batch)
         active = [(opt, keys) for opt, keys, period in self.optimizers if step % period == 0]
         total = sum(out.get(k) for _, keys in active for k in keys)
+        if self.actor_penalty and any("loss_actor" in keys for _, keys in active):
+            # A saturated tanh has no gradient left to turn the action with; keep it out of there.
+            with self.loss.actor_network_params.to_module(self.loss.actor_network):
+                pre = self.loss.actor_network(batch.select(*self.in_keys).clone()).get("param")
+            total = total + self.actor_penalty * pre.pow(2).mean()
         for opt, _ in active:
             opt.zero_grad(set_to_none=True)
         total.backward()
@@ -297,4 +305,5 @@ def build_agent(
     else:
         updater = SoftUpdate(loss, tau=cfg.tau)
     exploration_policy = TensorDictSequential(policy, exploration)
-    return Agent(policy, exploration_policy, exploration, loss, optimizers, updater, in_keys)
+    return Agent(policy, exploration_policy, exploration, loss, optimizers, updater, in_keys,
+                 actor_penalty=0.0 if cfg.discrete else cfg.actor_penalty)

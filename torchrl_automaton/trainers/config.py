@@ -43,6 +43,8 @@ class TrainConfig:
         noise_sigma_init, noise_sigma_end, noise_frames: the noise scale σ, annealed linearly
             over ``noise_frames`` frames (OU: the process's σ times an annealed factor 1 → end/init).
         ou_theta: the OU mean-reversion rate (time step 0.01, TorchRL's; larger θ forgets sooner).
+        actor_penalty: DDPG/TD3: weight of the squared pre-tanh actor output added to the actor
+            loss, which keeps the actor out of tanh saturation (0: plain TorchRL loss).
         target_update: ``"hard"`` (every ``hard_update_period`` gradient steps), ``"soft"``
             (Polyak ``tau``) or ``"none"`` (target = online network; what ``qlearning`` uses).
         double_dqn: double DQN target (``dqn`` only).
@@ -84,6 +86,7 @@ class TrainConfig:
     noise_frames: int = 20_000
     noise: str = "gaussian"
     ou_theta: float = 0.15
+    actor_penalty: float = 0.0
     target_update: str = "hard"
     hard_update_period: int = 200
     tau: float = 0.005
@@ -126,7 +129,7 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.frames_per_batch ({self.frames_per_batch}) must be a multiple of "
                              f"num_envs ({self.num_envs}): the collector steps all rows together")
         for name in ("lr", "gamma", "eps_init", "eps_end", "noise_sigma_init", "noise_sigma_end", "tau",
-                     "policy_noise", "noise_clip", "q_init", "ou_theta"):
+                     "policy_noise", "noise_clip", "q_init", "ou_theta", "actor_penalty"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise TypeError(f"TrainConfig.{name} must be a real number, got {type(value).__name__}")
@@ -135,6 +138,10 @@ class TrainConfig:
         for name in ("gamma", "eps_init", "eps_end", "tau"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"TrainConfig.{name} must lie in [0, 1], got {getattr(self, name)}")
+        if not self.actor_penalty >= 0:
+            raise ValueError(f"TrainConfig.actor_penalty must be >= 0, got {self.actor_penalty}")
+        if self.actor_penalty and self.discrete:
+            raise ValueError(f"TrainConfig.actor_penalty applies to algo='ddpg'/'td3' only, got algo={self.algo!r}")
         if not self.ou_theta > 0:
             raise ValueError(f"TrainConfig.ou_theta must be > 0, got {self.ou_theta}")
         if self.noise == "ou" and not self.noise_sigma_init > 0:

@@ -1,0 +1,100 @@
+"""``fit_critic_prior``: a DDPG/TD3 critic starts at the teacher's lifted state values."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from torchrl.data import Categorical
+
+from torchrl_automaton.envs import make_env
+from torchrl_automaton.objectives import fit_critic_prior, teacher_state_values
+from torchrl_automaton.surrogate import GridDiscretization
+from torchrl_automaton.trainers import TabularQ, TrainConfig, build_agent, make_agent_env
+
+torch.set_num_threads(1)
+
+
+def agent(algo: str):
+    cfg = TrainConfig(algo=algo, target_update="soft", hidden=(64, 64))
+    base = make_env("dungeon_quest_continuous", batch_size=[2], seed=0)
+    env = make_agent_env(base, cfg, base.task_dfa())
+    return build_agent(env, cfg), env
+
+
+def critic_values(loss, observation, omega, action, target=False):
+    from tensordict import TensorDict
+
+    if hasattr(loss, "qvalue_network"):
+        net, params = loss.qvalue_network, (loss.target_qvalue_network_params if target else loss.qvalue_network_params)
+        sets = [params[i] for i in range(params.shape[0])]
+    else:
+        net, params = loss.value_network, (loss.target_value_network_params if target else loss.value_network_params)
+        sets = [params]
+    td = TensorDict({"observation": observation, "automaton_onehot": torch.eye(8)[omega], "action": action},
+                    [observation.shape[0]])
+    out = []
+    for weights in sets:
+        with weights.to_module(net), torch.no_grad():
+            out.append(net(td.clone())["state_action_value"].squeeze(-1))
+    return out
+
+
+@pytest.mark.parametrize("algo", ["td3", "ddpg"])
+def test_critics_and_targets_fit_the_lifted_state_values(algo):
+    student, env = agent(algo)
+    phi = GridDiscretization((5, 5), high=(10.0, 10.0))
+    positions = torch.rand(2000, 2, generator=torch.Generator().manual_seed(1)) * 10
+    observation = positions / 10
+    cells = phi(positions)
+    # A smooth value landscape per ω over the 5×5 cells, as a teacher's would be.
+    rows, cols = torch.arange(25) // 5, torch.arange(25) % 5
+    values = torch.stack([(1 - ((rows - w % 5).abs() + (cols - w // 2).abs()) / 8.0) for w in range(8)], -1)
+    actor_before = [p.detach().clone() for p in student.loss.actor_network_params.values(True, True)]
+    mse = fit_critic_prior(student.loss, observation, cells, values, env.action_spec[0], steps=2000)
+    assert mse < 0.01
+    probe = torch.randint(0, 2000, (256,), generator=torch.Generator().manual_seed(2))
+    omega = torch.randint(0, 8, (256,), generator=torch.Generator().manual_seed(3))
+    goal = values[cells[probe], omega]
+    for action in (torch.zeros(256, 2), torch.ones(256, 2), -torch.ones(256, 2)):
+        online = critic_values(student.loss, observation[probe], omega, action)
+        target = critic_values(student.loss, observation[probe], omega, action, target=True)
+        assert len(online) == (2 if algo == "td3" else 1)
+        for q, t in zip(online, target):
+            assert (q - goal).abs().mean() < 0.1
+            torch.testing.assert_close(q, t)  # the targets start where the critics do
+    # only the critics were fitted
+    for before, after in zip(actor_before, student.loss.actor_network_params.values(True, True)):
+        assert torch.equal(before, after)
+
+
+def test_teacher_state_values_are_the_max_over_actions():
+    table = torch.randn(25, 8, 4, generator=torch.Generator().manual_seed(0))
+    values = teacher_state_values(table)
+    assert values.shape == (25, 8)
+    torch.testing.assert_close(values, table.max(-1).values)
+    module = TabularQ((25, 8), 4)
+    with torch.no_grad():
+        module.table.copy_(table)
+    torch.testing.assert_close(teacher_state_values(module), values)
+    with pytest.raises(TypeError, match="table"):
+        teacher_state_values(torch.zeros(25, 8))
+
+
+def test_bad_inputs_are_refused():
+    student, env = agent("td3")
+    spec = env.action_spec[0]
+    obs, cells, values = torch.rand(10, 2), torch.zeros(10, dtype=torch.long), torch.zeros(25, 8)
+    with pytest.raises(TypeError, match="DDPGLoss or TD3Loss"):
+        fit_critic_prior(torch.nn.Linear(2, 2), obs, cells, values, spec)
+    with pytest.raises(TypeError, match="abstract_state"):
+        fit_critic_prior(student.loss, obs, cells.float(), values, spec)
+    with pytest.raises(ValueError, match=r"abstract_state must lie in \[0, 25\)"):
+        fit_critic_prior(student.loss, obs, cells + 25, values, spec)
+    with pytest.raises(TypeError, match="observation"):
+        fit_critic_prior(student.loss, obs.long(), cells, values, spec)
+    with pytest.raises(TypeError, match="Bounded"):
+        fit_critic_prior(student.loss, obs, cells, values, Categorical(4))
+    with pytest.raises(ValueError, match="steps"):
+        fit_critic_prior(student.loss, obs, cells, values, spec, steps=0)
+    with pytest.raises(ValueError, match="critic reads"):
+        fit_critic_prior(student.loss, obs, cells, values, spec, onehot_key="task_flags")
