@@ -155,6 +155,19 @@ def check(cfg: Config) -> None:
                          f"(env.frames has {sorted(cfg.env.frames)})")
 
 
+def same_run(stored: Any, current: Any, default: Any) -> bool:
+    """Whether a finished run's stored config is this one. A key the stored config lacks is a
+    field added since; it matches when this run leaves it at its default (which keeps the old
+    behaviour), so a sweep restarted on newer code does not redo finished runs."""
+    if not isinstance(current, dict):
+        return stored == current
+    if not isinstance(stored, dict) or set(stored) - set(current):
+        return False
+    default = default if isinstance(default, dict) else {}
+    return all(same_run(stored[k], v, default.get(k)) if k in stored else (k in default and v == default[k])
+               for k, v in current.items())
+
+
 def write_json(path: Path, data: dict) -> None:
     write_atomic(path, (json.dumps(data, indent=1, sort_keys=True) + "\n").encode())
 
@@ -212,7 +225,7 @@ def main(cfg: Config) -> dict:
     summary["config"].pop("skip_done")
     if cfg.skip_done and (out / "summary.json").exists():
         done = json.loads((out / "summary.json").read_text())
-        if done.get("config") == summary["config"]:
+        if same_run(done.get("config"), summary["config"], OmegaConf.to_container(OmegaConf.structured(Config))):
             print(f"skip_done: {out} already holds this configuration's summary.json")
             return done
     env_kwargs = {} if cfg.env.time_limit is None else {"time_limit": cfg.env.time_limit}

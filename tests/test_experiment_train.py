@@ -106,6 +106,17 @@ def test_skip_done_skips_only_a_finished_run_of_the_same_config(tiny_run, tmp_pa
     assert json.loads((other / "summary.json").read_text())["config"]["seed"] == 1
 
 
+def test_same_run_accepts_fields_added_since_only_at_their_default():
+    module, _ = compose()
+    default = {"algo": {"actor_penalty": 0.0, "lr": 1e-3}, "seed": 0}
+    stored = {"algo": {"lr": 5e-4}, "seed": 3}
+    assert module.same_run(stored, {"algo": {"lr": 5e-4, "actor_penalty": 0.0}, "seed": 3}, default)
+    assert not module.same_run(stored, {"algo": {"lr": 5e-4, "actor_penalty": 0.1}, "seed": 3}, default)
+    assert not module.same_run(stored, {"algo": {"lr": 1e-3, "actor_penalty": 0.0}, "seed": 3}, default)
+    assert not module.same_run({**stored, "gone": 1}, {"algo": {"lr": 5e-4}, "seed": 3}, default)
+    assert not module.same_run(stored, {"algo": {"lr": 5e-4}, "seed": 3, "new": 1}, default)  # no default known
+
+
 def test_baselines_skip_the_stages_they_do_not_need(tmp_path):
     run(*TINY, "baseline=qas", "distill=false", f"hydra.run.dir={tmp_path / 'qas'}")
     assert set(json.loads((tmp_path / "qas" / "timings.json").read_text())) == {"student"}

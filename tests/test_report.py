@@ -99,6 +99,9 @@ def test_method_names_spell_out_ablations():
     assert report.method_name({**base, "distill": False, "dfa_source": "ground_truth"}) == "no_distill (true DFA)"
     assert report.method_name({**base, "distill_rho": 0.9, "env": {"shaping": False}}) == "distill (ρ=0.9, no shaping)"
     assert report.method_name({**base, "baseline": "qas", "distill": False}) == "qas"
+    assert report.method_name({**base, "distill_init": False}) == "distill (no table init)"
+    assert report.method_name({**base, "distill_init": False, "algo": {"algo": "td3"}}) == "distill (no critic prior)"
+    assert report.method_name({**base, "distill_init": False, "algo": {"algo": "dqn"}}) == "distill"
 
 
 def test_report_refuses_a_directory_without_runs(tmp_path):
