@@ -80,6 +80,17 @@ def test_teacher_state_values_are_the_max_over_actions():
         teacher_state_values(torch.zeros(25, 8))
 
 
+def test_every_abstract_state_weighs_the_same():
+    from torchrl_automaton.objectives.critic_prior import balanced_sampler
+
+    cells = torch.tensor([5] * 900 + [2] * 90 + [9] * 10)
+    rows = balanced_sampler(cells)(30_000, torch.Generator().manual_seed(0))
+    share = torch.bincount(cells[rows], minlength=10)[[2, 5, 9]].float() / 30_000
+    torch.testing.assert_close(share, torch.full((3,), 1 / 3), atol=0.02, rtol=0)
+    # within a cell, every state is drawn
+    assert set(rows[cells[rows] == 9].tolist()) == set(range(990, 1000))
+
+
 def test_bad_inputs_are_refused():
     student, env = agent("td3")
     spec = env.action_spec[0]

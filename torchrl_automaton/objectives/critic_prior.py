@@ -9,7 +9,8 @@ in the surrogate each automaton state is worth the most: its state values
 
 :func:`fit_critic_prior` regresses the student's critic(s) ``Q(s, ω, a)`` onto
 ``V_T(φ_s(s), ω)`` for the states ``s`` of the offline dataset (the data ``φ_s`` and the
-surrogate were built from), every automaton state ω and uniform random actions, then copies
+surrogate were built from; every abstract state weighs the same), every automaton state ω and
+uniform random actions, then copies
 the result into the target critics. The network's smooth fit of the piecewise-constant
 ``V_T`` slopes towards the cells where the teacher's next subgoal lies, and the first TD updates
 (``r + γ·Q(s', π(s'))`` with ``s'`` depending on the action) make it action-dependent, which is
@@ -43,6 +44,28 @@ def teacher_state_values(table: torch.Tensor | torch.nn.Module) -> torch.Tensor:
         raise TypeError("table must be a floating tensor [num_abstract_states, num_automaton_states, num_actions] "
                         "(or a module holding it as .table)")
     return table.detach().max(-1).values
+
+
+def balanced_sampler(abstract_state: torch.Tensor):
+    """``draw(n, generator)``: n row indices, each from an abstract state chosen uniformly
+    among those present in ``abstract_state`` (long ``[N]``), then uniformly within it.
+
+    Example:
+        >>> draw = balanced_sampler(torch.tensor([0, 0, 0, 0, 0, 0, 0, 3]))
+        >>> rows = draw(10_000, torch.Generator().manual_seed(0))
+        >>> 0.45 < (rows == 7).float().mean().item() < 0.55      # the lone state of cell 3
+        True
+    """
+    cells, inverse, per_cell = torch.unique(abstract_state, return_inverse=True, return_counts=True)
+    by_cell = torch.argsort(inverse, stable=True)
+    first = torch.cumsum(per_cell, 0) - per_cell
+
+    def draw(n: int, generator: torch.Generator) -> torch.Tensor:
+        cell = torch.randint(0, len(cells), (n,), generator=generator)
+        within = (torch.rand(n, generator=generator) * per_cell[cell]).long().clamp_max(per_cell[cell] - 1)
+        return by_cell[first[cell] + within]
+
+    return draw
 
 
 def _critics(loss) -> tuple[torch.nn.Module, list, object, object]:
@@ -83,6 +106,8 @@ def fit_critic_prior(
         action_spec: the student's ``Bounded`` action spec; uniform random actions in its box
             are paired with the states (the prior does not depend on the action).
         steps, batch_size, lr, seed: the regression (a seeded generator draws every batch).
+            Each batch draws abstract states uniformly among those present, then a state within
+            each: every cell weighs the same in the fit, however unevenly the dataset covers them.
         observation_key, onehot_key, action_key: the critic's input entries.
 
     Example:
@@ -138,10 +163,11 @@ def fit_critic_prior(
     num_automaton_states = state_values.shape[1]
     onehot = torch.eye(num_automaton_states)
     generator = torch.Generator().manual_seed(seed)
+    draw_rows = balanced_sampler(abstract_state)
     optimizer = torch.optim.Adam(list(params.values(True, True)), lr=lr)
     out_key = critic.out_keys[0]
     for _ in range(steps):
-        rows = torch.randint(0, observation.shape[0], (batch_size,), generator=generator)
+        rows = draw_rows(batch_size, generator)
         omega = torch.randint(0, num_automaton_states, (batch_size,), generator=generator)
         action = low_action + (high_action - low_action) * torch.rand(batch_size, *low_action.shape,
                                                                       generator=generator)
