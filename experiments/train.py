@@ -225,7 +225,10 @@ def main(cfg: Config) -> dict:
     summary["config"].pop("skip_done")
     if cfg.skip_done and (out / "summary.json").exists():
         done = json.loads((out / "summary.json").read_text())
-        if same_run(done.get("config"), summary["config"], OmegaConf.to_container(OmegaConf.structured(Config))):
+        # The defaults as JSON would store them; OmegaConf.structured(Config) cannot resolve this
+        # module's annotations inside a joblib worker, where the script is not __main__.
+        defaults = json.loads(json.dumps(dataclasses.asdict(Config())))
+        if same_run(done.get("config"), summary["config"], defaults):
             print(f"skip_done: {out} already holds this configuration's summary.json")
             return done
     env_kwargs = {} if cfg.env.time_limit is None else {"time_limit": cfg.env.time_limit}

@@ -266,6 +266,28 @@ def test_multirun_sweeps(launcher, tmp_path):
         assert "| dungeon_quest | qlearning | no_distill (true DFA) | 2 |" in table
 
 
+def test_results_sweep_part_then_report_then_resume(tmp_path):
+    # experiments/sweep.sh: one part (5 methods, one seed, tiny budgets), the report, and a
+    # second launch that finds every run done.
+    env = {**os.environ, "SWEEPS": str(tmp_path / "sweeps"), "DOCS": str(tmp_path / "docs"), "TEN": "0",
+           "JOBS": "2", "EXTRA": " ".join(o for o in TINY if o != "progress=false")}
+    script = str(ROOT / "experiments" / "sweep.sh")
+    first = subprocess.run(["bash", script, "dq_qlearning", "report"], env=env, capture_output=True, text=True,
+                           timeout=600)
+    assert first.returncode == 0, first.stderr[-3000:]
+    with open(tmp_path / "docs" / "results" / "runs.csv", newline="") as f:
+        methods = sorted(row["method"] for row in csv.DictReader(f))
+    assert methods == ["crm", "distill", "distill (true DFA)", "no_distill", "qas"]
+    assert (tmp_path / "docs" / "img" / "results" / "dungeon_quest.png").is_file()
+    summaries = sorted((tmp_path / "sweeps").rglob("summary.json"))
+    before = [p.stat().st_mtime_ns for p in summaries]
+    again = subprocess.run(["bash", script, "dq_qlearning"], env=env, capture_output=True, text=True, timeout=600)
+    assert again.returncode == 0, again.stderr[-3000:]
+    assert [p.stat().st_mtime_ns for p in summaries] == before  # nothing re-ran
+    bad = subprocess.run(["bash", script, "nowhere"], env=env, capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and "unknown part 'nowhere'" in bad.stderr
+
+
 def test_logger_choice(tmp_path):
     module, _ = compose()
     logger = module.make_logger("csv", tmp_path, "student")
