@@ -8,13 +8,15 @@
 # Every run has skip_done=true: a part that is started again skips the runs whose summary.json
 # already holds their configuration, so an interrupted sweep goes on where it stopped.
 # Environment: JOBS runs at a time through the joblib launcher (default 2); SWEEPS holds the
-# runs (default sweeps/); DOCS receives the report (default docs/); TEN and FIVE are the seed
+# runs (default docs/results/sweeps/, where git keeps only each run's summary.json,
+# student_metrics.csv and timings.json: enough for skip_done and the report, so a fresh clone
+# resumes the sweep); DOCS receives the report (default docs/); TEN and FIVE are the seed
 # lists; EXTRA adds overrides to every run (e.g. a smaller frame budget, which then changes
 # the run directories and must be reported).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 JOBS=${JOBS:-2}
-SWEEPS=${SWEEPS:-sweeps}
+SWEEPS=${SWEEPS:-docs/results/sweeps}
 DOCS=${DOCS:-docs}
 TEN=${TEN:-0,1,2,3,4,5,6,7,8,9}
 FIVE=${FIVE:-0,1,2,3,4}
