@@ -232,7 +232,8 @@ def main(cfg: Config) -> dict:
             print(f"skip_done: {out} already holds this configuration's summary.json")
             return done
     env_kwargs = {} if cfg.env.time_limit is None else {"time_limit": cfg.env.time_limit}
-    truth = make_env(cfg.env.name, **env_kwargs).task_dfa()
+    reference = make_env(cfg.env.name, **env_kwargs)  # one row: the true DFA, dataset checks, observations
+    truth = reference.task_dfa()
     automaton_method = cfg.baseline in ("automaton", "crm")
     if cfg.stop_after is not None:
         stages = list(STAGES[:STAGES.index(cfg.stop_after) + 1])
@@ -249,7 +250,7 @@ def main(cfg: Config) -> dict:
     if "collect" in stages:
         start = time.perf_counter()
         if cfg.dataset_path is not None:
-            dataset = OfflineDataset.load(cfg.dataset_path, env=make_env(cfg.env.name, **env_kwargs))
+            dataset = OfflineDataset.load(cfg.dataset_path, env=reference)
         else:
             dataset = collect_dataset(cfg.env.name, "student", cfg.dataset.episodes, batch_size=cfg.dataset.batch_size,
                                       behaviour=behaviour, seed=cfg.seed, path=out / "dataset", **env_kwargs)
@@ -369,7 +370,7 @@ def main(cfg: Config) -> dict:
                 raise ValueError(f"{cfg.teacher_path} holds no 'state_values' (written by an older train.py): "
                                  "rerun the teacher stage or set distill_init=false")
             positions = dataset.steps["position"]
-            observation = make_env(cfg.env.name, **env_kwargs).dynamics.observe(positions)
+            observation = reference.dynamics.observe(positions)
             mse = fit_critic_prior(agent.loss, observation, model.state_abstraction()(positions), teacher_values,
                                    env.action_spec_unbatched, seed=cfg.seed)
             summary["critic_prior"] = {"mse": round(mse, 6), "states": positions.shape[0]}

@@ -152,7 +152,8 @@ def test_td3_distilled_continuous_dungeon_quest():
     env = env_fn(cfg.num_envs, cfg.seed)
     agent = build_agent(env, cfg, loss_cls=DistillationTD3Loss, loss_kwargs={"automaton_q": automaton_q, "rho": 0.99})
     positions = dataset.steps["position"]
-    fit_critic_prior(agent.loss, positions / 10, model.state_abstraction()(positions),
+    observation = make_env("dungeon_quest_continuous").dynamics.observe(positions)
+    fit_critic_prior(agent.loss, observation, model.state_abstraction()(positions),
                      teacher_state_values(teacher.agent.policy[0].module), env.action_spec_unbatched)
     result = train(env, cfg, eval_env=env_fn(cfg.eval_episodes, cfg.seed + 1), agent=agent)
     assert result.final["success_rate"] > 0.0

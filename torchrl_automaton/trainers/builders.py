@@ -20,8 +20,8 @@ from torchrl.envs import EnvBase
 from torchrl.modules import (
     MLP,
     AdditiveGaussianModule,
-    OrnsteinUhlenbeckProcessModule,
     EGreedyModule,
+    OrnsteinUhlenbeckProcessModule,
     QValueModule,
     TanhModule,
     ValueOperator,
@@ -305,5 +305,6 @@ def build_agent(
     else:
         updater = SoftUpdate(loss, tau=cfg.tau)
     exploration_policy = TensorDictSequential(policy, exploration)
+    # validate() refuses an actor penalty for discrete algorithms
     return Agent(policy, exploration_policy, exploration, loss, optimizers, updater, in_keys,
-                 actor_penalty=0.0 if cfg.discrete else cfg.actor_penalty)
+                 actor_penalty=cfg.actor_penalty)
