@@ -30,7 +30,7 @@ teacher:                  # tabular Q-learning in surrogate ⊗ DFA
   replay: false
   batch_size: 1
   buffer_size: ${env.teacher_frames}   # its whole experience feeds AutomatonQ
-  lr: 0.5
+  lr: ${env.teacher_lr}
   gamma: ${algo.gamma}
   frames_per_batch: 64
   num_envs: 16

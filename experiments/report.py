@@ -30,6 +30,7 @@ from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
+from omegaconf import OmegaConf
 
 from torchrl_automaton._atomic import write_atomic
 from torchrl_automaton.trainers.curves import ROWS, plot_bands
@@ -58,6 +59,15 @@ def bootstrap_ci(strata: list[np.ndarray], statistic=iqm, rng_seed: int = 0) -> 
     return float(statistic(pooled)), float(np.percentile(stats, 2.5)), float(np.percentile(stats, 97.5))
 
 
+ENV_CONF = Path(__file__).resolve().parents[1] / "conf" / "env"
+
+
+def env_teacher_lr(env: str) -> float:
+    """The teacher α an env's config sets (``EnvConfig.teacher_lr``'s 0.5 where it sets none)."""
+    path = ENV_CONF / f"{env}.yaml"
+    return float(OmegaConf.load(path).get("teacher_lr", 0.5)) if path.exists() else 0.5
+
+
 def method_name(config: dict) -> str:
     """The method and any deviation from the defaults that changes it (ablations)."""
     name = config["baseline"]
@@ -66,6 +76,9 @@ def method_name(config: dict) -> str:
     variants = []
     if config["baseline"] in ("automaton", "crm") and config["dfa_source"] == "ground_truth":
         variants.append("true DFA")
+    teacher_lr = config.get("teacher", {}).get("lr")
+    if config["distill"] and teacher_lr is not None and teacher_lr != env_teacher_lr(config["env"]["name"]):
+        variants.append(f"teacher α={teacher_lr}")
     if config["distill"] and config.get("distill_rho", 0.99) != 0.99:
         variants.append(f"ρ={config['distill_rho']}")
     # distill_init changes nothing for dqn, which has no prior
@@ -100,6 +113,7 @@ def load_runs(roots: list[Path]) -> list[dict]:
                 "dataset_frames": summary.get("dataset", {}).get("steps", 0),
                 "dfa_states": summary.get("dfa", {}).get("states"),
                 "dfa_equivalent": summary.get("dfa", {}).get("equivalent_to_truth"),
+                "teacher_success": summary.get("teacher", {}).get("success_rate"),
                 "seconds": json.loads(timings.read_text()) if timings.exists() else {},
                 "curve": curve,
             })
@@ -117,20 +131,22 @@ def tables(runs: list[dict]) -> str:
     for run in runs:
         groups[(run["env"], run["algo"], run["method"])].append(run)
     lines = ["| env | algo | method | seeds | frames to 90% (IQM, 95% CI) | reached | final success | AUC | "
-             "dataset frames | DFA states (= truth) | student s |",
-             "|---|---|---|---:|---|---:|---|---|---:|---|---:|"]
+             "dataset frames | DFA states (= truth) | teachers ≥ 90% | student s |",
+             "|---|---|---|---:|---|---:|---|---|---:|---|---:|---:|"]
     for (env, algo, method), group in sorted(groups.items()):
         group.sort(key=lambda r: r["seed"])
         col = {k: np.array([r[k] for r in group], dtype=float) for k in ("frames_to_90", "final_success", "auc")}
         dfa = [r for r in group if r["dfa_states"] is not None]
         dfa_text = (f"{sorted({r['dfa_states'] for r in dfa})} ({sum(bool(r['dfa_equivalent']) for r in dfa)}/{len(dfa)})"
                     if dfa else "—")
+        taught = [r["teacher_success"] for r in group if r["teacher_success"] is not None]
+        teachers = f"{sum(t >= 0.9 for t in taught)}/{len(taught)}" if taught else "—"
         seconds = np.median([r["seconds"].get("student", float("nan")) for r in group])
         lines.append(
             f"| {env} | {algo} | {method} | {len(group)} | {fmt(*bootstrap_ci([col['frames_to_90']]), thousands=True)} "
             f"| {sum(r['reached'] for r in group)}/{len(group)} | {fmt(*bootstrap_ci([col['final_success']]))} "
             f"| {fmt(*bootstrap_ci([col['auc']]))} | {int(np.median([r['dataset_frames'] for r in group])):,} "
-            f"| {dfa_text} | {seconds:.0f} |")
+            f"| {dfa_text} | {teachers} | {seconds:.0f} |")
     # Across envs: stratified bootstrap over each env's seeds.
     across: dict[tuple, dict[str, list[dict]]] = defaultdict(lambda: defaultdict(list))
     for run in runs:
@@ -196,7 +212,8 @@ def main(argv: list[str] | None = None) -> int:
         write_atomic(args.out, text.encode())
         stream = io.StringIO()
         fields = ["env", "algo", "method", "seed", "budget", "frames_to_90", "reached", "final_success", "auc",
-                  "dataset_frames", "dfa_states", "dfa_equivalent", *(f"{s}_s" for s in STAGES), "dir"]
+                  "dataset_frames", "dfa_states", "dfa_equivalent", "teacher_success", *(f"{s}_s" for s in STAGES),
+                  "dir"]
         writer = csv.DictWriter(stream, fieldnames=fields, extrasaction="ignore")
         writer.writeheader()
         for run in sorted(runs, key=lambda r: (r["env"], r["algo"], r["method"], r["seed"])):

@@ -48,7 +48,10 @@ part() {
         bb_dqn) methods "$1" building_bridge dqn "$FIVE" ;;
         continuous_td3) methods "$1" dungeon_quest_continuous td3 "$FIVE" ;;
         continuous_ddpg) methods "$1" dungeon_quest_continuous ddpg "$FIVE" ;;
-        ablations)  # why distillation helps or not: reward shaping, β schedule, the student's prior
+        ablations)  # why distillation helps or not: teacher quality, reward shaping, β schedule, the prior
+            multirun "$1/teacher_alpha" env=dungeon_quest algo=qlearning seed="$TEN" distill=true env.teacher_lr=0.5
+            multirun "$1/teacher_alpha_td3" env=dungeon_quest_continuous algo=td3 seed="$FIVE" distill=true \
+                env.teacher_lr=0.5
             multirun "$1/sparse" env=dungeon_quest,officeworld algo=qlearning seed="$TEN" env.shaping=false \
                 distill=true,false
             multirun "$1/sparse_5" env=blind_craftsman,building_bridge algo=qlearning seed="$FIVE" \

@@ -58,7 +58,7 @@ from torchrl_automaton.objectives import (
     init_table_from_automaton_q,
     teacher_state_values,
 )
-from torchrl_automaton.surrogate import SurrogateEnv, build_surrogate, source_role
+from torchrl_automaton.surrogate import SurrogateEnv, build_surrogate, source_role, success_probability
 from torchrl_automaton.trainers import TrainConfig, build_agent, make_agent_env, train
 from torchrl_automaton.trainers.curves import plot_runs
 
@@ -84,6 +84,7 @@ class EnvConfig:
     factor: int = 2                        # φ_s of student_abstracted (grid coarsening)
     grid_shape: list[int] = field(default_factory=lambda: [5, 5])  # φ_s of a continuous env
     teacher_frames: int = 20_000
+    teacher_lr: float = 0.5                # the tabular teacher's α; smaller in a stochastic surrogate
     frames: dict[str, int] = field(default_factory=dict)  # student frames per algo
 
 
@@ -309,6 +310,7 @@ def main(cfg: Config) -> dict:
             saved = torch.load(cfg.teacher_path, map_location="cpu", weights_only=False)
             automaton_q = AutomatonQ.from_state_dict(saved["automaton_q"], source=cfg.teacher_path)
             teacher_metrics, teacher_values = saved["metrics"], saved.get("state_values")
+            teacher_success = saved.get("success")
         else:
             teacher_cfg = dataclasses.replace(OmegaConf.to_object(cfg.teacher), baseline="no_distill", seed=cfg.seed,
                                               progress=cfg.progress)
@@ -323,9 +325,16 @@ def main(cfg: Config) -> dict:
                                                      dfa.num_states, dfa.alphabet_size, alphabet=dfa.alphabet)
             teacher_metrics = teacher.metrics
             teacher_values = teacher_state_values(teacher.agent.policy[0].module)
+            # Exact, not from a few greedy episodes: the surrogate is a known MDP.
+            start_law = model.start_distribution()
+            teacher_success = {
+                "exact": float(start_law @ success_probability(
+                    model, dfa, teacher_time_limit, teacher.agent.policy[0].module.table.argmax(-1))[:, 0]),
+                "optimal": float(start_law @ success_probability(model, dfa, teacher_time_limit)[:, 0])}
             torch_save_atomic({"loss": teacher.agent.loss.state_dict(), "automaton_q": automaton_q.state_dict(),
-                               "state_values": teacher_values, "metrics": teacher_metrics,
-                               "config": dataclasses.asdict(teacher_cfg)}, out / "teacher.pt")
+                               "state_values": teacher_values, "success": teacher_success,
+                               "metrics": teacher_metrics, "config": dataclasses.asdict(teacher_cfg)},
+                              out / "teacher.pt")
         if automaton_q.num_states != dfa.num_states or automaton_q.alphabet_size != dfa.alphabet_size:
             raise ValueError(f"the teacher's AutomatonQ is {automaton_q.num_states}×{automaton_q.alphabet_size} but "
                              f"the DFA has {dfa.num_states} states × {dfa.alphabet_size} symbols (teacher_path from "
@@ -335,8 +344,14 @@ def main(cfg: Config) -> dict:
         write_csv(out / "teacher_metrics.csv", teacher_metrics)
         plot_runs({"teacher": teacher_metrics}, out / "teacher_curves.png", f"teacher in the {cfg.env.name} surrogate")
         summary["teacher"] = curve_figures(teacher_metrics)
+        exact = ""
+        if teacher_success is not None:
+            summary["teacher"]["success_exact"] = round(teacher_success["exact"], 4)
+            summary["teacher"]["success_optimal"] = round(teacher_success["optimal"], 4)
+            exact = f" (exactly {teacher_success['exact']:.1%}; the surrogate allows {teacher_success['optimal']:.1%})"
         seconds["teacher"] = time.perf_counter() - start
-        print(f"[teacher] greedy success in the surrogate {teacher_metrics[-1]['success_rate']:.0%}\n{automaton_q}")
+        print(f"[teacher] greedy success in the surrogate {teacher_metrics[-1]['success_rate']:.0%}{exact}\n"
+              f"{automaton_q}")
 
     # 5. the student in the real env
     if "student" in stages:

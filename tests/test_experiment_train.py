@@ -18,7 +18,7 @@ import torch
 from torchrl_automaton.automata import DFA
 from torchrl_automaton.data import OfflineDataset
 from torchrl_automaton.objectives import AutomatonQ
-from torchrl_automaton.surrogate.transition_model import TransitionModel
+from torchrl_automaton.surrogate import TransitionModel, success_probability
 from torchrl_automaton.trainers import load_checkpoint
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -66,6 +66,12 @@ def test_whole_pipeline_writes_every_artifact_and_is_reproducible(tiny_run, tmp_
     assert torch.equal(AutomatonQ.from_state_dict(teacher["automaton_q"]).q_avg, automaton_q.q_avg)
     assert automaton_q.num_states == dfa.num_states and int(automaton_q.counts.sum()) == 2048
     assert "Q_avg" in (out / "automaton_q.txt").read_text()
+    # the teacher's exact success in the surrogate, its greedy table's, below what the surrogate allows
+    model = TransitionModel.load(out / "surrogate_model.pt")
+    greedy = teacher["loss"]["value_network_params.module.0.module.table"].argmax(-1)
+    exact = float(model.start_distribution() @ success_probability(model, dfa, summary["surrogate"]["time_limit"], greedy)[:, 0])
+    assert summary["teacher"]["success_exact"] == round(exact, 4) == round(teacher["success"]["exact"], 4)
+    assert 0.0 <= summary["teacher"]["success_exact"] <= summary["teacher"]["success_optimal"] <= 1.0
     student = torch.load(out / "student.pt", weights_only=False)
     assert student["config"]["baseline"] == "distill" and student["config"]["algo"] == "qlearning"
     for name in ("teacher_metrics.csv", "student_metrics.csv"):
@@ -200,6 +206,9 @@ def test_default_config_composes_and_passes_the_checks():
     assert cfg.algo.total_frames == cfg.env.frames.dqn
     assert 0 < cfg.algo.eps_frames < cfg.algo.total_frames and 0 < cfg.algo.eval_every < cfg.algo.total_frames
     assert cfg.teacher.total_frames == cfg.env.teacher_frames == cfg.teacher.buffer_size
+    assert cfg.teacher.lr == cfg.env.teacher_lr == 0.5
+    # the coarsened student data makes a stochastic surrogate: a smaller teacher α
+    assert compose("env=dungeon_quest")[1].teacher.lr == 0.1
 
 
 @pytest.mark.parametrize("overrides, message", [

@@ -64,6 +64,8 @@ def fake_run(root: Path, env: str, method: dict, seed: int, success: list[float]
                           **method},
                "dataset": {"steps": 5000}, "dfa": {"states": 8, "equivalent_to_truth": seed != 2},
                "student": {"frames_to_90": first, "success_auc": 0.5, **rows[-1]}}
+    if method["distill"]:
+        summary["teacher"] = {"success_rate": 0.5 if seed == 1 else 1.0}
     (out / "summary.json").write_text(json.dumps(summary))
     (out / "timings.json").write_text(json.dumps({"teacher": 3.0, "student": 12.0 + seed}))
 
@@ -82,6 +84,7 @@ def test_report_tables_figures_and_per_seed_csv(tmp_path, capsys):
     plain_row = next(line for line in text.splitlines() if "| no_distill |" in line)
     assert "| 1k [1k, 1k] | 3/3 |" in distill_row
     assert "| 2/3 |" in plain_row and "[8] (2/3)" in plain_row  # seed 2's DFA differs from the truth
+    assert distill_row.endswith("| 2/3 | 13 |") and plain_row.endswith("| — | 13 |")  # teachers ≥ 90%, student s
     with open(out.with_name("runs.csv"), newline="") as fh:
         rows = list(csv.DictReader(fh))
     assert len(rows) == 6 and {r["frames_to_90"] for r in rows if r["method"] == "no_distill"} == {"2000"}
@@ -102,6 +105,12 @@ def test_method_names_spell_out_ablations():
     assert report.method_name({**base, "distill_init": False}) == "distill (no table init)"
     assert report.method_name({**base, "distill_init": False, "algo": {"algo": "td3"}}) == "distill (no critic prior)"
     assert report.method_name({**base, "distill_init": False, "algo": {"algo": "dqn"}}) == "distill"
+    # a teacher α other than the one the env's config sets (conf/env/dungeon_quest.yaml: 0.1)
+    dungeon = {**base, "env": {"name": "dungeon_quest", "shaping": True}}
+    assert report.method_name({**dungeon, "teacher": {"lr": 0.5}}) == "distill (teacher α=0.5)"
+    assert report.method_name({**dungeon, "teacher": {"lr": 0.1}}) == "distill"
+    assert report.method_name({**dungeon, "distill": False, "teacher": {"lr": 0.5}}) == "no_distill"
+    assert report.method_name({**base, "env": {"name": "officeworld"}, "teacher": {"lr": 0.5}}) == "distill"
 
 
 def test_report_refuses_a_directory_without_runs(tmp_path):

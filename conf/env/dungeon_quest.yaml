@@ -10,6 +10,7 @@ surrogate_source: student_abstracted
 factor: 2                 # φ_s of student_abstracted on a grid: coarsening factor
 grid_shape: [5, 5]        # φ_s of student_abstracted on the plane: discretization
 teacher_frames: 20000     # tabular teacher in surrogate ⊗ DFA
+teacher_lr: 0.1           # its α: 0.5 left 7 of 10 teachers at 0% in this coarsened, stochastic surrogate (docs/RESULTS.md)
 frames:                   # student env frames per algo
   qlearning: 60000
   dqn: 100000

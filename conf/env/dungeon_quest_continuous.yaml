@@ -9,7 +9,8 @@ random_start: true       # training rows start anywhere (evaluation always from 
 surrogate_source: student_abstracted
 factor: 2                 # φ_s of student_abstracted on a grid: coarsening factor
 grid_shape: [5, 5]        # φ_s of student_abstracted on the plane: discretization
-teacher_frames: 100000    # tabular teacher in surrogate ⊗ DFA; 20k left seed 1 of TD3 at 0% (docs/training.md)
+teacher_frames: 100000    # tabular teacher in surrogate ⊗ DFA
+teacher_lr: 0.1           # α 0.5 left the teacher at 1–85% of an optimal 100% in this noisy surrogate (docs/training.md)
 frames:                   # student env frames per algo
   qlearning: 60000
   dqn: 100000

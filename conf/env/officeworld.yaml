@@ -10,6 +10,7 @@ surrogate_source: teacher_env
 factor: 2                 # φ_s of student_abstracted on a grid: coarsening factor
 grid_shape: [5, 5]        # φ_s of student_abstracted on the plane: discretization
 teacher_frames: 20000     # tabular teacher in surrogate ⊗ DFA
+teacher_lr: 0.5           # its α: the teacher map is deterministic
 frames:                   # student env frames per algo
   qlearning: 60000
   dqn: 600000

@@ -24,6 +24,7 @@ from torchrl_automaton.surrogate.abstraction import (
 from torchrl_automaton.surrogate.build import SOURCES, build_surrogate, default_abstractions, source_role
 from torchrl_automaton.surrogate.env import SurrogateEnv, cumulative_table
 from torchrl_automaton.surrogate.fidelity import KernelFidelity, kernel_fidelity, true_abstract_kernel
+from torchrl_automaton.surrogate.success import success_probability
 from torchrl_automaton.surrogate.transition_model import SUPPORTS, TransitionModel
 
 __all__ = [
@@ -43,5 +44,6 @@ __all__ = [
     "default_abstractions",
     "kernel_fidelity",
     "source_role",
+    "success_probability",
     "true_abstract_kernel",
 ]
