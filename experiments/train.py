@@ -54,9 +54,9 @@ from torchrl_automaton.objectives import (
     DistillationDDPGLoss,
     DistillationDQNLoss,
     DistillationTD3Loss,
+    fit_actor_prior,
     fit_critic_prior,
     init_table_from_automaton_q,
-    teacher_state_values,
 )
 from torchrl_automaton.surrogate import SurrogateEnv, build_surrogate, source_role, success_probability
 from torchrl_automaton.trainers import TrainConfig, build_agent, make_agent_env, train
@@ -309,7 +309,7 @@ def main(cfg: Config) -> dict:
         if cfg.teacher_path is not None:
             saved = torch.load(cfg.teacher_path, map_location="cpu", weights_only=False)
             automaton_q = AutomatonQ.from_state_dict(saved["automaton_q"], source=cfg.teacher_path)
-            teacher_metrics, teacher_values = saved["metrics"], saved.get("state_values")
+            teacher_metrics, teacher_table = saved["metrics"], saved.get("table")
             teacher_success = saved.get("success")
         else:
             teacher_cfg = dataclasses.replace(OmegaConf.to_object(cfg.teacher), baseline="no_distill", seed=cfg.seed,
@@ -324,15 +324,15 @@ def main(cfg: Config) -> dict:
             automaton_q = AutomatonQ.from_experience(teacher.replay_buffer[:], teacher.agent.policy[0],
                                                      dfa.num_states, dfa.alphabet_size, alphabet=dfa.alphabet)
             teacher_metrics = teacher.metrics
-            teacher_values = teacher_state_values(teacher.agent.policy[0].module)
+            teacher_table = teacher.agent.policy[0].module.table.detach().clone()
             # Exact, not from a few greedy episodes: the surrogate is a known MDP.
             start_law = model.start_distribution()
             teacher_success = {
                 "exact": float(start_law @ success_probability(
-                    model, dfa, teacher_time_limit, teacher.agent.policy[0].module.table.argmax(-1))[:, 0]),
+                    model, dfa, teacher_time_limit, teacher_table.argmax(-1))[:, 0]),
                 "optimal": float(start_law @ success_probability(model, dfa, teacher_time_limit)[:, 0])}
             torch_save_atomic({"loss": teacher.agent.loss.state_dict(), "automaton_q": automaton_q.state_dict(),
-                               "state_values": teacher_values, "success": teacher_success,
+                               "table": teacher_table, "success": teacher_success,
                                "metrics": teacher_metrics, "config": dataclasses.asdict(teacher_cfg)},
                               out / "teacher.pt")
         if automaton_q.num_states != dfa.num_states or automaton_q.alphabet_size != dfa.alphabet_size:
@@ -380,16 +380,19 @@ def main(cfg: Config) -> dict:
             # Paper §4.3: the student's Q-table starts from the teacher's automaton-level values.
             init_table_from_automaton_q(agent.policy[0].module, automaton_q)
         elif cfg.distill and cfg.distill_init and student_cfg.algo in ("ddpg", "td3"):
-            # The actor-critic analogue: the critic starts at the teacher's state values through φ_s.
-            if teacher_values is None:
-                raise ValueError(f"{cfg.teacher_path} holds no 'state_values' (written by an older train.py): "
+            # The actor-critic analogue: the critic starts at the teacher's table lifted through φ_s
+            # and φ_a, the actor greedy on it.
+            if teacher_table is None:
+                raise ValueError(f"{cfg.teacher_path} holds no 'table' (written by an older train.py): "
                                  "rerun the teacher stage or set distill_init=false")
             positions = dataset.steps["position"]
-            observation = reference.dynamics.observe(positions)
-            mse = fit_critic_prior(agent.loss, observation, model.state_abstraction()(positions), teacher_values,
-                                   env.action_spec_unbatched, seed=cfg.seed)
-            summary["critic_prior"] = {"mse": round(mse, 6), "states": positions.shape[0]}
-            print(f"[student] critic prior fitted to the teacher's state values (MSE {mse:.2g})")
+            observation, cells = reference.dynamics.observe(positions), model.state_abstraction()(positions)
+            mse = fit_critic_prior(agent.loss, observation, cells, teacher_table, env.action_spec_unbatched,
+                                   action_abstraction=model.action_abstraction(), seed=cfg.seed)
+            actor_q = fit_actor_prior(agent.loss, observation, cells, dfa.num_states, seed=cfg.seed)
+            summary["critic_prior"] = {"mse": round(mse, 6), "states": positions.shape[0], "actor_q": round(actor_q, 4)}
+            print(f"[student] critic prior fitted to the teacher's lifted table (MSE {mse:.2g}); "
+                  f"actor greedy on it (mean Q {actor_q:.3f})")
         student = train(env, student_cfg, eval_env=student_env(student_cfg.eval_episodes, student_cfg.seed + 1),
                         agent=agent, logger=make_logger(cfg.logger, out, "student"), description="student",
                         checkpoint_path=checkpoint, checkpoint_every=cfg.checkpoint_every, resume=cfg.resume)

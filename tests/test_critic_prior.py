@@ -1,4 +1,4 @@
-"""``fit_critic_prior``: a DDPG/TD3 critic starts at the teacher's lifted state values."""
+"""``fit_critic_prior`` / ``fit_actor_prior``: a DDPG/TD3 student starts from the teacher's lifted table."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ import torch
 from torchrl.data import Categorical
 
 from torchrl_automaton.envs import make_env
-from torchrl_automaton.objectives import fit_critic_prior, teacher_state_values
-from torchrl_automaton.surrogate import GridDiscretization
+from torchrl_automaton.objectives import fit_actor_prior, fit_critic_prior, teacher_state_values
+from torchrl_automaton.surrogate import GridDiscretization, PrototypeActions
 from torchrl_automaton.trainers import TabularQ, TrainConfig, build_agent, make_agent_env
 
 torch.set_num_threads(1)
@@ -67,6 +67,58 @@ def test_critics_and_targets_fit_the_lifted_state_values(algo):
         assert torch.equal(before, after)
 
 
+def directional_table() -> torch.Tensor:
+    """A teacher table [25 cells, 8 ω, 4 directions]: ω prefers direction ω % 4, by a margin that
+    grows along the grid's columns."""
+    cols = (torch.arange(25) % 5).float()
+    table = torch.zeros(25, 8, 4)
+    for w in range(8):
+        table[:, w] = 0.2 * cols.unsqueeze(-1) / 4
+        table[:, w, w % 4] += 0.5 + 0.1 * cols / 4
+    return table
+
+
+def dataset_states(n=2000):
+    positions = torch.rand(n, 2, generator=torch.Generator().manual_seed(1)) * 10
+    return positions / 10, GridDiscretization((5, 5), high=(10.0, 10.0))(positions)
+
+
+@pytest.mark.parametrize("algo", ["td3", "ddpg"])
+def test_critics_fit_the_lifted_table_and_the_actor_turns_greedy_on_it(algo):
+    student, env = agent(algo)
+    observation, cells = dataset_states()
+    table, phi_a = directional_table(), PrototypeActions.grid_directions()
+    mse = fit_critic_prior(student.loss, observation, cells, table, env.action_spec[0], action_abstraction=phi_a,
+                           steps=3000)
+    assert mse < 0.01
+    probe = torch.randint(0, 2000, (256,), generator=torch.Generator().manual_seed(2))
+    omega = torch.randint(0, 8, (256,), generator=torch.Generator().manual_seed(3))
+    for direction, action in enumerate(0.7 * phi_a.prototypes.float()):  # well inside each direction's sector
+        goal = table[cells[probe], omega, direction]
+        for q in critic_values(student.loss, observation[probe], omega, action.expand(256, 2)):
+            assert (q - goal).abs().mean() < 0.1, direction
+    critic_before = [p.detach().clone() for p in critic_parameters(student.loss)]
+    q = fit_actor_prior(student.loss, observation, cells, 8, steps=1000)
+    assert q > 0.5                                         # the preferred direction's value, not an average
+    from tensordict import TensorDict
+
+    td = TensorDict({"observation": observation[probe], "automaton_onehot": torch.eye(8)[omega]}, [256])
+    with student.loss.actor_network_params.to_module(student.loss.actor_network), torch.no_grad():
+        chosen = phi_a(student.loss.actor_network(td.clone())["action"])
+    assert (chosen == omega % 4).float().mean() > 0.9      # it acts as the lifted teacher would
+    if algo == "td3":                                      # the delayed actor starts where the actor is
+        for online, delayed in zip(student.loss.actor_network_params.values(True, True),
+                                   student.loss.target_actor_network_params.values(True, True)):
+            torch.testing.assert_close(online, delayed)
+    for before, after in zip(critic_before, critic_parameters(student.loss)):
+        assert torch.equal(before, after)                  # the actor's fit leaves the critic alone
+
+
+def critic_parameters(loss):
+    params = loss.qvalue_network_params if hasattr(loss, "qvalue_network") else loss.value_network_params
+    return list(params.values(True, True))
+
+
 def test_teacher_state_values_are_the_max_over_actions():
     table = torch.randn(25, 8, 4, generator=torch.Generator().manual_seed(0))
     values = teacher_state_values(table)
@@ -109,3 +161,21 @@ def test_bad_inputs_are_refused():
         fit_critic_prior(student.loss, obs, cells, values, spec, steps=0)
     with pytest.raises(ValueError, match="critic reads"):
         fit_critic_prior(student.loss, obs, cells, values, spec, onehot_key="task_flags")
+    table, phi_a = torch.zeros(25, 8, 4), PrototypeActions.grid_directions()
+    with pytest.raises(ValueError, match="needs action_abstraction"):
+        fit_critic_prior(student.loss, obs, cells, table, spec)
+    with pytest.raises(ValueError, match="take none"):
+        fit_critic_prior(student.loss, obs, cells, values, spec, action_abstraction=phi_a)
+    with pytest.raises(TypeError, match="teacher_values"):
+        fit_critic_prior(student.loss, obs, cells, torch.zeros(25), spec)
+    with pytest.raises(ValueError, match=r"action_abstraction must map .* \[0, 3\)"):
+        fit_critic_prior(student.loss, obs, cells, table[..., :3], spec, action_abstraction=phi_a, steps=1)
+    with pytest.raises(TypeError, match="DDPGLoss or TD3Loss"):
+        fit_actor_prior(torch.nn.Linear(2, 2), obs, cells, 8)
+    for bad in (0, True, 8.0):
+        with pytest.raises(ValueError, match="num_automaton_states"):
+            fit_actor_prior(student.loss, obs, cells, bad)
+    with pytest.raises(ValueError, match=r"abstract_state must lie in \[0, ∞\)"):
+        fit_actor_prior(student.loss, obs, cells - 1, 8)
+    with pytest.raises(ValueError, match="actor reads"):
+        fit_actor_prior(student.loss, obs, cells, 8, onehot_key="task_flags")

@@ -141,8 +141,9 @@ def test_td3_student_starts_from_the_teachers_critic_prior(tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["critic_prior"]["states"] == summary["dataset"]["steps"]
     assert 0.0 <= summary["critic_prior"]["mse"] < 0.05
+    assert isinstance(summary["critic_prior"]["actor_q"], float)
     teacher = torch.load(out / "teacher.pt", weights_only=False)
-    assert teacher["state_values"].shape == (25, summary["dfa"]["states"])  # 5×5 cells × ω
+    assert teacher["table"].shape == (25, summary["dfa"]["states"], 4)  # 5×5 cells × ω × 4 directions
     assert summary["student"]["frames"] == 1024
 
 

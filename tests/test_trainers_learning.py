@@ -111,17 +111,13 @@ def test_dqn_student_officeworld():
     assert result.final["success_rate"] >= 0.9
 
 
-@pytest.mark.xfail(reason="seed-sensitive: with the critic prior and conf/algo/td3.yaml's recipe, train.py reached "
-                          "100% greedy success on seeds 1 and 2 and 0% on seed 0; this check (seed 0, its own "
-                          "dataset) reached 0% with a 100k-frame teacher and passed once with a 20k-frame one; see "
-                          "docs/training.md", strict=False)
 def test_td3_distilled_continuous_dungeon_quest():
     # The recipe of conf/algo/td3.yaml (docs/training.md "TD3 on continuous Dungeon Quest"):
-    # γ = 0.95 with step cost 1 − γ, the critic prior from the teacher's state values, a small
-    # pre-tanh penalty, utd 16 at batch 256, 150k frames; a teacher trained for 100k frames.
+    # γ = 0.95 with step cost 1 − γ; a teacher trained for 100k frames at α = 0.1; the critic
+    # prior from the teacher's table lifted through φ_s and φ_a, the actor greedy on it; a small
+    # pre-tanh penalty, utd 16 at batch 256, 150k frames.
     from torchrl_automaton.data import collect_dataset
-    from torchrl_automaton.objectives import (AutomatonQ, DistillationTD3Loss, fit_critic_prior,
-                                              teacher_state_values)
+    from torchrl_automaton.objectives import AutomatonQ, DistillationTD3Loss, fit_actor_prior, fit_critic_prior
     from torchrl_automaton.surrogate import SurrogateEnv, build_surrogate
     from torchrl_automaton.trainers import build_agent
 
@@ -129,7 +125,8 @@ def test_td3_distilled_continuous_dungeon_quest():
     dfa = make_env("dungeon_quest_continuous").task_dfa()
     dataset = collect_dataset("dungeon_quest_continuous", "student", 2000, seed=0)
     model = build_surrogate("dungeon_quest_continuous", "student_abstracted", dataset=dataset, seed=0).model
-    teacher_cfg = tabular(total_frames=100_000, eval_every=25_000, eps_frames=50_000, buffer_size=100_000, gamma=gamma)
+    teacher_cfg = tabular(total_frames=100_000, eval_every=25_000, eps_frames=50_000, buffer_size=100_000, gamma=gamma,
+                          lr=0.1)
 
     def teacher_env(batch_size: int, seed: int):
         env = SurrogateEnv(model, time_limit=200, batch_size=[batch_size], seed=seed)
@@ -153,7 +150,9 @@ def test_td3_distilled_continuous_dungeon_quest():
     agent = build_agent(env, cfg, loss_cls=DistillationTD3Loss, loss_kwargs={"automaton_q": automaton_q, "rho": 0.99})
     positions = dataset.steps["position"]
     observation = make_env("dungeon_quest_continuous").dynamics.observe(positions)
-    fit_critic_prior(agent.loss, observation, model.state_abstraction()(positions),
-                     teacher_state_values(teacher.agent.policy[0].module), env.action_spec_unbatched)
+    cells = model.state_abstraction()(positions)
+    fit_critic_prior(agent.loss, observation, cells, teacher.agent.policy[0].module.table.detach(),
+                     env.action_spec_unbatched, action_abstraction=model.action_abstraction())
+    fit_actor_prior(agent.loss, observation, cells, dfa.num_states)
     result = train(env, cfg, eval_env=env_fn(cfg.eval_episodes, cfg.seed + 1), agent=agent)
     assert result.final["success_rate"] > 0.0

@@ -31,6 +31,7 @@ _EXPORTS = {
     "DistillationDDPGLoss": "torchrl_automaton.objectives",
     "DistillationTD3Loss": "torchrl_automaton.objectives",
     "init_table_from_automaton_q": "torchrl_automaton.objectives",
+    "fit_actor_prior": "torchrl_automaton.objectives",
     "fit_critic_prior": "torchrl_automaton.objectives",
     "teacher_state_values": "torchrl_automaton.objectives",
     "TrainConfig": "torchrl_automaton.trainers",

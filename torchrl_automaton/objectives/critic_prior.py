@@ -1,30 +1,32 @@
-"""A critic prior from the teacher for actor-critic students (DDPG, TD3).
+"""A prior from the teacher for actor-critic students (DDPG, TD3): critic, then actor.
 
 Paper §4.3: "the student's Q-table or network is initialized with prior knowledge". A tabular
 student starts from ``Q_avg`` (:func:`~torchrl_automaton.objectives.init_table_from_automaton_q`);
 an actor-critic student has no table, and a constant per automaton state would give its actor
-no gradient at all (``∂Q/∂a = 0`` everywhere). What the teacher knows beyond ``Q_avg`` is where
-in the surrogate each automaton state is worth the most: its state values
-``V_T(ŝ, ω) = max_â Q_T(ŝ, ω, â)`` over the abstract states ``ŝ = φ_s(s)``.
+no gradient at all (``∂Q/∂a = 0`` everywhere). What the teacher knows beyond ``Q_avg`` is its
+own table over the surrogate's abstract states and actions, ``Q_T(ŝ, ω, â)``.
 
-:func:`fit_critic_prior` regresses the student's critic(s) ``Q(s, ω, a)`` onto
-``V_T(φ_s(s), ω)`` for the states ``s`` of the offline dataset (the data ``φ_s`` and the
-surrogate were built from; every abstract state weighs the same), every automaton state ω and
-uniform random actions, then copies
-the result into the target critics. The network's smooth fit of the piecewise-constant
-``V_T`` slopes towards the cells where the teacher's next subgoal lies, and the first TD updates
-(``r + γ·Q(s', π(s'))`` with ``s'`` depending on the action) make it action-dependent, which is
-what the actor's gradient needs. Measured on continuous Dungeon Quest in ``docs/training.md``.
+:func:`fit_critic_prior` regresses the student's critic(s) ``Q(s, ω, a)`` onto the teacher's
+table lifted through the abstractions, ``Q_T(φ_s(s), ω, φ_a(a))`` (or onto its state values
+``V_T(φ_s(s), ω)``, :func:`teacher_state_values`, when no action abstraction is given), for the
+states ``s`` of the offline dataset (the data ``φ_s`` and the surrogate were built from; every
+abstract state weighs the same), every automaton state ω and uniform random actions, then
+copies the result into the target critics. :func:`fit_actor_prior` then ascends the actor on
+that critic, so that the student starts by acting as the lifted teacher would rather than
+standing still where the critic's fit is flat. Measured on continuous Dungeon Quest in
+``docs/training.md``.
 """
 
 from __future__ import annotations
+
+from typing import Callable
 
 import torch
 from tensordict import TensorDict
 from torchrl.data import Bounded
 from torchrl.objectives import DDPGLoss, TD3Loss
 
-__all__ = ["fit_critic_prior", "teacher_state_values"]
+__all__ = ["fit_actor_prior", "fit_critic_prior", "teacher_state_values"]
 
 
 def teacher_state_values(table: torch.Tensor | torch.nn.Module) -> torch.Tensor:
@@ -79,13 +81,42 @@ def _critics(loss) -> tuple[torch.nn.Module, list, object, object]:
     raise TypeError(f"loss must be a TorchRL DDPGLoss or TD3Loss (or a subclass), got {type(loss).__name__}")
 
 
+def _check_states(observation, abstract_state, num_abstract_states: int | None = None) -> None:
+    if not isinstance(observation, torch.Tensor) or not observation.is_floating_point() or observation.ndim != 2:
+        raise TypeError(f"observation must be a float tensor [N, d], got {getattr(observation, 'shape', observation)}")
+    if not isinstance(abstract_state, torch.Tensor) or abstract_state.is_floating_point() or \
+            abstract_state.dtype == torch.bool or abstract_state.shape != observation.shape[:1]:
+        raise TypeError(f"abstract_state must be an integer tensor [N] = [{observation.shape[0]}], got "
+                        f"{getattr(abstract_state, 'dtype', type(abstract_state).__name__)} "
+                        f"{list(getattr(abstract_state, 'shape', []))}")
+    if observation.shape[0] == 0:
+        raise ValueError("observation must hold at least one state")
+    low, high = (int(v) for v in abstract_state.aminmax())
+    if low < 0 or (num_abstract_states is not None and high >= num_abstract_states):
+        bound = "∞" if num_abstract_states is None else num_abstract_states
+        raise ValueError(f"abstract_state must lie in [0, {bound}), got values in [{low}, {high}]")
+
+
+def _check_regression(steps, batch_size) -> None:
+    for name, value in (("steps", steps), ("batch_size", batch_size)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ValueError(f"{name} must be an int >= 1, got {value!r}")
+
+
+def _check_reads(module, keys: set[str], what: str) -> None:
+    missing = keys - {k if isinstance(k, str) else k[-1] for k in module.in_keys}
+    if missing:
+        raise ValueError(f"the {what} reads {list(module.in_keys)}, not {sorted(missing)}: set the *_key arguments")
+
+
 def fit_critic_prior(
     loss: DDPGLoss | TD3Loss,
     observation: torch.Tensor,
     abstract_state: torch.Tensor,
-    state_values: torch.Tensor,
+    teacher_values: torch.Tensor,
     action_spec: Bounded,
     *,
+    action_abstraction: Callable[[torch.Tensor], torch.Tensor] | None = None,
     steps: int = 3000,
     batch_size: int = 256,
     lr: float = 1e-3,
@@ -94,17 +125,21 @@ def fit_critic_prior(
     onehot_key: str = "automaton_onehot",
     action_key: str = "action",
 ) -> float:
-    """Fit the critic(s) of ``loss`` to the teacher's lifted state values; returns the final MSE.
+    """Fit the critic(s) of ``loss`` to the teacher's lifted values; returns the final MSE.
 
     Args:
         loss: the student's ``DDPGLoss``/``TD3Loss`` (or a ``Distillation*Loss``); every critic
             (TD3's two) is fitted with Adam, then copied into the target critics.
         observation: float ``[N, d]``, the student observations of N dataset states.
-        abstract_state: long ``[N]``, ``φ_s`` of the same states, indices into ``state_values``.
-        state_values: float ``[S, Q]``, e.g. :func:`teacher_state_values` of the teacher's table;
-            ``Q`` is the number of automaton states, the width of the critic's one-hot input.
+        abstract_state: long ``[N]``, ``φ_s`` of the same states, indices into ``teacher_values``.
+        teacher_values: the teacher's table, float ``[S, Q, A]``, fitted as
+            ``Q_T(φ_s(s), ω, φ_a(a))`` (needs ``action_abstraction``); or its state values,
+            float ``[S, Q]`` (:func:`teacher_state_values`), the same for every action. ``Q`` is
+            the number of automaton states, the width of the critic's one-hot input.
         action_spec: the student's ``Bounded`` action spec; uniform random actions in its box
-            are paired with the states (the prior does not depend on the action).
+            are paired with the states.
+        action_abstraction: ``φ_a``, student actions ``[n, *action_shape]`` → long ``[n]`` in
+            ``[0, A)``, e.g. the surrogate's ``PrototypeActions``; with a ``[S, Q, A]`` table only.
         steps, batch_size, lr, seed: the regression (a seeded generator draws every batch).
             Each batch draws abstract states uniformly among those present, then a state within
             each: every cell weighs the same in the fit, however unevenly the dataset covers them.
@@ -134,46 +169,53 @@ def fit_critic_prior(
         >>> cells = torch.tensor([0, 1, 1, 0])                               # φ_s of those states
         >>> fit_critic_prior(loss, observation, cells, values, spec, steps=1000) < 0.01
         True
+        >>> # a table over 2 abstract actions: the sign of the first action coordinate
+        >>> table = torch.stack([values, -values], -1)                      # [2, 3, 2]
+        >>> sign = lambda a: (a[:, 0] > 0).long()
+        >>> fit_critic_prior(loss, observation, cells, table, spec, action_abstraction=sign, steps=1000) < 0.05
+        True
     """
     critic, parameter_sets, params, target = _critics(loss)
-    if not isinstance(observation, torch.Tensor) or not observation.is_floating_point() or observation.ndim != 2:
-        raise TypeError(f"observation must be a float tensor [N, d], got {getattr(observation, 'shape', observation)}")
-    if not isinstance(state_values, torch.Tensor) or not state_values.is_floating_point() or state_values.ndim != 2:
-        raise TypeError("state_values must be a float tensor [num_abstract_states, num_automaton_states]")
-    if not isinstance(abstract_state, torch.Tensor) or abstract_state.is_floating_point() or \
-            abstract_state.dtype == torch.bool or abstract_state.shape != observation.shape[:1]:
-        raise TypeError(f"abstract_state must be an integer tensor [N] = [{observation.shape[0]}], got "
-                        f"{getattr(abstract_state, 'dtype', type(abstract_state).__name__)} "
-                        f"{list(getattr(abstract_state, 'shape', []))}")
-    if observation.shape[0] == 0:
-        raise ValueError("observation must hold at least one state")
-    low, high = (int(v) for v in abstract_state.aminmax())
-    if low < 0 or high >= state_values.shape[0]:
-        raise ValueError(f"abstract_state must lie in [0, {state_values.shape[0]}), got values in [{low}, {high}]")
-    for name, value in (("steps", steps), ("batch_size", batch_size)):
-        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-            raise ValueError(f"{name} must be an int >= 1, got {value!r}")
+    if not isinstance(teacher_values, torch.Tensor) or not teacher_values.is_floating_point() or \
+            teacher_values.ndim not in (2, 3):
+        raise TypeError("teacher_values must be a float tensor [num_abstract_states, num_automaton_states] "
+                        "or [num_abstract_states, num_automaton_states, num_abstract_actions]")
+    if (teacher_values.ndim == 3) != (action_abstraction is not None):
+        raise ValueError("a [S, Q, A] teacher table needs action_abstraction (φ_a: actions → [0, A)), and [S, Q] "
+                         f"state values take none; got a {teacher_values.ndim}-D tensor and action_abstraction="
+                         f"{'None' if action_abstraction is None else type(action_abstraction).__name__}")
+    _check_states(observation, abstract_state, teacher_values.shape[0])
+    _check_regression(steps, batch_size)
     if not isinstance(action_spec, Bounded):
         raise TypeError(f"action_spec must be a Bounded (continuous) spec, got {type(action_spec).__name__}")
     low_action, high_action = action_spec.space.low.float(), action_spec.space.high.float()
-    missing = {observation_key, onehot_key, action_key} - {k if isinstance(k, str) else k[-1] for k in critic.in_keys}
-    if missing:
-        raise ValueError(f"the critic reads {list(critic.in_keys)}, not {sorted(missing)}: set the *_key arguments")
+    _check_reads(critic, {observation_key, onehot_key, action_key}, "critic")
 
-    num_automaton_states = state_values.shape[1]
+    num_automaton_states = teacher_values.shape[1]
     onehot = torch.eye(num_automaton_states)
     generator = torch.Generator().manual_seed(seed)
     draw_rows = balanced_sampler(abstract_state)
     optimizer = torch.optim.Adam(list(params.values(True, True)), lr=lr)
     out_key = critic.out_keys[0]
-    for _ in range(steps):
+    for step in range(steps):
         rows = draw_rows(batch_size, generator)
         omega = torch.randint(0, num_automaton_states, (batch_size,), generator=generator)
         action = low_action + (high_action - low_action) * torch.rand(batch_size, *low_action.shape,
                                                                       generator=generator)
         batch = TensorDict({observation_key: observation[rows], onehot_key: onehot[omega], action_key: action},
                            [batch_size])
-        goal = state_values[abstract_state[rows], omega].unsqueeze(-1)
+        cells = abstract_state[rows]
+        if action_abstraction is None:
+            goal = teacher_values[cells, omega]
+        else:
+            abstract_action = action_abstraction(action)
+            if step == 0 and (abstract_action.shape != (batch_size,) or abstract_action.is_floating_point()
+                              or bool((abstract_action < 0).any())
+                              or bool((abstract_action >= teacher_values.shape[2]).any())):
+                raise ValueError(f"action_abstraction must map [n, *action_shape] actions to integer indices [n] "
+                                 f"in [0, {teacher_values.shape[2]})")
+            goal = teacher_values[cells, omega, abstract_action]
+        goal = goal.unsqueeze(-1)
         error = 0.0
         for weights in parameter_sets:
             with weights.to_module(critic):
@@ -186,3 +228,93 @@ def fit_critic_prior(
             copy.copy_(online)
     return float(error.detach()) / len(parameter_sets)
 
+
+def fit_actor_prior(
+    loss: DDPGLoss | TD3Loss,
+    observation: torch.Tensor,
+    abstract_state: torch.Tensor,
+    num_automaton_states: int,
+    *,
+    steps: int = 2000,
+    batch_size: int = 256,
+    lr: float = 1e-3,
+    seed: int = 0,
+    observation_key: str = "observation",
+    onehot_key: str = "automaton_onehot",
+) -> float:
+    """Ascend the actor of ``loss`` on its (first) critic; returns the final batch's mean ``Q``.
+
+    Run after :func:`fit_critic_prior`: the actor then starts greedy with respect to the
+    teacher's lifted values, ``π(s, ω) ≈ argmax_a Q_T(φ_s(s), ω, φ_a(a))``. The critic is left
+    alone; the result is copied into the target actor (TD3's delayed one).
+
+    Args:
+        loss: the student's ``DDPGLoss``/``TD3Loss`` (or a ``Distillation*Loss``).
+        observation, abstract_state: the dataset states, as for :func:`fit_critic_prior`
+            (the cells only balance the draws here).
+        num_automaton_states: ``Q``, the width of the one-hot input; every ω is drawn uniformly.
+        steps, batch_size, lr, seed: Adam on ``−Q(s, ω, π(s, ω))``.
+        observation_key, onehot_key: the actor's input entries.
+
+    Example:
+        >>> import torch
+        >>> from torchrl.data import Bounded
+        >>> from torchrl.modules import MLP, TanhModule, ValueOperator
+        >>> from tensordict.nn import TensorDictModule, TensorDictSequential
+        >>> from torchrl.objectives import DDPGLoss
+        >>> class Cat(torch.nn.Module):
+        ...     def __init__(self, out):
+        ...         super().__init__(); self.mlp = MLP(out_features=out, num_cells=[32])
+        ...     def forward(self, *xs):
+        ...         return self.mlp(torch.cat(xs, -1))
+        >>> _ = torch.manual_seed(0)
+        >>> spec = Bounded(-1.0, 1.0, shape=(1,))
+        >>> actor = TensorDictSequential(TensorDictModule(Cat(1), ["observation", "automaton_onehot"], ["param"]),
+        ...                              TanhModule(["param"], ["action"], spec=spec))
+        >>> critic = ValueOperator(Cat(1), in_keys=["observation", "automaton_onehot", "action"])
+        >>> fake = TensorDict({"observation": torch.zeros(1, 2), "automaton_onehot": torch.zeros(1, 2)}, [1])
+        >>> _ = critic(actor(fake))
+        >>> loss = DDPGLoss(actor, critic)
+        >>> observation, cells = torch.rand(8, 2), torch.zeros(8, dtype=torch.long)
+        >>> table = torch.tensor([[[0.0, 1.0], [1.0, 0.0]]])      # 1 cell, ω=0 wants a > 0, ω=1 a < 0
+        >>> sign = lambda a: (a[:, 0] > 0).long()
+        >>> _ = fit_critic_prior(loss, observation, cells, table, spec, action_abstraction=sign, steps=1500)
+        >>> _ = fit_actor_prior(loss, observation, cells, 2, steps=300)
+        >>> probe = TensorDict({"observation": observation[:1].expand(2, 2),
+        ...                     "automaton_onehot": torch.eye(2)}, [2])
+        >>> with loss.actor_network_params.to_module(loss.actor_network):
+        ...     act = loss.actor_network(probe)["action"].squeeze(-1)
+        >>> bool(act[0] > 0.5) and bool(act[1] < -0.5)
+        True
+    """
+    critic, parameter_sets, _, _ = _critics(loss)
+    actor = loss.actor_network
+    if isinstance(num_automaton_states, bool) or not isinstance(num_automaton_states, int) or \
+            num_automaton_states < 1:
+        raise ValueError(f"num_automaton_states must be an int >= 1, got {num_automaton_states!r}")
+    _check_states(observation, abstract_state)
+    _check_regression(steps, batch_size)
+    _check_reads(actor, {observation_key, onehot_key}, "actor")
+
+    params, target = loss.actor_network_params, getattr(loss, "target_actor_network_params", None)
+    onehot = torch.eye(num_automaton_states)
+    generator = torch.Generator().manual_seed(seed)
+    draw_rows = balanced_sampler(abstract_state)
+    optimizer = torch.optim.Adam(list(params.values(True, True)), lr=lr)
+    out_key = critic.out_keys[0]
+    for _ in range(steps):
+        rows = draw_rows(batch_size, generator)
+        omega = torch.randint(0, num_automaton_states, (batch_size,), generator=generator)
+        batch = TensorDict({observation_key: observation[rows], onehot_key: onehot[omega]}, [batch_size])
+        with params.to_module(actor):
+            batch = actor(batch)
+        with parameter_sets[0].to_module(critic):
+            value = critic(batch).get(out_key).mean()
+        optimizer.zero_grad()
+        (-value).backward()
+        optimizer.step()
+    if target is not None:
+        with torch.no_grad():
+            for online, copy in zip(params.values(True, True), target.values(True, True)):
+                copy.copy_(online)
+    return float(value.detach())
