@@ -102,7 +102,7 @@ def load_runs(roots: list[Path]) -> list[dict]:
                 curve = [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
             timings = path.parent / "timings.json"
             config = summary["config"]
-            student = summary["student"]
+            student, teacher = summary["student"], summary.get("teacher", {})
             runs.append({
                 "dir": str(path.parent), "env": config["env"]["name"], "algo": config["algo"]["algo"],
                 "method": method_name(config), "seed": config["seed"],
@@ -113,7 +113,8 @@ def load_runs(roots: list[Path]) -> list[dict]:
                 "dataset_frames": summary.get("dataset", {}).get("steps", 0),
                 "dfa_states": summary.get("dfa", {}).get("states"),
                 "dfa_equivalent": summary.get("dfa", {}).get("equivalent_to_truth"),
-                "teacher_success": summary.get("teacher", {}).get("success_rate"),
+                # exact where train.py computed it, else its greedy evaluation
+                "teacher_success": teacher.get("success_exact", teacher.get("success_rate")),
                 "seconds": json.loads(timings.read_text()) if timings.exists() else {},
                 "curve": curve,
             })

@@ -64,8 +64,8 @@ def fake_run(root: Path, env: str, method: dict, seed: int, success: list[float]
                           **method},
                "dataset": {"steps": 5000}, "dfa": {"states": 8, "equivalent_to_truth": seed != 2},
                "student": {"frames_to_90": first, "success_auc": 0.5, **rows[-1]}}
-    if method["distill"]:
-        summary["teacher"] = {"success_rate": 0.5 if seed == 1 else 1.0}
+    if method["distill"]:  # seed 0's exact success overrides its greedy evaluation
+        summary["teacher"] = {"success_rate": 0.5 if seed == 1 else 1.0, **({"success_exact": 0.95} if seed == 0 else {})}
     (out / "summary.json").write_text(json.dumps(summary))
     (out / "timings.json").write_text(json.dumps({"teacher": 3.0, "student": 12.0 + seed}))
 
@@ -88,6 +88,7 @@ def test_report_tables_figures_and_per_seed_csv(tmp_path, capsys):
     with open(out.with_name("runs.csv"), newline="") as fh:
         rows = list(csv.DictReader(fh))
     assert len(rows) == 6 and {r["frames_to_90"] for r in rows if r["method"] == "no_distill"} == {"2000"}
+    assert sorted(r["teacher_success"] for r in rows if r["method"] == "distill") == ["0.5", "0.95", "1.0"]
     assert {r["student_s"] for r in rows} == {"12.0", "13.0", "14.0"} and {r["collect_s"] for r in rows} == {""}
     stage_row = next(line for line in text.splitlines() if line.startswith("| dungeon_quest | qlearning | distill |")
                      and line.count("|") == 10)
