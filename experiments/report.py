@@ -82,7 +82,7 @@ def method_name(config: dict) -> str:
     if config["distill"] and config.get("distill_rho", 0.99) != 0.99:
         variants.append(f"ρ={config['distill_rho']}")
     # distill_init changes nothing for dqn, which has no prior
-    no_init = {"qlearning": "no table init", "ddpg": "no critic prior", "td3": "no critic prior"}.get(config["algo"]["algo"])
+    no_init = {"qlearning": "no table init", "ddpg": "no prior", "td3": "no prior"}.get(config["algo"]["algo"])
     if config["distill"] and not config.get("distill_init", True) and no_init:
         variants.append(no_init)
     if not config["env"].get("shaping", True):

@@ -104,7 +104,7 @@ def test_method_names_spell_out_ablations():
     assert report.method_name({**base, "distill_rho": 0.9, "env": {"shaping": False}}) == "distill (ρ=0.9, no shaping)"
     assert report.method_name({**base, "baseline": "qas", "distill": False}) == "qas"
     assert report.method_name({**base, "distill_init": False}) == "distill (no table init)"
-    assert report.method_name({**base, "distill_init": False, "algo": {"algo": "td3"}}) == "distill (no critic prior)"
+    assert report.method_name({**base, "distill_init": False, "algo": {"algo": "td3"}}) == "distill (no prior)"
     assert report.method_name({**base, "distill_init": False, "algo": {"algo": "dqn"}}) == "distill"
     # a teacher α other than the one the env's config sets (conf/env/dungeon_quest.yaml: 0.1)
     dungeon = {**base, "env": {"name": "dungeon_quest", "shaping": True}}

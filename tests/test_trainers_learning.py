@@ -111,48 +111,19 @@ def test_dqn_student_officeworld():
     assert result.final["success_rate"] >= 0.9
 
 
-def test_td3_distilled_continuous_dungeon_quest():
-    # The recipe of conf/algo/td3.yaml (docs/training.md "TD3 on continuous Dungeon Quest"):
-    # γ = 0.95 with step cost 1 − γ; a teacher trained for 100k frames at α = 0.1; the critic
-    # prior from the teacher's table lifted through φ_s and φ_a, the actor greedy on it; a small
-    # pre-tanh penalty, utd 16 at batch 256, 150k frames.
-    from torchrl_automaton.data import collect_dataset
-    from torchrl_automaton.objectives import AutomatonQ, DistillationTD3Loss, fit_actor_prior, fit_critic_prior
-    from torchrl_automaton.surrogate import SurrogateEnv, build_surrogate
-    from torchrl_automaton.trainers import build_agent
+def test_td3_distilled_continuous_dungeon_quest(tmp_path):
+    # The committed recipe through the user's entry point (docs/training.md "TD3: the teacher's
+    # quality, then an actor prior"): learned DFA and surrogate, a tabular teacher at α = 0.1,
+    # the critic fitted to its lifted table and the actor greedy on it, conf/algo/td3.yaml.
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
 
-    gamma, step_cost = 0.95, 0.05
-    dfa = make_env("dungeon_quest_continuous").task_dfa()
-    dataset = collect_dataset("dungeon_quest_continuous", "student", 2000, seed=0)
-    model = build_surrogate("dungeon_quest_continuous", "student_abstracted", dataset=dataset, seed=0).model
-    teacher_cfg = tabular(total_frames=100_000, eval_every=25_000, eps_frames=50_000, buffer_size=100_000, gamma=gamma,
-                          lr=0.1)
-
-    def teacher_env(batch_size: int, seed: int):
-        env = SurrogateEnv(model, time_limit=200, batch_size=[batch_size], seed=seed)
-        return make_agent_env(env, teacher_cfg, dfa, step_cost=step_cost)
-
-    teacher = train(teacher_env, teacher_cfg, eval_reward_key="reward")
-    automaton_q = AutomatonQ.from_experience(teacher.replay_buffer[:], teacher.agent.policy[0],
-                                             dfa.num_states, dfa.alphabet_size)
-    cfg = TrainConfig(algo="td3", baseline="distill", target_update="soft", tau=0.005, batch_size=256, utd=16,
-                      lr=1e-3, gamma=gamma, total_frames=150_000, frames_per_batch=64, num_envs=16,
-                      eval_every=15_000, noise_sigma_init=0.5, noise_sigma_end=0.1, noise_frames=100_000,
-                      actor_penalty=0.01, hidden=(128, 128), buffer_size=200_000, init_random_frames=5_000)
-
-    def env_fn(batch_size: int, seed: int):
-        # Training rows start anywhere (exploration); the eval env starts at the map's start.
-        base = make_env("dungeon_quest_continuous", batch_size=[batch_size], seed=seed,
-                        random_start=seed == cfg.seed)
-        return make_agent_env(base, cfg, dfa, step_cost=step_cost)
-
-    env = env_fn(cfg.num_envs, cfg.seed)
-    agent = build_agent(env, cfg, loss_cls=DistillationTD3Loss, loss_kwargs={"automaton_q": automaton_q, "rho": 0.99})
-    positions = dataset.steps["position"]
-    observation = make_env("dungeon_quest_continuous").dynamics.observe(positions)
-    cells = model.state_abstraction()(positions)
-    fit_critic_prior(agent.loss, observation, cells, teacher.agent.policy[0].module.table.detach(),
-                     env.action_spec_unbatched, action_abstraction=model.action_abstraction())
-    fit_actor_prior(agent.loss, observation, cells, dfa.num_states)
-    result = train(env, cfg, eval_env=env_fn(cfg.eval_episodes, cfg.seed + 1), agent=agent)
-    assert result.final["success_rate"] > 0.0
+    script = Path(__file__).resolve().parents[1] / "experiments" / "train.py"
+    out = tmp_path / "td3"
+    subprocess.run([sys.executable, str(script), "env=dungeon_quest_continuous", "algo=td3", "seed=0",
+                    "progress=false", "logger=none", f"hydra.run.dir={out}"], check=True, capture_output=True)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["config"]["distill"] and summary["config"]["distill_init"]
+    assert summary["student"]["success_rate"] > 0.0
