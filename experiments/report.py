@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import functools
 import io
 import json
 import sys
@@ -62,6 +63,7 @@ def bootstrap_ci(strata: list[np.ndarray], statistic=iqm, rng_seed: int = 0) -> 
 ENV_CONF = Path(__file__).resolve().parents[1] / "conf" / "env"
 
 
+@functools.lru_cache(maxsize=None)  # one file read per env, not per run
 def env_teacher_lr(env: str) -> float:
     """The teacher α an env's config sets (``EnvConfig.teacher_lr``'s 0.5 where it sets none)."""
     path = ENV_CONF / f"{env}.yaml"

@@ -81,6 +81,13 @@ def _critics(loss) -> tuple[torch.nn.Module, list, object, object]:
     raise TypeError(f"loss must be a TorchRL DDPGLoss or TD3Loss (or a subclass), got {type(loss).__name__}")
 
 
+def _copy_into(target, online) -> None:
+    """Copy the fitted parameters into the target network's, so both start alike."""
+    with torch.no_grad():
+        for source, copy in zip(online.values(True, True), target.values(True, True)):
+            copy.copy_(source)
+
+
 def _check_states(observation, abstract_state, num_abstract_states: int | None = None) -> None:
     if not isinstance(observation, torch.Tensor) or not observation.is_floating_point() or observation.ndim != 2:
         raise TypeError(f"observation must be a float tensor [N, d], got {getattr(observation, 'shape', observation)}")
@@ -223,9 +230,7 @@ def fit_critic_prior(
         optimizer.zero_grad()
         error.backward()
         optimizer.step()
-    with torch.no_grad():
-        for online, copy in zip(params.values(True, True), target.values(True, True)):
-            copy.copy_(online)
+    _copy_into(target, params)
     return float(error.detach()) / len(parameter_sets)
 
 
@@ -314,7 +319,5 @@ def fit_actor_prior(
         (-value).backward()
         optimizer.step()
     if target is not None:
-        with torch.no_grad():
-            for online, copy in zip(params.values(True, True), target.values(True, True)):
-                copy.copy_(online)
+        _copy_into(target, params)
     return float(value.detach())
