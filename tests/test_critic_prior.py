@@ -99,6 +99,7 @@ def test_critics_fit_the_lifted_table_and_the_actor_turns_greedy_on_it(algo):
         for q in critic_values(student.loss, observation[probe], omega, action.expand(256, 2)):
             assert (q - goal).abs().mean() < 0.1, direction
     critic_before = [p.detach().clone() for p in critic_parameters(student.loss)]
+    grad_before = [None if p.grad is None else p.grad.clone() for p in critic_parameters(student.loss)]
     q = fit_actor_prior(student.loss, observation, cells, 8, steps=1000)
     assert q > 0.5                                         # the preferred direction's value, not an average
     from tensordict import TensorDict
@@ -114,6 +115,8 @@ def test_critics_fit_the_lifted_table_and_the_actor_turns_greedy_on_it(algo):
             torch.testing.assert_close(online, delayed)
     for before, after in zip(critic_before, critic_parameters(student.loss)):
         assert torch.equal(before, after)                  # the actor's fit leaves the critic alone
+    for before, p in zip(grad_before, critic_parameters(student.loss)):  # nor its .grad (the critic fit's)
+        assert (before is None and p.grad is None) or torch.equal(before, p.grad)
 
 
 def critic_parameters(loss):
@@ -172,6 +175,8 @@ def test_bad_inputs_are_refused():
         fit_critic_prior(student.loss, obs, cells, torch.zeros(25), spec)
     with pytest.raises(ValueError, match=r"action_abstraction must map .* \[0, 3\)"):
         fit_critic_prior(student.loss, obs, cells, table[..., :3], spec, action_abstraction=phi_a, steps=1)
+    with pytest.raises(ValueError, match=r"action_abstraction must map .* got \[0\.0"):  # floats, not indices
+        fit_critic_prior(student.loss, obs, cells, table, spec, action_abstraction=lambda a: a[:, 0].abs() * 0, steps=1)
     with pytest.raises(TypeError, match="DDPGLoss or TD3Loss"):
         fit_actor_prior(torch.nn.Linear(2, 2), obs, cells, 8)
     for bad in (0, True, 8.0):

@@ -198,13 +198,23 @@ def fit_critic_prior(
     low_action, high_action = action_spec.space.low.float(), action_spec.space.high.float()
     _check_reads(critic, {observation_key, onehot_key, action_key}, "critic")
 
+    if action_abstraction is not None:  # probed before any step, on its own generator: the fit's draws stay put
+        probe = low_action + (high_action - low_action) * torch.rand(
+            batch_size, *low_action.shape, generator=torch.Generator().manual_seed(seed))
+        probe = action_abstraction(probe)
+        if not isinstance(probe, torch.Tensor) or probe.shape != (batch_size,) or probe.is_floating_point() or \
+                probe.dtype == torch.bool or bool((probe < 0).any()) or bool((probe >= teacher_values.shape[2]).any()):
+            shown = probe.unique().tolist() if isinstance(probe, torch.Tensor) else type(probe).__name__
+            raise ValueError(f"action_abstraction must map [n, *action_shape] actions to integer indices [n] "
+                             f"in [0, {teacher_values.shape[2]}), got {shown} for {batch_size} uniform actions")
+
     num_automaton_states = teacher_values.shape[1]
     onehot = torch.eye(num_automaton_states)
     generator = torch.Generator().manual_seed(seed)
     draw_rows = balanced_sampler(abstract_state)
     optimizer = torch.optim.Adam(list(params.values(True, True)), lr=lr)
     out_key = critic.out_keys[0]
-    for step in range(steps):
+    for _ in range(steps):
         rows = draw_rows(batch_size, generator)
         omega = torch.randint(0, num_automaton_states, (batch_size,), generator=generator)
         action = low_action + (high_action - low_action) * torch.rand(batch_size, *low_action.shape,
@@ -215,13 +225,7 @@ def fit_critic_prior(
         if action_abstraction is None:
             goal = teacher_values[cells, omega]
         else:
-            abstract_action = action_abstraction(action)
-            if step == 0 and (abstract_action.shape != (batch_size,) or abstract_action.is_floating_point()
-                              or bool((abstract_action < 0).any())
-                              or bool((abstract_action >= teacher_values.shape[2]).any())):
-                raise ValueError(f"action_abstraction must map [n, *action_shape] actions to integer indices [n] "
-                                 f"in [0, {teacher_values.shape[2]})")
-            goal = teacher_values[cells, omega, abstract_action]
+            goal = teacher_values[cells, omega, action_abstraction(action)]
         goal = goal.unsqueeze(-1)
         error = 0.0
         for weights in parameter_sets:
@@ -307,13 +311,14 @@ def fit_actor_prior(
     draw_rows = balanced_sampler(abstract_state)
     optimizer = torch.optim.Adam(list(params.values(True, True)), lr=lr)
     out_key = critic.out_keys[0]
+    critic_weights = parameter_sets[0].detach()  # the gradient reaches the actor through the action only
     for _ in range(steps):
         rows = draw_rows(batch_size, generator)
         omega = torch.randint(0, num_automaton_states, (batch_size,), generator=generator)
         batch = TensorDict({observation_key: observation[rows], onehot_key: onehot[omega]}, [batch_size])
         with params.to_module(actor):
             batch = actor(batch)
-        with parameter_sets[0].to_module(critic):
+        with critic_weights.to_module(critic):
             value = critic(batch).get(out_key).mean()
         optimizer.zero_grad()
         (-value).backward()
