@@ -11,7 +11,7 @@ seed: 0
 baseline: automaton       # automaton (env ⊗ DFA) | crm | no_automaton | qas
 distill: true             # distil the teacher's Q_avg into the student (baseline=automaton only)
 distill_rho: 0.99         # β = ρ^η: the teacher's weight decays with the student's visits of (ω, σ)
-distill_init: true        # start from the teacher (paper §4.3): qlearning table from Q_avg, ddpg/td3 critic prior
+distill_init: true        # start from the teacher (paper §4.3): qlearning table from Q_avg, ddpg/td3 critic+actor prior, dqn Q prior (student_abstracted only)
 dfa_source: learned       # learned (RPNI) | ground_truth (ablation)
 dataset:
   episodes: 2000          # student-env episodes for RPNI (and the surrogate when abstracted)

@@ -56,6 +56,7 @@ from torchrl_automaton.objectives import (
     DistillationTD3Loss,
     fit_actor_prior,
     fit_critic_prior,
+    fit_q_prior,
     init_table_from_automaton_q,
 )
 from torchrl_automaton.surrogate import SurrogateEnv, build_surrogate, source_role, success_probability
@@ -379,6 +380,19 @@ def main(cfg: Config) -> dict:
         if cfg.distill and cfg.distill_init and student_cfg.algo == "qlearning":
             # Paper §4.3: the student's Q-table starts from the teacher's automaton-level values.
             init_table_from_automaton_q(agent.policy[0].module, automaton_q)
+        elif cfg.distill and cfg.distill_init and student_cfg.algo == "dqn" and \
+                source_role(cfg.env.surrogate_source) == "student":
+            # The network analogue of the table's start: Q(s, ω, ·) fitted to the teacher's table lifted
+            # through φ_s. A teacher_env surrogate has no φ_s from the student's states, so no lift.
+            if teacher_table is None:
+                raise ValueError(f"{cfg.teacher_path} holds no 'table' (written by an older train.py): "
+                                 "rerun the teacher stage or set distill_init=false")
+            positions = dataset.steps["position"]
+            observation, cells = reference.dynamics.observe(positions), model.state_abstraction()(positions)
+            mse = fit_q_prior(agent.loss, observation, cells, teacher_table,
+                              action_abstraction=model.action_abstraction(), seed=cfg.seed)
+            summary["q_prior"] = {"mse": round(mse, 6), "states": positions.shape[0]}
+            print(f"[student] Q-network prior fitted to the teacher's lifted table (MSE {mse:.2g})")
         elif cfg.distill and cfg.distill_init and student_cfg.algo in ("ddpg", "td3"):
             # The actor-critic analogue: the critic starts at the teacher's table lifted through φ_s
             # and φ_a, the actor greedy on it.

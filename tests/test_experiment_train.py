@@ -147,6 +147,20 @@ def test_td3_student_starts_from_the_teachers_critic_prior(tmp_path):
     assert summary["student"]["frames"] == 1024
 
 
+def test_dqn_student_starts_from_the_lifted_table_only_when_the_surrogate_abstracts_its_states(tmp_path):
+    tiny_dqn = ("algo=dqn", "dataset.episodes=1500", "surrogate.episodes=300", "env.teacher_frames=2048",
+                "env.frames.dqn=1024", "algo.init_random_frames=512", "progress=false")
+    run("env=dungeon_quest", *tiny_dqn, f"hydra.run.dir={tmp_path / 'dq'}")
+    summary = json.loads((tmp_path / "dq" / "summary.json").read_text())
+    assert summary["q_prior"]["states"] == summary["dataset"]["steps"]
+    assert 0.0 <= summary["q_prior"]["mse"] < 0.05
+    run("env=dungeon_quest", *tiny_dqn, "distill_init=false", f"hydra.run.dir={tmp_path / 'dq_noinit'}")
+    assert "q_prior" not in json.loads((tmp_path / "dq_noinit" / "summary.json").read_text())
+    # OfficeWorld's surrogate is the teacher's own map: no φ_s from the student's states to lift through
+    run("env=officeworld", *tiny_dqn, f"hydra.run.dir={tmp_path / 'ow'}")
+    assert "q_prior" not in json.loads((tmp_path / "ow" / "summary.json").read_text())
+
+
 def compose(*overrides):
     """The run's config as Hydra composes it for the command line (schema registered by train.py)."""
     import importlib.util

@@ -33,6 +33,7 @@ _EXPORTS = {
     "init_table_from_automaton_q": "torchrl_automaton.objectives",
     "fit_actor_prior": "torchrl_automaton.objectives",
     "fit_critic_prior": "torchrl_automaton.objectives",
+    "fit_q_prior": "torchrl_automaton.objectives",
     "teacher_state_values": "torchrl_automaton.objectives",
     "TrainConfig": "torchrl_automaton.trainers",
     "TrainResult": "torchrl_automaton.trainers",

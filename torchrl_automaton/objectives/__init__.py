@@ -5,12 +5,17 @@ TorchRL loss's TD target with it; ``DistillationDQNLoss`` / ``DistillationDDPGLo
 ``DistillationTD3Loss`` are TorchRL's losses with that estimator installed. The student starts
 from prior knowledge: a tabular one from ``Q_avg`` (``init_table_from_automaton_q``), a DDPG/TD3
 critic from the teacher's lifted table (``fit_critic_prior``) and its actor greedy on that
-critic (``fit_actor_prior``). See
+critic (``fit_actor_prior``), a DQN network from the same table (``fit_q_prior``). See
 ``docs/distillation.md``.
 """
 
 from torchrl_automaton.objectives.automaton_q import AutomatonQ
-from torchrl_automaton.objectives.critic_prior import fit_actor_prior, fit_critic_prior, teacher_state_values
+from torchrl_automaton.objectives.critic_prior import (
+    fit_actor_prior,
+    fit_critic_prior,
+    fit_q_prior,
+    teacher_state_values,
+)
 from torchrl_automaton.objectives.distillation import (
     DistillationDDPGLoss,
     DistillationDQNLoss,
@@ -27,6 +32,7 @@ __all__ = [
     "DistillationTD3Loss",
     "fit_actor_prior",
     "fit_critic_prior",
+    "fit_q_prior",
     "init_table_from_automaton_q",
     "teacher_state_values",
 ]

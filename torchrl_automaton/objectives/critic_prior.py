@@ -24,9 +24,9 @@ from typing import Callable
 import torch
 from tensordict import TensorDict
 from torchrl.data import Bounded
-from torchrl.objectives import DDPGLoss, TD3Loss
+from torchrl.objectives import DDPGLoss, DQNLoss, TD3Loss
 
-__all__ = ["fit_actor_prior", "fit_critic_prior", "teacher_state_values"]
+__all__ = ["fit_actor_prior", "fit_critic_prior", "fit_q_prior", "teacher_state_values"]
 
 
 def teacher_state_values(table: torch.Tensor | torch.nn.Module) -> torch.Tensor:
@@ -326,3 +326,104 @@ def fit_actor_prior(
     if target is not None:
         _copy_into(target, params)
     return float(value.detach())
+
+
+def fit_q_prior(
+    loss: DQNLoss,
+    observation: torch.Tensor,
+    abstract_state: torch.Tensor,
+    teacher_table: torch.Tensor,
+    *,
+    action_abstraction: Callable[[torch.Tensor], torch.Tensor] | None = None,
+    steps: int = 3000,
+    batch_size: int = 256,
+    lr: float = 1e-3,
+    seed: int = 0,
+    observation_key: str = "observation",
+    onehot_key: str = "automaton_onehot",
+    action_value_key: str = "action_value",
+) -> float:
+    """Fit the Q-network of a ``DQNLoss`` to the teacher's lifted table; returns the final MSE.
+
+    The discrete-action counterpart of :func:`fit_critic_prior`: every output
+    ``Q(s, ω, a)`` of the network is regressed onto ``Q_T(φ_s(s), ω, φ_a(a))`` for the dataset
+    states, every automaton state ω (drawn uniformly) and every action at once; the result is
+    copied into the target network (if the loss keeps one).
+
+    Args:
+        loss: the student's ``DQNLoss`` (or a ``DistillationDQNLoss``) over a network, not a table
+            (a tabular student starts from ``Q_avg``: ``init_table_from_automaton_q``).
+        observation, abstract_state: the dataset states, as for :func:`fit_critic_prior`.
+        teacher_table: the teacher's float ``[S, Q, A_T]`` table.
+        action_abstraction: ``φ_a``, the student's action indices ``[A]`` (long) → teacher actions
+            ``[A]`` in ``[0, A_T)``; ``None`` when both act alike (``A = A_T``).
+        steps, batch_size, lr, seed: Adam on the MSE; each batch is balanced over abstract states.
+        observation_key, onehot_key, action_value_key: the network's input and output entries.
+
+    Example:
+        >>> import torch
+        >>> from tensordict.nn import TensorDictModule, TensorDictSequential
+        >>> from torchrl.modules import MLP, QValueModule
+        >>> from torchrl.data import Categorical
+        >>> class Cat(torch.nn.Module):
+        ...     def __init__(self, out):
+        ...         super().__init__(); self.mlp = MLP(out_features=out, num_cells=[32])
+        ...     def forward(self, *xs):
+        ...         return self.mlp(torch.cat(xs, -1))
+        >>> _ = torch.manual_seed(0)
+        >>> value = TensorDictModule(Cat(2), ["observation", "automaton_onehot"], ["action_value"])
+        >>> policy = TensorDictSequential(value, QValueModule(spec=Categorical(2)))
+        >>> _ = policy(TensorDict({"observation": torch.zeros(1, 2), "automaton_onehot": torch.zeros(1, 2)}, [1]))
+        >>> loss = DQNLoss(policy, action_space=Categorical(2), delay_value=True)
+        >>> table = torch.tensor([[[1.0, 0.0], [0.0, 1.0]]])      # 1 cell; ω=0 prefers action 0, ω=1 action 1
+        >>> observation, cells = torch.rand(8, 2), torch.zeros(8, dtype=torch.long)
+        >>> fit_q_prior(loss, observation, cells, table, steps=500) < 0.01
+        True
+        >>> probe = TensorDict({"observation": observation[:2], "automaton_onehot": torch.eye(2)}, [2])
+        >>> with loss.value_network_params.to_module(loss.value_network):
+        ...     loss.value_network(probe)["action"].tolist()
+        [0, 1]
+    """
+    if not isinstance(loss, DQNLoss):
+        raise TypeError(f"loss must be a TorchRL DQNLoss (or a subclass), got {type(loss).__name__}")
+    if not isinstance(teacher_table, torch.Tensor) or not teacher_table.is_floating_point() or teacher_table.ndim != 3:
+        raise TypeError("teacher_table must be a float tensor [num_abstract_states, num_automaton_states, "
+                        f"num_abstract_actions], got {getattr(teacher_table, 'shape', type(teacher_table).__name__)}")
+    _check_states(observation, abstract_state, teacher_table.shape[0])
+    _check_regression(steps, batch_size)
+    network = loss.value_network
+    if any(getattr(module, "table", None) is not None for module in network.modules()):
+        raise ValueError("fit_q_prior fits a Q-network; a tabular student starts from Q_avg "
+                         "(init_table_from_automaton_q)")
+    _check_reads(network, {observation_key, onehot_key}, "Q-network")
+    params, target = loss.value_network_params, getattr(loss, "target_value_network_params", None)
+    num_automaton_states = teacher_table.shape[1]
+    onehot = torch.eye(num_automaton_states)
+    probe = TensorDict({observation_key: observation[:1], onehot_key: onehot[:1]}, [1])
+    with params.to_module(network), torch.no_grad():
+        num_actions = network(probe).get(action_value_key).shape[-1]
+    actions = torch.arange(num_actions)
+    columns = actions if action_abstraction is None else action_abstraction(actions)
+    if not isinstance(columns, torch.Tensor) or columns.shape != (num_actions,) or columns.is_floating_point() or \
+            columns.dtype == torch.bool or bool((columns < 0).any()) or bool((columns >= teacher_table.shape[2]).any()):
+        raise ValueError(f"the student's {num_actions} actions must map to teacher actions in "
+                         f"[0, {teacher_table.shape[2]}) (pass action_abstraction when they differ), got "
+                         f"{columns.tolist() if isinstance(columns, torch.Tensor) else type(columns).__name__}")
+    lifted = teacher_table[:, :, columns]  # [S, Q, A]
+
+    generator = torch.Generator().manual_seed(seed)
+    draw_rows = balanced_sampler(abstract_state)
+    optimizer = torch.optim.Adam(list(params.values(True, True)), lr=lr)
+    for _ in range(steps):
+        rows = draw_rows(batch_size, generator)
+        omega = torch.randint(0, num_automaton_states, (batch_size,), generator=generator)
+        batch = TensorDict({observation_key: observation[rows], onehot_key: onehot[omega]}, [batch_size])
+        with params.to_module(network):
+            values = network(batch).get(action_value_key)
+        error = (values - lifted[abstract_state[rows], omega]).pow(2).mean()
+        optimizer.zero_grad()
+        error.backward()
+        optimizer.step()
+    if target is not None:
+        _copy_into(target, params)
+    return float(error.detach())
