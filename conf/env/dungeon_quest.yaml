@@ -13,6 +13,6 @@ teacher_frames: 20000     # tabular teacher in surrogate ⊗ DFA
 teacher_lr: 0.1           # its α: 0.5 left 7 of 10 teachers at 0% in this coarsened, stochastic surrogate (docs/RESULTS.md)
 frames:                   # student env frames per algo
   qlearning: 60000
-  dqn: 100000
+  dqn: 400000            # at 100k 1 of 6 undistilled seeds succeeded; seed 0 first at 380k (docs/distillation.md)
   ddpg: 100000
   td3: 100000
