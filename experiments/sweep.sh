@@ -50,8 +50,6 @@ part() {
         continuous_ddpg) methods "$1" dungeon_quest_continuous ddpg "$FIVE" ;;
         ablations)  # why distillation helps or not: teacher quality, reward shaping, β schedule, the prior
             multirun "$1/teacher_alpha" env=dungeon_quest algo=qlearning seed="$TEN" distill=true env.teacher_lr=0.5
-            multirun "$1/teacher_alpha_td3" env=dungeon_quest_continuous algo=td3 seed="$FIVE" distill=true \
-                env.teacher_lr=0.5
             multirun "$1/sparse" env=dungeon_quest,officeworld algo=qlearning seed="$TEN" env.shaping=false \
                 distill=true,false
             multirun "$1/sparse_5" env=blind_craftsman,building_bridge algo=qlearning seed="$FIVE" \
@@ -59,7 +57,9 @@ part() {
             multirun "$1/sparse_noinit" env=dungeon_quest algo=qlearning seed="$TEN" env.shaping=false \
                 distill=true distill_init=false
             multirun "$1/rho" env=dungeon_quest algo=qlearning seed="$TEN" distill=true distill_rho=0.9,0.999
-            multirun "$1/no_prior" env=dungeon_quest_continuous algo=td3 seed="$FIVE" distill=true distill_init=false ;;
+            multirun "$1/no_prior" env=dungeon_quest_continuous algo=td3 seed="$FIVE" distill=true distill_init=false
+            multirun "$1/teacher_alpha_td3" env=dungeon_quest_continuous algo=td3 seed="$FIVE" distill=true \
+                env.teacher_lr=0.5 ;;
         report)
             python experiments/report.py "$SWEEPS" --out "$DOCS/results/tables.md" --figures "$DOCS/img/results" ;;
         *) echo "unknown part '$1'; the parts: $PARTS report" >&2; exit 2 ;;
