@@ -13,6 +13,6 @@ teacher_frames: 20000     # tabular teacher in surrogate ⊗ DFA
 teacher_lr: 0.5           # its α: the teacher map is deterministic
 frames:                   # student env frames per algo
   qlearning: 100000
-  dqn: 150000
+  dqn: 150000            # no budget found yet: seed 0 (undistilled) stayed at 0% through 600k (docs/RESULTS.md)
   ddpg: 100000
   td3: 100000

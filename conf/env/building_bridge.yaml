@@ -13,6 +13,6 @@ teacher_frames: 20000     # tabular teacher in surrogate ⊗ DFA
 teacher_lr: 0.5           # its α: the teacher map is deterministic
 frames:                   # student env frames per algo
   qlearning: 150000
-  dqn: 200000
+  dqn: 600000            # was 200k; at 600k seed 0 (undistilled) first succeeded at 480k, stable from 540k (docs/RESULTS.md)
   ddpg: 100000
   td3: 100000
