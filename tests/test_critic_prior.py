@@ -175,7 +175,8 @@ def test_bad_inputs_are_refused():
         fit_critic_prior(student.loss, obs, cells, torch.zeros(25), spec)
     with pytest.raises(ValueError, match=r"action_abstraction must map .* \[0, 3\)"):
         fit_critic_prior(student.loss, obs, cells, table[..., :3], spec, action_abstraction=phi_a, steps=1)
-    with pytest.raises(ValueError, match=r"action_abstraction must map .* got \[0\.0"):  # floats, not indices
+    floats = r"action_abstraction must map .* got torch.float32 \[256\] with values \[0\.0\]"
+    with pytest.raises(ValueError, match=floats):
         fit_critic_prior(student.loss, obs, cells, table, spec, action_abstraction=lambda a: a[:, 0].abs() * 0, steps=1)
     with pytest.raises(TypeError, match="DDPGLoss or TD3Loss"):
         fit_actor_prior(torch.nn.Linear(2, 2), obs, cells, 8)

@@ -73,8 +73,12 @@ def test_bad_inputs_are_refused():
         fit_q_prior(student.loss, observation, cells, table[..., 0])
     with pytest.raises(ValueError, match=r"abstract_state must lie in \[0, 25\)"):
         fit_q_prior(student.loss, observation, cells + 25, table)
-    with pytest.raises(ValueError, match=r"4 actions must map to teacher actions in \[0, 3\)"):
+    with pytest.raises(ValueError, match="the student has 4 actions and teacher_table 3: pass action_abstraction"):
         fit_q_prior(student.loss, observation, cells, table[..., :3])
+    with pytest.raises(ValueError, match=r"4 actions must map to teacher actions in \[0, 3\)"):
+        fit_q_prior(student.loss, observation, cells, table[..., :3], action_abstraction=lambda a: a)
+    with pytest.raises(ValueError, match="one-hot of width 5"):
+        fit_q_prior(student.loss, observation, cells, table[:, :5])
     with pytest.raises(ValueError, match=r"got \[1, 2, 3, 4\]"):
         fit_q_prior(student.loss, observation, cells, table, action_abstraction=lambda a: a + 1)
     with pytest.raises(ValueError, match="steps"):

@@ -1,4 +1,4 @@
-"""A prior from the teacher for actor-critic students (DDPG, TD3): critic, then actor.
+"""A prior from the teacher for network students: DDPG/TD3 critic then actor, DQN Q-network.
 
 Paper §4.3: "the student's Q-table or network is initialized with prior knowledge". A tabular
 student starts from ``Q_avg`` (:func:`~torchrl_automaton.objectives.init_table_from_automaton_q`);
@@ -14,7 +14,8 @@ abstract state weighs the same), every automaton state ω and uniform random act
 copies the result into the target critics. :func:`fit_actor_prior` then ascends the actor on
 that critic, so that the student starts by acting as the lifted teacher would rather than
 standing still where the critic's fit is flat. Measured on continuous Dungeon Quest in
-``docs/training.md``.
+``docs/training.md``. :func:`fit_q_prior` is the discrete-action counterpart for a DQN
+network: every action's output regressed onto the lifted table at once.
 """
 
 from __future__ import annotations
@@ -204,9 +205,10 @@ def fit_critic_prior(
         probe = action_abstraction(probe)
         if not isinstance(probe, torch.Tensor) or probe.shape != (batch_size,) or probe.is_floating_point() or \
                 probe.dtype == torch.bool or bool((probe < 0).any()) or bool((probe >= teacher_values.shape[2]).any()):
-            shown = probe.unique().tolist() if isinstance(probe, torch.Tensor) else type(probe).__name__
+            shown = (f"{probe.dtype} {list(probe.shape)} with values {probe.unique()[:8].tolist()}"
+                     if isinstance(probe, torch.Tensor) else type(probe).__name__)
             raise ValueError(f"action_abstraction must map [n, *action_shape] actions to integer indices [n] "
-                             f"in [0, {teacher_values.shape[2]}), got {shown} for {batch_size} uniform actions")
+                             f"in [0, {teacher_values.shape[2]}), got {shown} for n = {batch_size} uniform actions")
 
     num_automaton_states = teacher_values.shape[1]
     onehot = torch.eye(num_automaton_states)
@@ -348,7 +350,8 @@ def fit_q_prior(
     The discrete-action counterpart of :func:`fit_critic_prior`: every output
     ``Q(s, ω, a)`` of the network is regressed onto ``Q_T(φ_s(s), ω, φ_a(a))`` for the dataset
     states, every automaton state ω (drawn uniformly) and every action at once; the result is
-    copied into the target network (if the loss keeps one).
+    copied into the target network (with ``delay_value=False`` TorchRL's target parameters are
+    the online ones, and the copy changes nothing).
 
     Args:
         loss: the student's ``DQNLoss`` (or a ``DistillationDQNLoss``) over a network, not a table
@@ -400,14 +403,29 @@ def fit_q_prior(
     num_automaton_states = teacher_table.shape[1]
     onehot = torch.eye(num_automaton_states)
     probe = TensorDict({observation_key: observation[:1], onehot_key: onehot[:1]}, [1])
-    with params.to_module(network), torch.no_grad():
-        num_actions = network(probe).get(action_value_key).shape[-1]
+    try:
+        with params.to_module(network), torch.no_grad():
+            num_actions = network(probe).get(action_value_key).shape[-1]
+    except RuntimeError as err:  # most likely a one-hot width the network was not built for
+        raise ValueError(f"the Q-network refused observation {list(observation.shape[1:])} ⊕ one-hot of width "
+                         f"{num_automaton_states} (teacher_table's automaton states): {err}") from err
+    num_teacher_actions = teacher_table.shape[2]
     actions = torch.arange(num_actions)
-    columns = actions if action_abstraction is None else action_abstraction(actions)
+    if action_abstraction is None:
+        if num_actions != num_teacher_actions:
+            raise ValueError(f"the student has {num_actions} actions and teacher_table {num_teacher_actions}: pass "
+                             "action_abstraction (student action indices → teacher action indices)")
+        columns = actions
+    else:
+        try:
+            columns = action_abstraction(actions)
+        except ValueError as err:
+            raise ValueError(f"action_abstraction refused the student's action indices 0..{num_actions - 1}: "
+                             f"{err}") from err
     if not isinstance(columns, torch.Tensor) or columns.shape != (num_actions,) or columns.is_floating_point() or \
-            columns.dtype == torch.bool or bool((columns < 0).any()) or bool((columns >= teacher_table.shape[2]).any()):
+            columns.dtype == torch.bool or bool((columns < 0).any()) or bool((columns >= num_teacher_actions).any()):
         raise ValueError(f"the student's {num_actions} actions must map to teacher actions in "
-                         f"[0, {teacher_table.shape[2]}) (pass action_abstraction when they differ), got "
+                         f"[0, {num_teacher_actions}), got "
                          f"{columns.tolist() if isinstance(columns, torch.Tensor) else type(columns).__name__}")
     lifted = teacher_table[:, :, columns]  # [S, Q, A]
 
