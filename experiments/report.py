@@ -16,7 +16,8 @@ interquartile mean (IQM) over seeds with a 95% percentile-bootstrap confidence i
 The aggregate over envs (per algo and method) uses the stratified bootstrap: seeds are
 resampled within each env. Beside the student's frames the table gives the offline dataset's
 frames, which a fair comparison counts too. Every run's row goes to ``runs.csv`` next to
-``--out``; one figure per env shows the IQM of each evaluation metric with its 95% band.
+``--out``; one figure per env and algo (``<env>_<algo>.png``) shows the IQM of each evaluation
+metric with its 95% band.
 """
 
 from __future__ import annotations
@@ -201,7 +202,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("roots", nargs="+", type=Path, help="sweep (or run) directories to search for summary.json")
     parser.add_argument("--out", type=Path, help="write the tables here (markdown) and runs.csv beside it")
-    parser.add_argument("--figures", type=Path, help="write one learning-curve figure per env into this folder")
+    parser.add_argument("--figures", type=Path, help="write one learning-curve figure per env and algo into this folder")
     args = parser.parse_args(argv)
     for root in args.roots:
         if not root.is_dir():
@@ -224,9 +225,10 @@ def main(argv: list[str] | None = None) -> int:
         write_atomic(args.out.with_name("runs.csv"), stream.getvalue().encode())
     if args.figures is not None:
         args.figures.mkdir(parents=True, exist_ok=True)
-        for env in sorted({r["env"] for r in runs}):
-            plot_bands(curve_bands([r for r in runs if r["env"] == env]), args.figures / f"{env}.png",
-                       f"{env}: IQM over seeds, 95% bootstrap CI")
+        # One figure per env and algo: a tabular and a DQN budget (60k, 600k) share no useful x axis.
+        for env, algo in sorted({(r["env"], r["algo"]) for r in runs}):
+            plot_bands(curve_bands([r for r in runs if (r["env"], r["algo"]) == (env, algo)]),
+                       args.figures / f"{env}_{algo}.png", f"{env}, {algo}: IQM over seeds, 95% bootstrap CI")
     return 0
 
 

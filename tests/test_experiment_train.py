@@ -302,7 +302,7 @@ def test_results_sweep_part_then_report_then_resume(tmp_path):
     with open(tmp_path / "docs" / "results" / "runs.csv", newline="") as f:
         methods = sorted(row["method"] for row in csv.DictReader(f))
     assert methods == ["crm", "distill", "distill (true DFA)", "no_distill", "qas"]
-    assert (tmp_path / "docs" / "img" / "results" / "dungeon_quest.png").is_file()
+    assert (tmp_path / "docs" / "img" / "results" / "dungeon_quest_qlearning.png").is_file()
     summaries = sorted((tmp_path / "sweeps").rglob("summary.json"))
     before = [p.stat().st_mtime_ns for p in summaries]
     again = subprocess.run(["bash", script, "dq_qlearning"], env=env, capture_output=True, text=True, timeout=600)

@@ -93,7 +93,8 @@ def test_report_tables_figures_and_per_seed_csv(tmp_path, capsys):
     stage_row = next(line for line in text.splitlines() if line.startswith("| dungeon_quest | qlearning | distill |")
                      and line.count("|") == 10)
     assert stage_row.endswith("| — | — | — | 3.0 | 13.0 | 16 |")  # medians; collect/rpni/surrogate not run
-    assert (tmp_path / "fig" / "dungeon_quest.png").read_bytes()[:4] == b"\x89PNG"
+    assert sorted(f.name for f in (tmp_path / "fig").iterdir()) == ["dungeon_quest_qlearning.png"]  # per env and algo
+    assert (tmp_path / "fig" / "dungeon_quest_qlearning.png").read_bytes()[:4] == b"\x89PNG"
 
 
 def test_method_names_spell_out_ablations():
