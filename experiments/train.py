@@ -380,33 +380,30 @@ def main(cfg: Config) -> dict:
         if cfg.distill and cfg.distill_init and student_cfg.algo == "qlearning":
             # Paper §4.3: the student's Q-table starts from the teacher's automaton-level values.
             init_table_from_automaton_q(agent.policy[0].module, automaton_q)
-        elif cfg.distill and cfg.distill_init and student_cfg.algo == "dqn" and \
-                source_role(cfg.env.surrogate_source) == "student":
-            # The network analogue of the table's start: Q(s, ω, ·) fitted to the teacher's table lifted
-            # through φ_s. A teacher_env surrogate has no φ_s from the student's states, so no lift.
+        elif cfg.distill and cfg.distill_init and (student_cfg.algo in ("ddpg", "td3") or (
+                student_cfg.algo == "dqn" and source_role(cfg.env.surrogate_source) == "student")):
+            # The network students start from the teacher's table lifted through φ_s (and φ_a): a DQN
+            # network fitted to it, an actor-critic's critic fitted to it and its actor greedy on that.
+            # A teacher_env surrogate's states are another map's cells, with no φ_s to lift through
+            # (ddpg/td3 refuse it up front; a DQN student then starts from its initialisation).
             if teacher_table is None:
                 raise ValueError(f"{cfg.teacher_path} holds no 'table' (written by an older train.py): "
                                  "rerun the teacher stage or set distill_init=false")
             positions = dataset.steps["position"]
             observation, cells = reference.dynamics.observe(positions), model.state_abstraction()(positions)
-            mse = fit_q_prior(agent.loss, observation, cells, teacher_table,
-                              action_abstraction=model.action_abstraction(), seed=cfg.seed)
-            summary["q_prior"] = {"mse": round(mse, 6), "states": positions.shape[0]}
-            print(f"[student] Q-network prior fitted to the teacher's lifted table (MSE {mse:.2g})")
-        elif cfg.distill and cfg.distill_init and student_cfg.algo in ("ddpg", "td3"):
-            # The actor-critic analogue: the critic starts at the teacher's table lifted through φ_s
-            # and φ_a, the actor greedy on it.
-            if teacher_table is None:
-                raise ValueError(f"{cfg.teacher_path} holds no 'table' (written by an older train.py): "
-                                 "rerun the teacher stage or set distill_init=false")
-            positions = dataset.steps["position"]
-            observation, cells = reference.dynamics.observe(positions), model.state_abstraction()(positions)
-            mse = fit_critic_prior(agent.loss, observation, cells, teacher_table, env.action_spec_unbatched,
-                                   action_abstraction=model.action_abstraction(), seed=cfg.seed)
-            actor_q = fit_actor_prior(agent.loss, observation, cells, dfa.num_states, seed=cfg.seed)
-            summary["critic_prior"] = {"mse": round(mse, 6), "states": positions.shape[0], "actor_q": round(actor_q, 4)}
-            print(f"[student] critic prior fitted to the teacher's lifted table (MSE {mse:.2g}); "
-                  f"actor greedy on it (mean Q {actor_q:.3f})")
+            if student_cfg.algo == "dqn":
+                mse = fit_q_prior(agent.loss, observation, cells, teacher_table,
+                                  action_abstraction=model.action_abstraction(), seed=cfg.seed)
+                summary["q_prior"] = {"mse": round(mse, 6), "states": positions.shape[0]}
+                print(f"[student] Q-network prior fitted to the teacher's lifted table (MSE {mse:.2g})")
+            else:
+                mse = fit_critic_prior(agent.loss, observation, cells, teacher_table, env.action_spec_unbatched,
+                                       action_abstraction=model.action_abstraction(), seed=cfg.seed)
+                actor_q = fit_actor_prior(agent.loss, observation, cells, dfa.num_states, seed=cfg.seed)
+                summary["critic_prior"] = {"mse": round(mse, 6), "states": positions.shape[0],
+                                           "actor_q": round(actor_q, 4)}
+                print(f"[student] critic prior fitted to the teacher's lifted table (MSE {mse:.2g}); "
+                      f"actor greedy on it (mean Q {actor_q:.3f})")
         student = train(env, student_cfg, eval_env=student_env(student_cfg.eval_episodes, student_cfg.seed + 1),
                         agent=agent, logger=make_logger(cfg.logger, out, "student"), description="student",
                         checkpoint_path=checkpoint, checkpoint_every=cfg.checkpoint_every, resume=cfg.resume)

@@ -111,6 +111,27 @@ def _check_regression(steps, batch_size) -> None:
             raise ValueError(f"{name} must be an int >= 1, got {value!r}")
 
 
+def _is_index(value, shape: tuple[int, ...], bound: int) -> bool:
+    """Whether ``value`` is an integer tensor of ``shape`` with every entry in ``[0, bound)``."""
+    return (isinstance(value, torch.Tensor) and value.shape == shape and not value.is_floating_point()
+            and value.dtype != torch.bool and not bool((value < 0).any()) and not bool((value >= bound).any()))
+
+
+def _state_batches(observation, abstract_state, num_automaton_states: int, batch_size: int, steps: int, seed: int,
+                   observation_key: str, onehot_key: str):
+    """``steps`` times ``(rows, omega, batch, generator)``: dataset rows balanced over abstract
+    states, uniform ω, their ``{observation, one-hot ω}`` TensorDict, and the seeded generator that
+    drew them (a caller drawing more, e.g. actions, goes on with it)."""
+    onehot = torch.eye(num_automaton_states)
+    generator = torch.Generator().manual_seed(seed)
+    draw_rows = balanced_sampler(abstract_state)
+    for _ in range(steps):
+        rows = draw_rows(batch_size, generator)
+        omega = torch.randint(0, num_automaton_states, (batch_size,), generator=generator)
+        yield rows, omega, TensorDict({observation_key: observation[rows], onehot_key: onehot[omega]},
+                                      [batch_size]), generator
+
+
 def _check_reads(module, keys: set[str], what: str) -> None:
     missing = keys - {k if isinstance(k, str) else k[-1] for k in module.in_keys}
     if missing:
@@ -203,26 +224,19 @@ def fit_critic_prior(
         probe = low_action + (high_action - low_action) * torch.rand(
             batch_size, *low_action.shape, generator=torch.Generator().manual_seed(seed))
         probe = action_abstraction(probe)
-        if not isinstance(probe, torch.Tensor) or probe.shape != (batch_size,) or probe.is_floating_point() or \
-                probe.dtype == torch.bool or bool((probe < 0).any()) or bool((probe >= teacher_values.shape[2]).any()):
+        if not _is_index(probe, (batch_size,), teacher_values.shape[2]):
             shown = (f"{probe.dtype} {list(probe.shape)} with values {probe.unique()[:8].tolist()}"
                      if isinstance(probe, torch.Tensor) else type(probe).__name__)
             raise ValueError(f"action_abstraction must map [n, *action_shape] actions to integer indices [n] "
                              f"in [0, {teacher_values.shape[2]}), got {shown} for n = {batch_size} uniform actions")
 
-    num_automaton_states = teacher_values.shape[1]
-    onehot = torch.eye(num_automaton_states)
-    generator = torch.Generator().manual_seed(seed)
-    draw_rows = balanced_sampler(abstract_state)
     optimizer = torch.optim.Adam(list(params.values(True, True)), lr=lr)
     out_key = critic.out_keys[0]
-    for _ in range(steps):
-        rows = draw_rows(batch_size, generator)
-        omega = torch.randint(0, num_automaton_states, (batch_size,), generator=generator)
+    for rows, omega, batch, generator in _state_batches(observation, abstract_state, teacher_values.shape[1],
+                                                         batch_size, steps, seed, observation_key, onehot_key):
         action = low_action + (high_action - low_action) * torch.rand(batch_size, *low_action.shape,
                                                                       generator=generator)
-        batch = TensorDict({observation_key: observation[rows], onehot_key: onehot[omega], action_key: action},
-                           [batch_size])
+        batch.set(action_key, action)
         cells = abstract_state[rows]
         if action_abstraction is None:
             goal = teacher_values[cells, omega]
@@ -308,16 +322,11 @@ def fit_actor_prior(
     _check_reads(actor, {observation_key, onehot_key}, "actor")
 
     params, target = loss.actor_network_params, getattr(loss, "target_actor_network_params", None)
-    onehot = torch.eye(num_automaton_states)
-    generator = torch.Generator().manual_seed(seed)
-    draw_rows = balanced_sampler(abstract_state)
     optimizer = torch.optim.Adam(list(params.values(True, True)), lr=lr)
     out_key = critic.out_keys[0]
     critic_weights = parameter_sets[0].detach()  # the gradient reaches the actor through the action only
-    for _ in range(steps):
-        rows = draw_rows(batch_size, generator)
-        omega = torch.randint(0, num_automaton_states, (batch_size,), generator=generator)
-        batch = TensorDict({observation_key: observation[rows], onehot_key: onehot[omega]}, [batch_size])
+    for _, _, batch, _ in _state_batches(observation, abstract_state, num_automaton_states, batch_size, steps, seed,
+                                         observation_key, onehot_key):
         with params.to_module(actor):
             batch = actor(batch)
         with critic_weights.to_module(critic):
@@ -422,20 +431,15 @@ def fit_q_prior(
         except ValueError as err:
             raise ValueError(f"action_abstraction refused the student's action indices 0..{num_actions - 1}: "
                              f"{err}") from err
-    if not isinstance(columns, torch.Tensor) or columns.shape != (num_actions,) or columns.is_floating_point() or \
-            columns.dtype == torch.bool or bool((columns < 0).any()) or bool((columns >= num_teacher_actions).any()):
+    if not _is_index(columns, (num_actions,), num_teacher_actions):
         raise ValueError(f"the student's {num_actions} actions must map to teacher actions in "
                          f"[0, {num_teacher_actions}), got "
                          f"{columns.tolist() if isinstance(columns, torch.Tensor) else type(columns).__name__}")
     lifted = teacher_table[:, :, columns]  # [S, Q, A]
 
-    generator = torch.Generator().manual_seed(seed)
-    draw_rows = balanced_sampler(abstract_state)
     optimizer = torch.optim.Adam(list(params.values(True, True)), lr=lr)
-    for _ in range(steps):
-        rows = draw_rows(batch_size, generator)
-        omega = torch.randint(0, num_automaton_states, (batch_size,), generator=generator)
-        batch = TensorDict({observation_key: observation[rows], onehot_key: onehot[omega]}, [batch_size])
+    for rows, omega, batch, _ in _state_batches(observation, abstract_state, num_automaton_states, batch_size, steps,
+                                                seed, observation_key, onehot_key):
         with params.to_module(network):
             values = network(batch).get(action_value_key)
         error = (values - lifted[abstract_state[rows], omega]).pow(2).mean()
