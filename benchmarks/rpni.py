@@ -40,7 +40,6 @@ ALPHABET = ("none", "key", "chest", "sword", "shield", "dragon")
 
 def quest_dfa() -> DFA:
     """Key → chest → sword in order, shield any time; the dragon accepts only after all four."""
-    states = {}
     transitions = {}
     # progress p in 0..3 (key, chest, sword collected in order) × shield bit; 8 = dead, 9 = accept
     def sid(p, s):

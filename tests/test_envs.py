@@ -9,8 +9,16 @@ from hypothesis import strategies as st
 from torchrl.envs.utils import check_env_specs, step_mdp
 
 from torchrl_automaton.automata import Output
-from torchrl_automaton.envs import ENV_NAMES, GridEnv, GridLayout, make_env
-from torchrl_automaton.envs import blind_craftsman, building_bridge, dungeon_quest, officeworld
+from torchrl_automaton.envs import (
+    ENV_NAMES,
+    GridEnv,
+    GridLayout,
+    blind_craftsman,
+    building_bridge,
+    dungeon_quest,
+    make_env,
+    officeworld,
+)
 
 torch.set_num_threads(1)
 

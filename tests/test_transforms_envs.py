@@ -7,9 +7,9 @@ import torch
 from torchrl.envs import SerialEnv, TransformedEnv
 from torchrl.envs.utils import check_env_specs
 
+import torchrl_automaton.envs as envs
 from torchrl_automaton.transforms import AutomatonTransform
 
-import torchrl_automaton.envs as envs
 ROLES = ("student", "teacher")
 
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 import random
 from collections import deque
 
-
 from torchrl_automaton.automata.dfa import DFA
 
 __all__ = ["random_dfa", "label_prefixes", "characteristic_sample", "random_strings"]

@@ -22,7 +22,7 @@ import torch
 from gymnasium import spaces
 from tensordict import TensorDict
 
-from torchrl_automaton.envs.continuous import ContinuousEnv, EXTENT
+from torchrl_automaton.envs.continuous import EXTENT, ContinuousEnv
 from torchrl_automaton.envs.registry import ENV_NAMES, GYM_NAMES, make_env
 
 __all__ = ["AutomatonGymEnv", "gym_id", "register_gym_envs"]

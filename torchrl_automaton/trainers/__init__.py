@@ -31,8 +31,8 @@ from torchrl_automaton.trainers.builders import (
     agent_in_keys,
     build_agent,
 )
-from torchrl_automaton.trainers.config import ALGOS, BASELINES, TrainConfig
 from torchrl_automaton.trainers.checkpoint import load_checkpoint
+from torchrl_automaton.trainers.config import ALGOS, BASELINES, TrainConfig
 from torchrl_automaton.trainers.loop import EVAL_METRICS, TrainResult, evaluate, train
 
 __all__ = [
