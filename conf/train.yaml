@@ -5,6 +5,7 @@ defaults:
   - train_schema
   - env: officeworld
   - algo: dqn
+  - optional env_algo: ${env}_${algo}   # conf/env_algo/<env>_<algo>.yaml: what one pair needs
   - _self_
 
 seed: 0

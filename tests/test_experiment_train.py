@@ -226,6 +226,17 @@ def test_default_config_composes_and_passes_the_checks():
     assert compose("env=dungeon_quest")[1].teacher.lr == 0.1
 
 
+def test_an_env_algo_pair_specializes_only_itself_and_the_command_line_still_wins():
+    module, cfg = compose("env=blind_craftsman", "algo=dqn")
+    module.check(cfg)
+    assert (cfg.algo.gamma, cfg.teacher.gamma, cfg.env.step_cost) == (0.95, 0.95, 0.05)
+    for other in (("env=blind_craftsman", "algo=qlearning"), ("env=officeworld", "algo=dqn")):
+        _, cfg = compose(*other)
+        assert (cfg.algo.gamma, cfg.env.step_cost) == (0.99, 0.01), other
+    _, cfg = compose("env=blind_craftsman", "algo=dqn", "algo.gamma=0.9", "env.step_cost=0.1")
+    assert (cfg.algo.gamma, cfg.teacher.gamma, cfg.env.step_cost) == (0.9, 0.9, 0.1)
+
+
 @pytest.mark.parametrize("overrides, message", [
     (("baseline=qas",), "distill=false"),
     (("baseline=crw", "distill=false"), "baseline must be one of"),

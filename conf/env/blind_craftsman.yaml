@@ -13,6 +13,6 @@ teacher_frames: 20000     # tabular teacher in surrogate ⊗ DFA
 teacher_lr: 0.5           # its α: the teacher map is deterministic
 frames:                   # student env frames per algo
   qlearning: 100000
-  dqn: 150000            # no budget found yet: seed 0 (undistilled) stayed at 0% through 600k (docs/RESULTS.md)
+  dqn: 400000            # with γ 0.95 (conf/env_algo/blind_craftsman_dqn.yaml): 2 seeds reached 100% at 210k and 300k of 300k
   ddpg: 100000
   td3: 100000
