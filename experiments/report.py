@@ -28,7 +28,7 @@ import functools
 import io
 import json
 import sys
-from collections import defaultdict
+from collections import Counter, defaultdict
 from pathlib import Path
 
 import numpy as np
@@ -118,6 +118,8 @@ def load_runs(roots: list[Path]) -> list[dict]:
                 "dfa_equivalent": summary.get("dfa", {}).get("equivalent_to_truth"),
                 # exact where train.py computed it, else its greedy evaluation
                 "teacher_success": teacher.get("success_exact", teacher.get("success_rate")),
+                # runs made before train.py recorded it have no "code"
+                "commit": (summary.get("code") or {}).get("commit") or "unknown",
                 "seconds": json.loads(timings.read_text()) if timings.exists() else {},
                 "curve": curve,
             })
@@ -160,8 +162,21 @@ def tables(runs: list[dict]) -> str:
         strata = {k: [np.array([r[k] for r in rs], dtype=float) for rs in by_env.values()] for k in ("final_success", "auc")}
         lines.append(f"| {algo} | {method} | {len(by_env)} | {sum(len(v) for v in by_env.values())} "
                      f"| {fmt(*bootstrap_ci(strata['final_success']))} | {fmt(*bootstrap_ci(strata['auc']))} |")
-    lines += ["", stage_seconds(groups)]
+    lines += ["", stage_seconds(groups), code_versions(groups)]
     return "\n".join(lines) + "\n"
+
+
+def code_versions(groups: dict[tuple, list[dict]]) -> str:
+    """Which rows mix runs of several code versions: their differences may be the code's."""
+    mixed = [(key, Counter(r["commit"][:7] for r in group)) for key, group in sorted(groups.items())
+             if len({r["commit"] for r in group}) > 1]
+    if not mixed:
+        return "Every row's runs come from one code version (`summary.json`'s `code.commit`)."
+    lines = ["Rows whose runs come from more than one code version (commit: runs; `unknown`: made before "
+             "`train.py` recorded it):", ""]
+    lines += [f"* {env}, {algo}, {method}: " + ", ".join(f"{c} × {n}" for c, n in sorted(counts.items()))
+              for (env, algo, method), counts in mixed]
+    return "\n".join(lines)
 
 
 STAGES = ("collect", "rpni", "surrogate", "teacher", "student")
@@ -217,7 +232,7 @@ def main(argv: list[str] | None = None) -> int:
         stream = io.StringIO()
         fields = ["env", "algo", "method", "seed", "budget", "frames_to_90", "reached", "final_success", "auc",
                   "dataset_frames", "dfa_states", "dfa_equivalent", "teacher_success", *(f"{s}_s" for s in STAGES),
-                  "dir"]
+                  "commit", "dir"]
         writer = csv.DictWriter(stream, fieldnames=fields, extrasaction="ignore")
         writer.writeheader()
         for run in sorted(runs, key=lambda r: (r["env"], r["algo"], r["method"], r["seed"])):

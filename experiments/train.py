@@ -16,7 +16,7 @@ Stages, each writing its artifact into the Hydra run directory
    ``teacher_curves.png``; its experience → ``automaton_q.pt`` and ``automaton_q.txt``;
 5. the student in env ⊗ DFA (DistillationEstimator when ``distill=true``) → ``student.pt``,
    ``student_metrics.csv``, ``curves.png``, the resumable ``student_checkpoint.pt``;
-6. ``summary.json`` (final figures; same config and seed ⇒ identical file) and
+6. ``summary.json`` (final figures and the code's git commit; same code, config and seed ⇒ identical file) and
    ``timings.json`` (wall clock per stage), plus the torchrl logger's files under ``logs/``.
 
 Stages a method does not need are skipped (no surrogate or teacher without distillation, no
@@ -34,6 +34,7 @@ import csv
 import dataclasses
 import io
 import json
+import subprocess
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -170,6 +171,24 @@ def same_run(stored: Any, current: Any, default: Any) -> bool:
                for k, v in current.items())
 
 
+def code_version(root: Path = Path(__file__).resolve().parent.parent) -> dict[str, Any]:
+    """The git commit of the checkout at ``root`` and whether its tracked code differs from it.
+
+    ``{"commit": None, "modified": None}`` outside a git checkout (or without git). Stored in
+    ``summary.json``, so that the report can tell when one table mixes runs of several versions.
+    """
+    def git(*args: str) -> str:
+        return subprocess.run(["git", *args], cwd=root, capture_output=True, text=True, check=True,
+                              timeout=30).stdout.strip()
+
+    try:
+        commit = git("rev-parse", "HEAD")
+        changed = git("status", "--porcelain", "--untracked-files=no", "--", "torchrl_automaton", "experiments", "conf")
+    except (OSError, subprocess.SubprocessError):
+        return {"commit": None, "modified": None}
+    return {"commit": commit, "modified": bool(changed)}
+
+
 def write_json(path: Path, data: dict) -> None:
     write_atomic(path, (json.dumps(data, indent=1, sort_keys=True) + "\n").encode())
 
@@ -233,6 +252,7 @@ def main(cfg: Config) -> dict:
         if same_run(done.get("config"), summary["config"], defaults):
             print(f"skip_done: {out} already holds this configuration's summary.json")
             return done
+    summary["code"] = code_version()
     env_kwargs = {} if cfg.env.time_limit is None else {"time_limit": cfg.env.time_limit}
     reference = make_env(cfg.env.name, **env_kwargs)  # one row: the true DFA, dataset checks, observations
     truth = reference.task_dfa()

@@ -53,6 +53,7 @@ def test_whole_pipeline_writes_every_artifact_and_is_reproducible(tiny_run, tmp_
     run(*TINY, f"hydra.run.dir={tmp_path / 'again'}")
     summary = json.loads((out / "summary.json").read_text())
     assert summary == json.loads((tmp_path / "again" / "summary.json").read_text())  # same seed ⇒ same file
+    assert summary["code"] == compose()[0].code_version()  # this checkout's commit
 
     dataset = OfflineDataset.load(out / "dataset")
     assert dataset.num_episodes == 1500 == json.loads((out / "dataset_summary.json").read_text())["episodes"]
@@ -183,6 +184,27 @@ def error_text(err: BaseException) -> str:
         text.append(str(err))
         err = err.__cause__
     return "\n".join(text)
+
+
+def test_code_version_names_the_commit_and_whether_tracked_code_changed(tmp_path):
+    module, _ = compose()
+    assert module.code_version(tmp_path) == {"commit": None, "modified": None}  # not a git checkout
+
+    def git(*args):
+        return subprocess.run(["git", "-c", "user.name=t", "-c", "user.email=t@t", *args], cwd=tmp_path, check=True,
+                              capture_output=True, text=True).stdout.strip()
+
+    git("init", "-q")
+    (tmp_path / "experiments").mkdir()
+    (tmp_path / "experiments" / "train.py").write_text("a = 1\n")
+    git("add", ".")
+    git("commit", "-qm", "first")
+    head = git("rev-parse", "HEAD")
+    assert module.code_version(tmp_path) == {"commit": head, "modified": False}
+    (tmp_path / "outputs.txt").write_text("an untracked run artifact\n")
+    assert module.code_version(tmp_path)["modified"] is False
+    (tmp_path / "experiments" / "train.py").write_text("a = 2\n")
+    assert module.code_version(tmp_path) == {"commit": head, "modified": True}
 
 
 def test_bad_config_on_the_command_line_fails_with_hydras_error(tmp_path):

@@ -49,7 +49,7 @@ def test_bootstrap_of_constant_runs_is_a_point():
     assert report.bootstrap_ci([np.full(5, 0.9), np.full(3, 0.9)]) == pytest.approx((0.9, 0.9, 0.9))
 
 
-def fake_run(root: Path, env: str, method: dict, seed: int, success: list[float]) -> None:
+def fake_run(root: Path, env: str, method: dict, seed: int, success: list[float], commit: str | None = None) -> None:
     out = root / f"{env}-{method['baseline']}-{method['distill']}-{seed}"
     out.mkdir(parents=True)
     frames = [i * 1000 for i in range(len(success))]
@@ -64,6 +64,8 @@ def fake_run(root: Path, env: str, method: dict, seed: int, success: list[float]
                           **method},
                "dataset": {"steps": 5000}, "dfa": {"states": 8, "equivalent_to_truth": seed != 2},
                "student": {"frames_to_90": first, "success_auc": 0.5, **rows[-1]}}
+    if commit is not None:
+        summary["code"] = {"commit": commit, "modified": False}
     if method["distill"]:  # seed 0's exact success overrides its greedy evaluation
         summary["teacher"] = {"success_rate": 0.5 if seed == 1 else 1.0, **({"success_exact": 0.95} if seed == 0 else {})}
     (out / "summary.json").write_text(json.dumps(summary))
@@ -73,7 +75,7 @@ def fake_run(root: Path, env: str, method: dict, seed: int, success: list[float]
 def test_report_tables_figures_and_per_seed_csv(tmp_path, capsys):
     distill, plain = {"baseline": "automaton", "distill": True}, {"baseline": "automaton", "distill": False}
     for seed in range(3):
-        fake_run(tmp_path / "sweep", "dungeon_quest", distill, seed, [0.0, 1.0, 1.0])
+        fake_run(tmp_path / "sweep", "dungeon_quest", distill, seed, [0.0, 1.0, 1.0], commit=("a" if seed else "b") * 40)
         fake_run(tmp_path / "sweep", "dungeon_quest", plain, seed, [0.0, 0.0, 1.0 if seed else 0.0])
     out = tmp_path / "docs" / "tables.md"
     out.parent.mkdir()
@@ -95,6 +97,10 @@ def test_report_tables_figures_and_per_seed_csv(tmp_path, capsys):
     assert stage_row.endswith("| — | — | — | 3.0 | 13.0 | 16 |")  # medians; collect/rpni/surrogate not run
     assert sorted(f.name for f in (tmp_path / "fig").iterdir()) == ["dungeon_quest_qlearning.png"]  # per env and algo
     assert (tmp_path / "fig" / "dungeon_quest_qlearning.png").read_bytes()[:4] == b"\x89PNG"
+    # the distilled row mixes two code versions; the plain runs, from before commits were recorded, one
+    assert "* dungeon_quest, qlearning, distill: aaaaaaa × 2, bbbbbbb × 1" in text.splitlines()
+    assert "no_distill:" not in text
+    assert sorted(r["commit"] for r in rows) == ["a" * 40] * 2 + ["b" * 40] + ["unknown"] * 3
 
 
 def test_method_names_spell_out_ablations():
