@@ -32,9 +32,14 @@ def _pyplot():
 
 def _finish(fig, axes, path: str | os.PathLike, title: str, xlabel: str) -> None:
     """Label the :data:`ROWS` axes, write the PNG atomically and close the figure."""
+    from matplotlib.ticker import FuncFormatter
+
+    # 100k rather than 100000: six-digit frame counts run into each other on a 6-inch axis
+    frames_in_k = FuncFormatter(lambda x, _: f"{x / 1e3:g}k" if abs(x) >= 1e3 else f"{x:g}")
     for ax, (_, name) in zip(axes, ROWS):
         ax.set_ylabel(name)
         ax.grid(alpha=0.3)
+        ax.xaxis.set_major_formatter(frames_in_k)
     axes[-1].set_xlabel(xlabel)
     axes[0].set_title(title)
     axes[0].legend(fontsize=8)
