@@ -84,8 +84,11 @@ def method_name(config: dict) -> str:
         variants.append(f"teacher α={teacher_lr}")
     if config["distill"] and config.get("distill_rho", 0.99) != 0.99:
         variants.append(f"ρ={config['distill_rho']}")
-    # distill_init changes nothing for dqn, which has no prior
-    no_init = {"qlearning": "no table init", "ddpg": "no prior", "td3": "no prior"}.get(config["algo"]["algo"])
+    # a dqn student has a prior only when its surrogate's states lift through φ_s (train.py)
+    algo, surrogate = config["algo"]["algo"], config["env"].get("surrogate_source", "teacher_env")
+    no_init = {"qlearning": "no table init", "ddpg": "no prior", "td3": "no prior"}.get(algo)
+    if algo == "dqn" and surrogate == "student_abstracted":
+        no_init = "no prior"
     if config["distill"] and not config.get("distill_init", True) and no_init:
         variants.append(no_init)
     if not config["env"].get("shaping", True):

@@ -113,6 +113,8 @@ def test_method_names_spell_out_ablations():
     assert report.method_name({**base, "distill_init": False}) == "distill (no table init)"
     assert report.method_name({**base, "distill_init": False, "algo": {"algo": "td3"}}) == "distill (no prior)"
     assert report.method_name({**base, "distill_init": False, "algo": {"algo": "dqn"}}) == "distill"
+    lifted = {**base, "algo": {"algo": "dqn"}, "env": {"surrogate_source": "student_abstracted"}}
+    assert report.method_name({**lifted, "distill_init": False}) == "distill (no prior)"
     # a teacher α other than the one the env's config sets (conf/env/dungeon_quest.yaml: 0.1)
     dungeon = {**base, "env": {"name": "dungeon_quest", "shaping": True}}
     assert report.method_name({**dungeon, "teacher": {"lr": 0.5}}) == "distill (teacher α=0.5)"
