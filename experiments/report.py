@@ -14,8 +14,9 @@ interquartile mean (IQM) over seeds with a 95% percentile-bootstrap confidence i
 * ``AUC``: the area under the success curve divided by the frames (1 = success from the start).
 
 The aggregate over envs (per algo and method) uses the stratified bootstrap: seeds are
-resampled within each env. Beside the student's frames the table gives the offline dataset's
-frames, which a fair comparison counts too. Every run's row goes to ``runs.csv`` next to
+resampled within each env. Beside the student's frames the table gives the offline frames
+(the student env's dataset and, for a ``teacher_env`` surrogate, the teacher map's), which a
+fair comparison counts too. Every run's row goes to ``runs.csv`` next to
 ``--out``; one figure per env and algo (``<env>_<algo>.png``) shows the IQM of each evaluation
 metric with its 95% band.
 """
@@ -96,6 +97,14 @@ def method_name(config: dict) -> str:
     return name + (f" ({', '.join(variants)})" if variants else "")
 
 
+def offline_frames(summary: dict) -> int:
+    """Env frames spent before the student's first: its env's offline dataset, and the teacher
+    map's frames where the surrogate was counted there (``surrogate_source=teacher_env``)."""
+    surrogate = summary.get("surrogate", {})
+    teacher_map = surrogate.get("transitions", 0) if surrogate.get("source") == "teacher_env" else 0
+    return summary.get("dataset", {}).get("steps", 0) + teacher_map
+
+
 def load_runs(roots: list[Path]) -> list[dict]:
     runs = []
     for root in roots:
@@ -116,7 +125,7 @@ def load_runs(roots: list[Path]) -> list[dict]:
                 "frames_to_90": student["frames_to_90"] if student["frames_to_90"] is not None else student["frames"],
                 "reached": student["frames_to_90"] is not None,
                 "final_success": student["success_rate"], "auc": student["success_auc"],
-                "dataset_frames": summary.get("dataset", {}).get("steps", 0),
+                "offline_frames": offline_frames(summary),
                 "dfa_states": summary.get("dfa", {}).get("states"),
                 "dfa_equivalent": summary.get("dfa", {}).get("equivalent_to_truth"),
                 # exact where train.py computed it, else its greedy evaluation
@@ -140,7 +149,7 @@ def tables(runs: list[dict]) -> str:
     for run in runs:
         groups[(run["env"], run["algo"], run["method"])].append(run)
     lines = ["| env | algo | method | seeds | frames to 90% (IQM, 95% CI) | reached | final success | AUC | "
-             "dataset frames | DFA states (= truth) | teachers ≥ 90% | student s |",
+             "offline frames | DFA states (= truth) | teachers ≥ 90% | student s |",
              "|---|---|---|---:|---|---:|---|---|---:|---|---:|---:|"]
     for (env, algo, method), group in sorted(groups.items()):
         group.sort(key=lambda r: r["seed"])
@@ -154,7 +163,7 @@ def tables(runs: list[dict]) -> str:
         lines.append(
             f"| {env} | {algo} | {method} | {len(group)} | {fmt(*bootstrap_ci([col['frames_to_90']]), thousands=True)} "
             f"| {sum(r['reached'] for r in group)}/{len(group)} | {fmt(*bootstrap_ci([col['final_success']]))} "
-            f"| {fmt(*bootstrap_ci([col['auc']]))} | {int(np.median([r['dataset_frames'] for r in group])):,} "
+            f"| {fmt(*bootstrap_ci([col['auc']]))} | {int(np.median([r['offline_frames'] for r in group])):,} "
             f"| {dfa_text} | {teachers} | {seconds:.0f} |")
     # Across envs: stratified bootstrap over each env's seeds.
     across: dict[tuple, dict[str, list[dict]]] = defaultdict(lambda: defaultdict(list))
@@ -234,7 +243,7 @@ def main(argv: list[str] | None = None) -> int:
         write_atomic(args.out, text.encode())
         stream = io.StringIO()
         fields = ["env", "algo", "method", "seed", "budget", "frames_to_90", "reached", "final_success", "auc",
-                  "dataset_frames", "dfa_states", "dfa_equivalent", "teacher_success", *(f"{s}_s" for s in STAGES),
+                  "offline_frames", "dfa_states", "dfa_equivalent", "teacher_success", *(f"{s}_s" for s in STAGES),
                   "commit", "dir"]
         writer = csv.DictWriter(stream, fieldnames=fields, extrasaction="ignore")
         writer.writeheader()

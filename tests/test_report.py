@@ -123,6 +123,16 @@ def test_method_names_spell_out_ablations():
     assert report.method_name({**base, "env": {"name": "officeworld"}, "teacher": {"lr": 0.5}}) == "distill"
 
 
+def test_offline_frames_add_the_teacher_maps_frames_and_only_those():
+    dataset = {"dataset": {"steps": 5000}}
+    teacher_map = {"surrogate": {"source": "teacher_env", "transitions": 700}}
+    abstracted = {"surrogate": {"source": "student_abstracted", "transitions": 5000}}  # counted from the dataset
+    assert report.offline_frames({**dataset, **teacher_map}) == 5700
+    assert report.offline_frames({**dataset, **abstracted}) == 5000
+    assert report.offline_frames(teacher_map) == 700  # a true-DFA run collects no dataset, only the teacher map
+    assert report.offline_frames({}) == 0  # a plain run with the true DFA spends no offline frames
+
+
 def test_report_refuses_a_directory_without_runs(tmp_path):
     with pytest.raises(SystemExit):
         report.main([str(tmp_path)])
