@@ -24,10 +24,10 @@ import torch
 
 torch.set_num_threads(1)
 
+from collector_rate import loop_rate  # noqa: E402  (benchmarks/ is on sys.path)
 from torchrl.envs import GymEnv  # noqa: E402
 
 from torchrl_automaton.envs import ENV_NAMES, gym_id, make_env  # noqa: E402
-from collector_rate import loop_rate  # noqa: E402  (benchmarks/ is on sys.path)
 
 
 def _rollout_rate(env, steps: int) -> float:

@@ -155,8 +155,8 @@ def bench_abbadingo(states, symbols, count, seed):
     test = abbadingo(target, 2000, seed + 2)
     dfa, t_ours, m_ours = measure(lambda: rpni(train, alphabet_size=symbols))
     model, t_them, m_them = measure(lambda: run_aalpy(train, "dfa"))
-    acc_ours = sum(bool(dfa.accepts([s])[0]) == l for s, l in test) / len(test)
-    acc_them = sum(aalpy_predict(model, s) == l for s, l in test) / len(test)
+    acc_ours = sum(bool(dfa.accepts([s])[0]) == label for s, label in test) / len(test)
+    acc_them = sum(aalpy_predict(model, s) == label for s, label in test) / len(test)
     row(f"(a) {states} st / Σ={symbols}, {count:,} strings", (dfa.num_states, acc_ours, t_ours, m_ours),
         (len(model.states), acc_them, t_them, m_them), pta_nodes(train))
 
@@ -172,8 +172,8 @@ def bench_traces(count, seed, raw):
     model, t_them, m_them = measure(lambda: run_aalpy(data, "moore"))
     prefixes = [(seq[:i], labels[i]) for seq, labels in test for i in range(len(labels))]
     outs = dfa.output([s for s, _ in prefixes]).tolist()
-    acc_ours = sum(o == l for o, (_, l) in zip(outs, prefixes)) / len(prefixes)
-    acc_them = sum(aalpy_predict(model, s) == l for s, l in prefixes) / len(prefixes)
+    acc_ours = sum(o == label for o, (_, label) in zip(outs, prefixes)) / len(prefixes)
+    acc_them = sum(aalpy_predict(model, s) == label for s, label in prefixes) / len(prefixes)
     equal = "≡ target" if dfa.equivalent(quest_dfa()) is None else "≠ target"
     row(f"(b) {count:,} episodes, {'raw' if raw else 'dropped 0'} ({equal})",
         (dfa.num_states, acc_ours, t_ours, m_ours), (len(model.states), acc_them, t_them, m_them),

@@ -35,6 +35,8 @@ import torch
 
 torch.set_num_threads(1)
 
+from collector_rate import loop_rate  # noqa: E402  (benchmarks/ is on sys.path)
+
 from torchrl_automaton.automata import rpni  # noqa: E402
 from torchrl_automaton.data import DEFAULT_NUM_EPISODES, collect_dataset  # noqa: E402
 from torchrl_automaton.envs import make_env  # noqa: E402
@@ -45,7 +47,6 @@ from torchrl_automaton.surrogate import (  # noqa: E402
     kernel_fidelity,
     true_abstract_kernel,
 )
-from collector_rate import loop_rate  # noqa: E402  (benchmarks/ is on sys.path)
 
 
 def speed_table(repeats: int, steps: int) -> str:

@@ -155,7 +155,8 @@ def tables(runs: list[dict]) -> str:
         group.sort(key=lambda r: r["seed"])
         col = {k: np.array([r[k] for r in group], dtype=float) for k in ("frames_to_90", "final_success", "auc")}
         dfa = [r for r in group if r["dfa_states"] is not None]
-        dfa_text = (f"{sorted({r['dfa_states'] for r in dfa})} ({sum(bool(r['dfa_equivalent']) for r in dfa)}/{len(dfa)})"
+        equivalent = sum(bool(r["dfa_equivalent"]) for r in dfa)
+        dfa_text = (f"{sorted({r['dfa_states'] for r in dfa})} ({equivalent}/{len(dfa)})"
                     if dfa else "—")
         taught = [r["teacher_success"] for r in group if r["teacher_success"] is not None]
         teachers = f"{sum(t >= 0.9 for t in taught)}/{len(taught)}" if taught else "—"
@@ -169,9 +170,11 @@ def tables(runs: list[dict]) -> str:
     across: dict[tuple, dict[str, list[dict]]] = defaultdict(lambda: defaultdict(list))
     for run in runs:
         across[(run["algo"], run["method"])][run["env"]].append(run)
-    lines += ["", "| algo | method | envs | runs | final success (IQM, stratified 95% CI) | AUC |", "|---|---|---:|---:|---|---|"]
+    lines += ["", "| algo | method | envs | runs | final success (IQM, stratified 95% CI) | AUC |",
+              "|---|---|---:|---:|---|---|"]
     for (algo, method), by_env in sorted(across.items()):
-        strata = {k: [np.array([r[k] for r in rs], dtype=float) for rs in by_env.values()] for k in ("final_success", "auc")}
+        strata = {k: [np.array([r[k] for r in rs], dtype=float) for rs in by_env.values()]
+                  for k in ("final_success", "auc")}
         lines.append(f"| {algo} | {method} | {len(by_env)} | {sum(len(v) for v in by_env.values())} "
                      f"| {fmt(*bootstrap_ci(strata['final_success']))} | {fmt(*bootstrap_ci(strata['auc']))} |")
     lines += ["", stage_seconds(groups), code_versions(groups)]
@@ -229,14 +232,16 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("roots", nargs="+", type=Path, help="sweep (or run) directories to search for summary.json")
     parser.add_argument("--out", type=Path, help="write the tables here (markdown) and runs.csv beside it")
-    parser.add_argument("--figures", type=Path, help="write one learning-curve figure per env and algo into this folder")
+    parser.add_argument("--figures", type=Path,
+                        help="write one learning-curve figure per env and algo into this folder")
     args = parser.parse_args(argv)
     for root in args.roots:
         if not root.is_dir():
             parser.error(f"{root} is not a directory")
     runs = load_runs(args.roots)
     if not runs:
-        parser.error(f"no finished train.py run (summary.json with a student stage) under {[str(r) for r in args.roots]}")
+        parser.error("no finished train.py run (summary.json with a student stage) under "
+                     f"{[str(r) for r in args.roots]}")
     text = tables(runs)
     print(text)
     if args.out is not None:

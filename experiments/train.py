@@ -208,7 +208,8 @@ def make_logger(kind: str, out: Path, name: str):
         try:
             import tensorboard  # noqa: F401
         except ImportError as err:
-            raise ValueError("logger=tensorboard needs the tensorboard package (pip install -e '.[tensorboard]')") from err
+            raise ValueError("logger=tensorboard needs the tensorboard package "
+                             "(pip install -e '.[tensorboard]')") from err
         from torchrl.record.loggers import TensorboardLogger
 
         return TensorboardLogger(exp_name=name, log_dir=str(out / "logs"))

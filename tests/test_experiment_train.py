@@ -32,7 +32,8 @@ def run(*overrides, check=True, timeout=300):
     result = subprocess.run([sys.executable, str(SCRIPT), *overrides], cwd=ROOT, capture_output=True, text=True,
                             timeout=timeout)
     if check and result.returncode != 0:
-        raise AssertionError(f"train.py {' '.join(overrides)} failed:\n{result.stdout[-3000:]}\n{result.stderr[-3000:]}")
+        raise AssertionError(f"train.py {' '.join(overrides)} failed:\n"
+                             f"{result.stdout[-3000:]}\n{result.stderr[-3000:]}")
     return result
 
 
@@ -70,7 +71,8 @@ def test_whole_pipeline_writes_every_artifact_and_is_reproducible(tiny_run, tmp_
     # the teacher's exact success in the surrogate, its greedy table's, below what the surrogate allows
     model = TransitionModel.load(out / "surrogate_model.pt")
     greedy = teacher["loss"]["value_network_params.module.0.module.table"].argmax(-1)
-    exact = float(model.start_distribution() @ success_probability(model, dfa, summary["surrogate"]["time_limit"], greedy)[:, 0])
+    success = success_probability(model, dfa, summary["surrogate"]["time_limit"], greedy)
+    exact = float(model.start_distribution() @ success[:, 0])
     assert summary["teacher"]["success_exact"] == round(exact, 4) == round(teacher["success"]["exact"], 4)
     assert 0.0 <= summary["teacher"]["success_exact"] <= summary["teacher"]["success_optimal"] <= 1.0
     student = torch.load(out / "student.pt", weights_only=False)

@@ -67,7 +67,8 @@ def fake_run(root: Path, env: str, method: dict, seed: int, success: list[float]
     if commit is not None:
         summary["code"] = {"commit": commit, "modified": False}
     if method["distill"]:  # seed 0's exact success overrides its greedy evaluation
-        summary["teacher"] = {"success_rate": 0.5 if seed == 1 else 1.0, **({"success_exact": 0.95} if seed == 0 else {})}
+        summary["teacher"] = {"success_rate": 0.5 if seed == 1 else 1.0,
+                              **({"success_exact": 0.95} if seed == 0 else {})}
     (out / "summary.json").write_text(json.dumps(summary))
     (out / "timings.json").write_text(json.dumps({"teacher": 3.0, "student": 12.0 + seed}))
 
@@ -75,7 +76,8 @@ def fake_run(root: Path, env: str, method: dict, seed: int, success: list[float]
 def test_report_tables_figures_and_per_seed_csv(tmp_path, capsys):
     distill, plain = {"baseline": "automaton", "distill": True}, {"baseline": "automaton", "distill": False}
     for seed in range(3):
-        fake_run(tmp_path / "sweep", "dungeon_quest", distill, seed, [0.0, 1.0, 1.0], commit=("a" if seed else "b") * 40)
+        fake_run(tmp_path / "sweep", "dungeon_quest", distill, seed, [0.0, 1.0, 1.0],
+                 commit=("a" if seed else "b") * 40)
         fake_run(tmp_path / "sweep", "dungeon_quest", plain, seed, [0.0, 0.0, 1.0 if seed else 0.0])
     out = tmp_path / "docs" / "tables.md"
     out.parent.mkdir()

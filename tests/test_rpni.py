@@ -71,7 +71,8 @@ def test_result_is_independent_of_hash_seed():
         "from torchrl_automaton.automata import rpni;"
         "from torchrl_automaton.automata.samples import random_dfa, random_strings;"
         "t = random_dfa(10, 3, 5);"
-        "print(rpni([(s, {0: 'n', 1: 'a', 2: 'd'}[l[-1]] == 'a') for s, l in random_strings(t, 200, 9, 1)], 3).to_json())"
+        "print(rpni([(s, {0: 'n', 1: 'a', 2: 'd'}[l[-1]] == 'a') for s, l in random_strings(t, 200, 9, 1)],"
+        " 3).to_json())"
     )
     outputs = {subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True,
                               env={"PYTHONHASHSEED": str(h), "PATH": ""}).stdout for h in (1, 12345)}
@@ -106,7 +107,7 @@ def test_callers_data_is_not_mutated():
     frozen = copy.deepcopy(samples)
     rpni(samples, alphabet_size=3)
     assert [list(s) for s, _ in samples] == [list(s) for s, _ in frozen]
-    assert [l for _, l in samples] == [l for _, l in frozen]
+    assert [label for _, label in samples] == [label for _, label in frozen]
 
 
 @pytest.mark.parametrize("samples, kwargs, error, match", [

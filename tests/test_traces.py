@@ -77,9 +77,12 @@ def test_traces_feed_rpni_and_recover_an_ordered_task():
 @pytest.mark.parametrize("args, error, match", [
     ((torch.zeros(2, 3), torch.tensor([1, 1]), torch.tensor([0, 0])), TypeError, "labels must be an integer"),
     ((torch.zeros(2, dtype=torch.long), torch.tensor([1, 1]), torch.tensor([0, 0])), ValueError, "labels must have 2"),
-    ((torch.zeros(2, 3, dtype=torch.long), torch.tensor([1]), torch.tensor([0, 0])), ValueError, "one entry per episode"),
-    ((torch.zeros(2, 3, dtype=torch.long), torch.tensor([1, 4]), torch.tensor([0, 0])), ValueError, r"lengths must lie in \[0, 3\]"),
-    ((torch.zeros(2, 3, dtype=torch.long), torch.tensor([1, 1]), torch.tensor([0, 3])), ValueError, "EpisodeEnd values"),
+    ((torch.zeros(2, 3, dtype=torch.long), torch.tensor([1]), torch.tensor([0, 0])),
+     ValueError, "one entry per episode"),
+    ((torch.zeros(2, 3, dtype=torch.long), torch.tensor([1, 4]), torch.tensor([0, 0])),
+     ValueError, r"lengths must lie in \[0, 3\]"),
+    ((torch.zeros(2, 3, dtype=torch.long), torch.tensor([1, 1]), torch.tensor([0, 3])),
+     ValueError, "EpisodeEnd values"),
     ((-torch.ones(1, 3, dtype=torch.long), torch.tensor([1]), torch.tensor([0])), ValueError, "non-negative"),
     (([[0]], torch.tensor([1]), torch.tensor([0])), TypeError, "labels must be a torch.Tensor"),
 ])

@@ -23,7 +23,8 @@ from torchrl_automaton.trainers import (
 
 torch.set_num_threads(1)
 
-TINY = {"total_frames": 64, "frames_per_batch": 16, "num_envs": 4, "batch_size": 8, "eval_episodes": 2, "eval_every": 32}
+TINY = {"total_frames": 64, "frames_per_batch": 16, "num_envs": 4, "batch_size": 8, "eval_episodes": 2,
+        "eval_every": 32}
 
 
 def env_factory(name: str, cfg: TrainConfig, role: str = "teacher", **transform_kwargs):

@@ -27,7 +27,8 @@ class EchoEnv(EnvBase):
                  label_encoding: str = "index", reward_dtype=torch.float32, label_key: str = "label") -> None:
         super().__init__(batch_size=torch.Size(batch_size))
         shape = self.batch_size
-        self.num_symbols, self.p_end, self.label_encoding, self.label_key = num_symbols, p_end, label_encoding, label_key
+        self.num_symbols, self.p_end = num_symbols, p_end
+        self.label_encoding, self.label_key = label_encoding, label_key
         self.generator = torch.Generator().manual_seed(seed)
         self.action_spec = Categorical(num_symbols, shape=shape, dtype=torch.long)
         label = {"index": Categorical(num_symbols, shape=shape, dtype=torch.long),
@@ -260,7 +261,8 @@ def test_reward_values_for_accept_dead_and_shaping_steps():
     # row 0: none, a, b (accept); row 1: c, b (dead); row 2: c, a, none, none
     rollout = scripted_rollout(env, torch.tensor([[0, 1, 2, 0], [3, 2, 0, 0], [3, 1, 0, 0]]))
     reward = rollout["next", "reward"].squeeze(-1)
-    shaping = lambda w, w2: gamma * phi[w2] - phi[w] - cost
+    def shaping(w, w2):
+        return gamma * phi[w2] - phi[w] - cost
     expected = torch.tensor([[shaping(0, 0), shaping(0, 1), 1.0, shaping(0, 0)],
                              [shaping(0, 4), -1.0, shaping(0, 0), shaping(0, 0)],
                              [shaping(0, 4), shaping(4, 1), shaping(1, 1), shaping(1, 1)]])
@@ -285,7 +287,8 @@ def test_reward_options():
 
 
 def test_reward_keeps_dtype_and_spec_is_unbounded():
-    env = TransformedEnv(EchoEnv(4, (2,), reward_dtype=torch.float64), AutomatonTransform(quest_dfa(), product_reward=True))
+    env = TransformedEnv(EchoEnv(4, (2,), reward_dtype=torch.float64),
+                         AutomatonTransform(quest_dfa(), product_reward=True))
     check_env_specs(env)
     assert isinstance(env.reward_spec, Unbounded)
     assert env.observation_spec["env_reward"].dtype == torch.float64
@@ -318,7 +321,8 @@ def strip(rollout: TensorDict, keep_start: bool = False) -> TensorDict:
 @pytest.mark.parametrize("batch", BATCH_SHAPES)
 def test_offline_relabelling_equals_online(batch):
     dfa = quest_dfa()
-    make = lambda: AutomatonTransform(dfa, onehot=True, product_reward=True, gamma=0.95, step_cost=0.01)
+    def make():
+        return AutomatonTransform(dfa, onehot=True, product_reward=True, gamma=0.95, step_cost=0.01)
     env = TransformedEnv(EchoEnv(4, batch, p_end=0.1, seed=3), Compose(StepCounter(max_steps=7), make()))
     env.set_seed(3)
     torch.manual_seed(0)
@@ -340,7 +344,8 @@ def test_offline_relabelling_of_collector_batches():
     from torchrl.collectors import Collector
 
     dfa = quest_dfa()
-    make = lambda: AutomatonTransform(dfa, onehot=True, product_reward=True)
+    def make():
+        return AutomatonTransform(dfa, onehot=True, product_reward=True)
     env = TransformedEnv(EchoEnv(4, (3,), p_end=0.1), Compose(StepCounter(max_steps=6), make()))
     env.set_seed(0)
     torch.manual_seed(0)
@@ -370,7 +375,8 @@ def test_offline_relabelling_of_bare_env_data():
     assert out["next", "automaton_state"].tolist() == [[1, 2, 1, 1, 4], [3, 3, 0, 1, 2]]
     assert out["next", "reward"].squeeze(-1).tolist() == [[0, 1, 0, 0, 0], [-1, -1, 0, 0, 1]]
     assert (out["next", "env_reward"] == 1).all()
-    assert out["next", "done"].squeeze(-1).tolist() == [[False, True, False, True, False], [True, True, False, False, True]]
+    assert out["next", "done"].squeeze(-1).tolist() == [[False, True, False, True, False],
+                                                         [True, True, False, False, True]]
 
 
 def test_offline_time_dimension_is_the_named_one():
@@ -409,7 +415,8 @@ def test_state_is_in_the_state_spec():
 
 def test_serial_env_inside_and_outside():
     dfa = quest_dfa()
-    make = lambda: AutomatonTransform(dfa, onehot=True, product_reward=True)
+    def make():
+        return AutomatonTransform(dfa, onehot=True, product_reward=True)
     script = torch.tensor([[1, 0, 2, 3], [2, 3, 1, 2]])
     reference = scripted_rollout(TransformedEnv(EchoEnv(4, (2,)), make()), script)
     inside = SerialEnv(2, lambda: TransformedEnv(EchoEnv(4), make()))

@@ -120,7 +120,8 @@ def test_gym_discrete_label_arrives_one_hot_and_is_read_as_such():
     check_env_specs(env)
     actions = torch.eye(3, dtype=torch.long)[[1, 0, 2, 1]]
     rollout = env.rollout(4, actions=list(actions))
-    assert rollout["next", "automaton_state"].tolist() == dfa.run(torch.tensor([1, 0, 2, 1]), return_all=True)[1:].tolist()
+    expected = dfa.run(torch.tensor([1, 0, 2, 1]), return_all=True)[1:]
+    assert rollout["next", "automaton_state"].tolist() == expected.tolist()
     with pytest.raises(ValueError, match="one-hot over 3 symbols but the DFA alphabet has 4"):
         TransformedEnv(GymWrapper(SymbolEnv(3)), AutomatonTransform(DFA([[0] * 4], [False]))).observation_spec  # noqa: B018
 
@@ -174,7 +175,8 @@ def test_doorkey_progress_reads_the_grid():
 
 # ------------------------------------------------------------------ LabelingTransform contract
 def test_labeling_transform_validates_fn_output():
-    env = lambda fn, **kw: TransformedEnv(GymEnv("FrozenLake-v1"), LabelingTransform(fn, 3, **kw))
+    def env(fn, **kw):
+        return TransformedEnv(GymEnv("FrozenLake-v1"), LabelingTransform(fn, 3, **kw))
     with pytest.raises(ValueError, match="integer symbols"):
         env(lambda obs: obs.argmax(-1).float()).rollout(2)
     with pytest.raises(ValueError, match=r"expected \[0, 3\)"):

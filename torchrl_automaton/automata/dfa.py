@@ -357,7 +357,8 @@ class DFA:
         if (not isinstance(delta, list) or not delta
                 or not all(isinstance(row, list) and len(row) == len(alphabet) for row in delta)
                 or not all(type(t) is int and 0 <= t < len(delta) for row in delta for t in row)):
-            raise ValueError(f"field 'delta' must be a list of rows of {len(alphabet)} state indices in [0, {len(delta)})")
+            raise ValueError(f"field 'delta' must be a list of rows of {len(alphabet)} state indices "
+                             f"in [0, {len(delta)})")
         flags = {}
         for field in ("accepting", "dead"):
             states = data[field]

@@ -27,7 +27,7 @@ def _layers(dfa: "DFA") -> list[int]:
 def draw_dfa(dfa: "DFA", path: Path, hide_self_loops: bool = True) -> None:
     """Columns by BFS depth, one circle per state, one arrow per (state, successor) pair
     labelled with all the symbols that take it; written atomically as PNG."""
-    
+
     import matplotlib
 
     matplotlib.use("Agg")

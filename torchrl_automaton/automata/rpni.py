@@ -50,7 +50,8 @@ def _sequence(seq, index: int, alphabet_size: int | None) -> list[int]:
         low, high = min(seq), max(seq)
         if low < 0 or (alphabet_size is not None and high >= alphabet_size):
             bound = "" if alphabet_size is None else f", {alphabet_size})"
-            raise ValueError(f"sample {index}: symbols must lie in [0{bound or ', ∞)'}, got {low}..{high} in {_show(seq)}")
+            raise ValueError(f"sample {index}: symbols must lie in [0{bound or ', ∞)'}, "
+                             f"got {low}..{high} in {_show(seq)}")
     return seq
 
 

@@ -257,7 +257,8 @@ class AutomatonQ:
             raise ValueError(f"chunk_size must be a positive int, got {chunk_size!r}")
         if not callable(q_value_fn_or_module):
             raise TypeError(
-                f"q_value_fn_or_module must be a TensorDictModule or a callable, got {type(q_value_fn_or_module).__name__}"
+                "q_value_fn_or_module must be a TensorDictModule or a callable, "
+                f"got {type(q_value_fn_or_module).__name__}"
             )
         table = cls.zeros(num_states, alphabet_size, alphabet=alphabet)
         flat = tensordict.reshape(-1)
@@ -397,4 +398,5 @@ class AutomatonQ:
         return self.to_table()
 
     def __repr__(self) -> str:
-        return f"AutomatonQ(num_states={self.num_states}, alphabet_size={self.alphabet_size}, samples={int(self._counts.sum())})"
+        return (f"AutomatonQ(num_states={self.num_states}, alphabet_size={self.alphabet_size}, "
+                f"samples={int(self._counts.sum())})")

@@ -280,7 +280,8 @@ def build_agent(
         else:
             loss = _make_loss(TD3Loss, loss_cls, (policy, critic), {
                 "action_spec": action_spec, "num_qvalue_nets": 2, "policy_noise": cfg.policy_noise,
-                "noise_clip": cfg.noise_clip, "loss_function": "l2", "delay_actor": True, "delay_qvalue": True}, loss_kwargs)
+                "noise_clip": cfg.noise_clip, "loss_function": "l2", "delay_actor": True, "delay_qvalue": True},
+                loss_kwargs)
             critic_key, period = "loss_qvalue", cfg.policy_delay
             critic_params = loss.qvalue_network_params
         loss.make_value_estimator(gamma=cfg.gamma)

@@ -68,8 +68,10 @@ def plot_runs(curves: Mapping[str, Sequence[Mapping[str, float]]], path: str | o
     _finish(fig, axes, path, title, "env frames")
 
 
-def plot_bands(bands: Mapping[str, Mapping[str, tuple[Sequence[float], Sequence[float], Sequence[float], Sequence[float]]]],
-               path: str | os.PathLike, title: str) -> None:
+Band = tuple[Sequence[float], Sequence[float], Sequence[float], Sequence[float]]  # frames, centre, low, high
+
+
+def plot_bands(bands: Mapping[str, Mapping[str, Band]], path: str | os.PathLike, title: str) -> None:
     """One line and band per method: ``bands[method][metric] = (frames, centre, low, high)``."""
     fig, axes = _pyplot().subplots(len(ROWS), 1, figsize=(6, 8))
     for label, metrics in bands.items():

@@ -252,7 +252,8 @@ def train(
         env.set_seed(cfg.seed + result.frames)
 
     def record() -> None:
-        row = {"frames": result.frames, "grad_steps": result.grad_steps, **evaluate(eval_env, agent.policy, reward_key=eval_reward_key)}
+        row = {"frames": result.frames, "grad_steps": result.grad_steps,
+               **evaluate(eval_env, agent.policy, reward_key=eval_reward_key)}
         result.metrics.append(row)
         if logger is not None:
             for name, value in row.items():

@@ -228,7 +228,8 @@ class AutomatonTransform(Transform):
                 raise ValueError(f"{name!r} is not a key of AutomatonTransform; expected one of {sorted(accepted)}")
             if value is None:
                 value = getattr(self._AcceptedKeys(), name)
-            if not isinstance(value, (str, tuple)) or (isinstance(value, tuple) and not all(isinstance(v, str) for v in value)):
+            nested = isinstance(value, tuple) and all(isinstance(v, str) for v in value)
+            if not (isinstance(value, str) or nested):
                 raise TypeError(f"key {name!r} must be a str or a tuple of str, got {value!r}")
             updates[name] = unravel_key(value)
         self.tensor_keys = replace(self.tensor_keys, **updates)
@@ -310,7 +311,8 @@ class AutomatonTransform(Transform):
             tensordict_reset.set(keys.env_reward, value)
         return tensordict_reset
 
-    def _reset_on_native_autoreset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+    def _reset_on_native_autoreset(self, tensordict: TensorDictBase,
+                                   tensordict_reset: TensorDictBase) -> TensorDictBase:
         return self._reset(tensordict, tensordict_reset)
 
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
@@ -403,7 +405,8 @@ class AutomatonTransform(Transform):
 
         sigma = time_last(self._symbols(nxt.get(keys.label, None), batch_shape))
         done = nxt.get(keys.done, None)
-        done = time_last(_as_batch(done, batch_shape)) if done is not None else torch.zeros_like(sigma, dtype=torch.bool)
+        done = (time_last(_as_batch(done, batch_shape)) if done is not None
+                else torch.zeros_like(sigma, dtype=torch.bool))
         device = self.next_state_table.device
         sigma, done = sigma.to(device), done.to(device)
         start = tensordict.get(keys.automaton_state, None)

@@ -125,7 +125,8 @@ class LabelingTransform(Transform):
             tensordict_reset.set(self.region_key, self._symbols(tensordict_reset, "reset output"))
         return tensordict_reset
 
-    def _reset_on_native_autoreset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+    def _reset_on_native_autoreset(self, tensordict: TensorDictBase,
+                                   tensordict_reset: TensorDictBase) -> TensorDictBase:
         return self._reset(tensordict, tensordict_reset)
 
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
