@@ -171,6 +171,15 @@ def same_run(stored: Any, current: Any, default: Any) -> bool:
                for k, v in current.items())
 
 
+def run_identity(config: Any) -> Any:
+    """``config`` without ``env.frames``, for ``same_run``: it holds every algo's budget, and this
+    run's own is already resolved into ``algo.total_frames``; another algo's budget changes
+    nothing here (a DQN budget raised once made a sweep redo finished tabular runs)."""
+    if not isinstance(config, dict) or not isinstance(config.get("env"), dict):
+        return config
+    return {**config, "env": {k: v for k, v in config["env"].items() if k != "frames"}}
+
+
 def code_version(root: Path = Path(__file__).resolve().parent.parent) -> dict[str, Any]:
     """The git commit of the checkout at ``root`` and whether its tracked code differs from it.
 
@@ -250,7 +259,7 @@ def main(cfg: Config) -> dict:
         # The defaults as JSON would store them; OmegaConf.structured(Config) cannot resolve this
         # module's annotations inside a joblib worker, where the script is not __main__.
         defaults = json.loads(json.dumps(dataclasses.asdict(Config())))
-        if same_run(done.get("config"), summary["config"], defaults):
+        if same_run(run_identity(done.get("config")), run_identity(summary["config"]), run_identity(defaults)):
             print(f"skip_done: {out} already holds this configuration's summary.json")
             return done
     summary["code"] = code_version()

@@ -126,6 +126,22 @@ def test_same_run_accepts_fields_added_since_only_at_their_default():
     assert not module.same_run(stored, {"algo": {"lr": 5e-4}, "seed": 3, "new": 1}, default)  # no default known
 
 
+def test_same_run_ignores_the_budgets_of_other_algos_but_not_its_own():
+    module, _ = compose()
+    stored = {"algo": {"algo": "qlearning", "total_frames": 60_000},
+              "env": {"name": "dungeon_quest", "frames": {"qlearning": 60_000, "dqn": 100_000}}}
+    raised = {**stored, "env": {**stored["env"], "frames": {"qlearning": 60_000, "dqn": 400_000}}}
+    longer = {"algo": {"algo": "qlearning", "total_frames": 90_000},
+              "env": {**stored["env"], "frames": {"qlearning": 90_000, "dqn": 100_000}}}
+
+    def same(current):
+        return module.same_run(module.run_identity(stored), module.run_identity(current), {})
+
+    assert same(raised) and not same(longer)
+    assert not module.same_run(stored, raised, {})  # what the identity leaves out
+    assert module.run_identity(None) is None and module.run_identity({"seed": 1}) == {"seed": 1}
+
+
 def test_baselines_skip_the_stages_they_do_not_need(tmp_path):
     run(*TINY, "baseline=qas", "distill=false", f"hydra.run.dir={tmp_path / 'qas'}")
     assert set(json.loads((tmp_path / "qas" / "timings.json").read_text())) == {"student"}
