@@ -42,7 +42,9 @@ def _finish(fig, axes, path: str | os.PathLike, title: str, xlabel: str) -> None
         ax.xaxis.set_major_formatter(frames_in_k)
     axes[-1].set_xlabel(xlabel)
     axes[0].set_title(title)
-    axes[0].legend(fontsize=8)
+    # below the axes: a report's dozen methods would hide the curves and the title
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, fontsize=8, loc="upper center", bbox_to_anchor=(0.5, 0.0), ncol=2)
     savefig_atomic(fig, path, dpi=110)
     _pyplot().close(fig)
 
@@ -73,10 +75,13 @@ Band = tuple[Sequence[float], Sequence[float], Sequence[float], Sequence[float]]
 
 def plot_bands(bands: Mapping[str, Mapping[str, Band]], path: str | os.PathLike, title: str) -> None:
     """One line and band per method: ``bands[method][metric] = (frames, centre, low, high)``."""
-    fig, axes = _pyplot().subplots(len(ROWS), 1, figsize=(6, 8))
-    for label, metrics in bands.items():
+    plt = _pyplot()
+    fig, axes = plt.subplots(len(ROWS), 1, figsize=(6, 8))
+    colours = plt.get_cmap("tab20")  # the default cycle repeats after 10 methods
+    for index, (label, metrics) in enumerate(bands.items()):
         for ax, (metric, _) in zip(axes, ROWS):
             frames, centre, low, high = metrics[metric]
-            (line,) = ax.plot(frames, centre, label=label)
-            ax.fill_between(frames, low, high, color=line.get_color(), alpha=0.2)
+            colour = colours(index % 20)
+            ax.plot(frames, centre, label=label, color=colour)
+            ax.fill_between(frames, low, high, color=colour, alpha=0.2)
     _finish(fig, axes, path, title, "env frames (student)")
