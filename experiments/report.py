@@ -36,6 +36,7 @@ import numpy as np
 from omegaconf import OmegaConf
 
 from torchrl_automaton._atomic import write_atomic
+from torchrl_automaton.surrogate import source_role
 from torchrl_automaton.trainers.curves import ROWS, plot_bands
 
 RESAMPLES = 2000
@@ -86,10 +87,9 @@ def method_name(config: dict) -> str:
     if config["distill"] and config.get("distill_rho", 0.99) != 0.99:
         variants.append(f"ρ={config['distill_rho']}")
     # a dqn student has a prior only when its surrogate's states lift through φ_s (train.py)
-    algo, surrogate = config["algo"]["algo"], config["env"].get("surrogate_source", "teacher_env")
-    no_init = {"qlearning": "no table init", "ddpg": "no prior", "td3": "no prior"}.get(algo)
-    if algo == "dqn" and surrogate == "student_abstracted":
-        no_init = "no prior"
+    lifted = source_role(config["env"].get("surrogate_source", "teacher_env")) == "student"
+    no_init = {"qlearning": "no table init", "ddpg": "no prior", "td3": "no prior",
+               "dqn": "no prior" if lifted else None}.get(config["algo"]["algo"])
     if config["distill"] and not config.get("distill_init", True) and no_init:
         variants.append(no_init)
     if not config["env"].get("shaping", True):
@@ -101,7 +101,7 @@ def offline_frames(summary: dict) -> int:
     """Env frames spent before the student's first: its env's offline dataset, and the teacher
     map's frames where the surrogate was counted there (``surrogate_source=teacher_env``)."""
     surrogate = summary.get("surrogate", {})
-    teacher_map = surrogate.get("transitions", 0) if surrogate.get("source") == "teacher_env" else 0
+    teacher_map = surrogate["transitions"] if surrogate and source_role(surrogate["source"]) == "teacher" else 0
     return summary.get("dataset", {}).get("steps", 0) + teacher_map
 
 

@@ -228,8 +228,8 @@ class AutomatonTransform(Transform):
                 raise ValueError(f"{name!r} is not a key of AutomatonTransform; expected one of {sorted(accepted)}")
             if value is None:
                 value = getattr(self._AcceptedKeys(), name)
-            nested = isinstance(value, tuple) and all(isinstance(v, str) for v in value)
-            if not (isinstance(value, str) or nested):
+            str_tuple = isinstance(value, tuple) and all(isinstance(v, str) for v in value)
+            if not (isinstance(value, str) or str_tuple):
                 raise TypeError(f"key {name!r} must be a str or a tuple of str, got {value!r}")
             updates[name] = unravel_key(value)
         self.tensor_keys = replace(self.tensor_keys, **updates)
