@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import csv
 import functools
+import importlib.util
 import io
 import json
 import sys
@@ -66,11 +67,23 @@ def bootstrap_ci(strata: list[np.ndarray], statistic=iqm, rng_seed: int = 0) -> 
 ENV_CONF = Path(__file__).resolve().parents[1] / "conf" / "env"
 
 
+@functools.lru_cache(maxsize=None)
+def train_schema():
+    """``train.py``'s structured config defaults, so a default is stated once (its ``Config``)."""
+    module = sys.modules.get("train_script")
+    if module is None:
+        spec = importlib.util.spec_from_file_location("train_script", Path(__file__).with_name("train.py"))
+        module = sys.modules["train_script"] = importlib.util.module_from_spec(spec)  # dataclasses look it up
+        spec.loader.exec_module(module)
+    return OmegaConf.structured(module.Config)
+
+
 @functools.lru_cache(maxsize=None)  # one file read per env, not per run
 def env_teacher_lr(env: str) -> float:
-    """The teacher α an env's config sets (``EnvConfig.teacher_lr``'s 0.5 where it sets none)."""
+    """The teacher α an env's config sets (``EnvConfig.teacher_lr``'s default where it sets none)."""
+    default = train_schema().env.teacher_lr
     path = ENV_CONF / f"{env}.yaml"
-    return float(OmegaConf.load(path).get("teacher_lr", 0.5)) if path.exists() else 0.5
+    return float(OmegaConf.load(path).get("teacher_lr", default)) if path.exists() else default
 
 
 def method_name(config: dict) -> str:
@@ -84,15 +97,16 @@ def method_name(config: dict) -> str:
     teacher_lr = config.get("teacher", {}).get("lr")
     if config["distill"] and teacher_lr is not None and teacher_lr != env_teacher_lr(config["env"]["name"]):
         variants.append(f"teacher α={teacher_lr}")
-    if config["distill"] and config.get("distill_rho", 0.99) != 0.99:
+    defaults = train_schema()  # for runs made before a field existed, and to tell a deviation
+    if config["distill"] and config.get("distill_rho", defaults.distill_rho) != defaults.distill_rho:
         variants.append(f"ρ={config['distill_rho']}")
     # a dqn student has a prior only when its surrogate's states lift through φ_s (train.py)
-    lifted = source_role(config["env"].get("surrogate_source", "teacher_env")) == "student"
+    lifted = source_role(config["env"].get("surrogate_source", defaults.env.surrogate_source)) == "student"
     no_init = {"qlearning": "no table init", "ddpg": "no prior", "td3": "no prior",
                "dqn": "no prior" if lifted else None}.get(config["algo"]["algo"])
-    if config["distill"] and not config.get("distill_init", True) and no_init:
+    if config["distill"] and not config.get("distill_init", defaults.distill_init) and no_init:
         variants.append(no_init)
-    if not config["env"].get("shaping", True):
+    if not config["env"].get("shaping", defaults.env.shaping):
         variants.append("no shaping")
     return name + (f" ({', '.join(variants)})" if variants else "")
 
