@@ -70,6 +70,17 @@ def plot_runs(curves: Mapping[str, Sequence[Mapping[str, float]]], path: str | o
     _finish(fig, axes, path, title, "env frames")
 
 
+def _band_colours(count: int) -> list[tuple[float, float, float, float]]:
+    """``count`` RGBA colours: tab20's ten dark shades, then its ten light ones, then again.
+
+    The default cycle repeats after 10 methods, and tab20 in index order pairs two shades of
+    one hue, which made unrelated neighbouring methods look alike.
+    """
+    palette = _pyplot().get_cmap("tab20")
+    order = [*range(0, 20, 2), *range(1, 20, 2)]
+    return [palette(order[index % 20]) for index in range(count)]
+
+
 Band = tuple[Sequence[float], Sequence[float], Sequence[float], Sequence[float]]  # frames, centre, low, high
 
 
@@ -77,11 +88,10 @@ def plot_bands(bands: Mapping[str, Mapping[str, Band]], path: str | os.PathLike,
     """One line and band per method: ``bands[method][metric] = (frames, centre, low, high)``."""
     plt = _pyplot()
     fig, axes = plt.subplots(len(ROWS), 1, figsize=(6, 8))
-    colours = plt.get_cmap("tab20")  # the default cycle repeats after 10 methods
-    for index, (label, metrics) in enumerate(bands.items()):
+    colours = _band_colours(len(bands))
+    for (label, metrics), colour in zip(bands.items(), colours):
         for ax, (metric, _) in zip(axes, ROWS):
             frames, centre, low, high = metrics[metric]
-            colour = colours(index % 20)
             ax.plot(frames, centre, label=label, color=colour)
             ax.fill_between(frames, low, high, color=colour, alpha=0.2)
     _finish(fig, axes, path, title, "env frames (student)")
