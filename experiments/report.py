@@ -187,8 +187,9 @@ def tables(runs: list[dict]) -> str:
     lines += ["", "| algo | method | envs | runs | final success (IQM, stratified 95% CI) | AUC |",
               "|---|---|---:|---:|---|---|"]
     for (algo, method), by_env in sorted(across.items()):
-        strata = {k: [np.array([r[k] for r in rs], dtype=float) for rs in by_env.values()]
-                  for k in ("final_success", "auc")}
+        # envs by name and seeds in order: the draws must not depend on the order of the paths given
+        ordered = [sorted(rs, key=lambda r: r["seed"]) for _, rs in sorted(by_env.items())]
+        strata = {k: [np.array([r[k] for r in rs], dtype=float) for rs in ordered] for k in ("final_success", "auc")}
         lines.append(f"| {algo} | {method} | {len(by_env)} | {sum(len(v) for v in by_env.values())} "
                      f"| {fmt(*bootstrap_ci(strata['final_success']))} | {fmt(*bootstrap_ci(strata['auc']))} |")
     lines += ["", stage_seconds(groups), code_versions(groups)]

@@ -138,3 +138,20 @@ def test_offline_frames_add_the_teacher_maps_frames_and_only_those():
 def test_report_refuses_a_directory_without_runs(tmp_path):
     with pytest.raises(SystemExit):
         report.main([str(tmp_path)])
+
+
+def test_tables_do_not_depend_on_the_order_of_the_sweep_paths(tmp_path):
+    # the across-env rows resample each env's seeds in turn from one generator: a path order
+    # that changed the order of the strata used to change their intervals
+    plain = {"baseline": "automaton", "distill": False}
+    finals = {"dungeon_quest": [0.51, 0.95, 0.14, 0.95, 0.31], "officeworld": [0.42, 0.83, 0.41],
+              "blind_craftsman": [0.55, 0.03]}  # values whose interval moved with the order of the strata
+    for part, (env, values) in zip("abc", finals.items()):
+        for seed, final in enumerate(values):
+            fake_run(tmp_path / part, env, plain, seed, [0.0, final])
+    texts = []
+    for order in ("abc", "cab", "bca"):
+        report.main([str(tmp_path / p) for p in order] + ["--out", str(tmp_path / f"{order}.md")])
+        texts.append((tmp_path / f"{order}.md").read_text())
+    assert "| qlearning | no_distill | 3 | 10 |" in texts[0]
+    assert texts[0] == texts[1] == texts[2]
