@@ -59,6 +59,8 @@ part() {
             multirun "$1/rho" env=dungeon_quest algo=qlearning seed="$TEN" distill=true distill_rho=0.9,0.999
             multirun "$1/noinit" env=dungeon_quest algo=qlearning seed="$TEN" distill=true distill_init=false
             multirun "$1/no_prior" env=dungeon_quest_continuous algo=td3 seed="$FIVE" distill=true distill_init=false
+            multirun "$1/no_prior_ddpg" env=dungeon_quest_continuous algo=ddpg seed="$FIVE" distill=true \
+                distill_init=false
             multirun "$1/teacher_alpha_td3" env=dungeon_quest_continuous algo=td3 seed="$FIVE" distill=true \
                 env.teacher_lr=0.5 ;;
         report)
