@@ -22,6 +22,8 @@ from pathlib import Path
 
 import torch
 
+from torchrl_automaton.objectives import AutomatonQ, init_table_from_automaton_q
+
 TABLE_SUFFIX = ".table"
 
 
@@ -38,12 +40,12 @@ def load_table(run: Path) -> tuple[torch.Tensor, torch.Tensor | None]:
     q_avg, counts = loss.get("_value_estimator.q_avg"), loss.get("_value_estimator.teacher_counts")
     level = None
     if q_avg is not None and counts is not None:
-        counts = counts.double()
-        level = torch.where(counts.sum(-1) > 0, (q_avg.double() * counts).sum(-1) / counts.sum(-1).clamp_min(1),
-                            torch.nan)
-        if level.shape != tables[0].shape[1:2]:
-            raise ValueError(f"{run / 'student.pt'}: the teacher's Q_avg has {level.shape[0]} automaton states, "
+        if q_avg.shape[0] != tables[0].shape[1]:
+            raise ValueError(f"{run / 'student.pt'}: the teacher's Q_avg has {q_avg.shape[0]} automaton states, "
                              f"the student's table {tables[0].shape[1]}")
+        # the level the table initialisation writes; NaN where the teacher never was
+        unset = torch.full((1, q_avg.shape[0], 1), torch.nan, dtype=torch.float64)
+        level = init_table_from_automaton_q(unset, AutomatonQ(q_avg, counts))[0, :, 0]
     return tables[0].double(), level
 
 

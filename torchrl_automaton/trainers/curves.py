@@ -86,8 +86,7 @@ Band = tuple[Sequence[float], Sequence[float], Sequence[float], Sequence[float]]
 
 def plot_bands(bands: Mapping[str, Mapping[str, Band]], path: str | os.PathLike, title: str) -> None:
     """One line and band per method: ``bands[method][metric] = (frames, centre, low, high)``."""
-    plt = _pyplot()
-    fig, axes = plt.subplots(len(ROWS), 1, figsize=(6, 8))
+    fig, axes = _pyplot().subplots(len(ROWS), 1, figsize=(6, 8))
     colours = _band_colours(len(bands))
     for (label, metrics), colour in zip(bands.items(), colours):
         for ax, (metric, _) in zip(axes, ROWS):
