@@ -22,6 +22,7 @@ from pathlib import Path
 
 import torch
 
+from torchrl_automaton._atomic import torch_load_safe
 from torchrl_automaton.objectives import AutomatonQ, init_table_from_automaton_q
 
 TABLE_SUFFIX = ".table"
@@ -29,7 +30,7 @@ TABLE_SUFFIX = ".table"
 
 def load_table(run: Path) -> tuple[torch.Tensor, torch.Tensor | None]:
     """``(Q [positions, ω, actions], per-ω teacher level or None)`` of the run's ``student.pt``."""
-    state = torch.load(run / "student.pt", map_location="cpu", weights_only=False)
+    state = torch_load_safe(run / "student.pt", "student file")  # tensors and plain containers only
     loss = state.get("loss") if isinstance(state, dict) else None
     if not isinstance(loss, dict):
         raise ValueError(f"{run / 'student.pt'}: expected a dict with a 'loss' state dict, got {type(state).__name__}")

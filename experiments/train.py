@@ -34,8 +34,11 @@ import csv
 import dataclasses
 import io
 import json
+import math
 import subprocess
 import time
+import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -49,7 +52,7 @@ from omegaconf import MISSING, OmegaConf
 from torchrl_automaton._atomic import torch_save_atomic, write_atomic
 from torchrl_automaton.automata import DFA, rpni
 from torchrl_automaton.data import BehaviourConfig, OfflineDataset, collect_dataset
-from torchrl_automaton.envs import ENV_NAMES, make_env
+from torchrl_automaton.envs import ENV_NAMES, ContinuousEnv, make_env
 from torchrl_automaton.objectives import (
     AutomatonQ,
     DistillationDDPGLoss,
@@ -60,8 +63,11 @@ from torchrl_automaton.objectives import (
     fit_q_prior,
     init_table_from_automaton_q,
 )
+from torchrl_automaton.pipeline import RunDirectory, RunRecord, differences, digest, provenance
+from torchrl_automaton.surrogate import SOURCES as SURROGATE_SOURCES
 from torchrl_automaton.surrogate import SurrogateEnv, build_surrogate, source_role, success_probability
-from torchrl_automaton.trainers import TrainConfig, build_agent, make_agent_env, train
+from torchrl_automaton.trainers import ALGOS, TeacherFile, TrainConfig, build_agent, make_agent_env, train
+from torchrl_automaton.trainers.config import MAX_SEED
 from torchrl_automaton.trainers.curves import plot_runs
 
 BASELINES = ("automaton", "crm", "no_automaton", "qas")
@@ -133,12 +139,55 @@ class Config:
 ConfigStore.instance().store(name="train_schema", node=Config)
 
 
-def check(cfg: Config) -> None:
-    """Refuse combinations that would silently run something else than asked."""
+def check(cfg: Config, env_group: str | None = None, overrides: Sequence[str] = ()) -> None:
+    """Validate the whole composed config before any stage runs; refuse combinations that would
+    silently run something else than asked. ``env_group`` is the ``env=`` choice and
+    ``overrides`` the command line's (Hydra's task overrides), where main knows them."""
+    unknown = unknown_keys(cfg, Config)
+    if unknown:
+        raise ValueError(f"unknown config keys {unknown}: not in the schema (a typo, or a '+key' that nothing reads)")
     for name, value, choices in (("baseline", cfg.baseline, BASELINES), ("dfa_source", cfg.dfa_source, DFA_SOURCES),
-                                 ("logger", cfg.logger, LOGGERS), ("env.name", cfg.env.name, ENV_NAMES)):
+                                 ("logger", cfg.logger, LOGGERS), ("env.name", cfg.env.name, ENV_NAMES),
+                                 ("env.surrogate_source", cfg.env.surrogate_source, SURROGATE_SOURCES),
+                                 ("surrogate.support", cfg.surrogate.support, ("all", "observed"))):
         if value not in choices:
             raise ValueError(f"{name} must be one of {list(choices)}, got {value!r}")
+    if env_group is not None and env_group != cfg.env.name:
+        raise ValueError(f"env.name={cfg.env.name!r} does not match env={env_group!r}: the env group sets the "
+                         f"domain's settings; choose the domain with env={cfg.env.name} instead")
+    for name, value, low in (("seed", cfg.seed, 0), ("checkpoint_every", cfg.checkpoint_every, 0),
+                             ("dataset.episodes", cfg.dataset.episodes, 1),
+                             ("dataset.batch_size", cfg.dataset.batch_size, 1),
+                             ("surrogate.episodes", cfg.surrogate.episodes, 1), ("env.factor", cfg.env.factor, 1),
+                             ("env.teacher_frames", cfg.env.teacher_frames, 1),
+                             *((f"env.frames.{k}", v, 1) for k, v in cfg.env.frames.items()),
+                             *((f"env.grid_shape[{i}]", v, 1) for i, v in enumerate(cfg.env.grid_shape)),
+                             *((("env.time_limit", cfg.env.time_limit, 1),) if cfg.env.time_limit is not None else ())):
+        if isinstance(value, bool) or not isinstance(value, int) or value < low:
+            raise ValueError(f"{name} must be an int >= {low}, got {value!r}")
+    if cfg.seed > MAX_SEED:
+        raise ValueError(f"seed must be at most {MAX_SEED}, got {cfg.seed}")
+    if len(cfg.env.grid_shape) != 2:
+        raise ValueError(f"env.grid_shape must be two cell counts [rows, columns], got {list(cfg.env.grid_shape)}")
+    for name, value, low, high in (("distill_rho", cfg.distill_rho, 0.0, 1.0),
+                                   ("env.step_cost", cfg.env.step_cost, -math.inf, math.inf),
+                                   ("env.teacher_lr", cfg.env.teacher_lr, 0.0, math.inf),
+                                   ("dataset.explorer_fraction", cfg.dataset.explorer_fraction, 0.0, 1.0),
+                                   ("dataset.epsilon", cfg.dataset.epsilon, 0.0, 1.0),
+                                   ("surrogate.alpha", cfg.surrogate.alpha, 0.0, math.inf)):
+        if not (math.isfinite(value) and low <= value <= high):
+            raise ValueError(f"{name} must be a finite number in [{low}, {high}], got {value}")
+    if cfg.teacher.algo != "qlearning":
+        raise ValueError(f"teacher.algo must be 'qlearning' (the teacher is a table over the surrogate's states), "
+                         f"got {cfg.teacher.algo!r}")
+    continuous = isinstance(make_env(cfg.env.name), ContinuousEnv)
+    for key in override_keys(overrides):
+        if key == "env.grid_shape" and not continuous:
+            raise ValueError(f"env.grid_shape discretizes a continuous env; {cfg.env.name!r} is a grid (its "
+                             "abstraction is env.factor)")
+        if key == "env.factor" and continuous:
+            raise ValueError(f"env.factor coarsens a grid; {cfg.env.name!r} is continuous (its abstraction is "
+                             "env.grid_shape)")
     if cfg.stop_after is not None and cfg.stop_after not in STAGES[:-1]:
         raise ValueError(f"stop_after must be one of {list(STAGES[:-1])} or null, got {cfg.stop_after!r}")
     if cfg.distill and cfg.baseline != "automaton":
@@ -152,10 +201,41 @@ def check(cfg: Config) -> None:
                          "through φ_s of student states: it needs env.surrogate_source=student_abstracted, got "
                          f"{cfg.env.surrogate_source!r} (or set distill_init=false)")
     for name in ("algo", "teacher"):
-        OmegaConf.to_object(cfg[name]).validate()
+        try:
+            OmegaConf.to_object(cfg[name]).validate()
+        except (TypeError, ValueError) as err:
+            raise type(err)(f"{name}: {err}") from err
     if cfg.algo.algo not in cfg.env.frames:
         raise ValueError(f"env {cfg.env.name!r} has no student frame budget for algo={cfg.algo.algo!r} "
                          f"(env.frames has {sorted(cfg.env.frames)})")
+    for name in ("algo", "teacher"):
+        total, batch = cfg[name].total_frames, cfg[name].frames_per_batch
+        if total % batch:
+            warnings.warn(f"{name}.total_frames={total} is not a multiple of {name}.frames_per_batch={batch}: the "
+                          f"collector runs {-(-total // batch) * batch} frames", stacklevel=2)
+
+
+def unknown_keys(node: Any, schema: type, prefix: str = "") -> list[str]:
+    """The dotted keys of ``node`` that the dataclass ``schema`` (and its nested ones) lacks;
+    ``env.frames`` may only name algorithms."""
+    known = {f.name: f for f in dataclasses.fields(schema)}
+    out = []
+    for key in node:
+        name = f"{prefix}{key}"
+        if key not in known:
+            out.append(name)
+            continue
+        child = OmegaConf.get_type(node, key) if OmegaConf.is_config(node[key]) else None
+        if child is not None and dataclasses.is_dataclass(child):
+            out += unknown_keys(node[key], child, f"{name}.")
+        elif name == "env.frames":
+            out += [f"env.frames.{algo}" for algo in node[key] if algo not in ALGOS]
+    return out
+
+
+def override_keys(overrides: Sequence[str]) -> list[str]:
+    """The keys that command-line overrides set (``+key=v``, ``key=v``, ``~key``)."""
+    return [o.split("=", 1)[0].lstrip("+~") for o in overrides]
 
 
 def same_run(stored: Any, current: Any, default: Any) -> bool:
@@ -240,32 +320,87 @@ def curve_figures(metrics: list[dict[str, float]], threshold: float = 0.9) -> di
 @hydra.main(version_base="1.3", config_path="../conf", config_name="train")
 def main(cfg: Config) -> dict:
     torch.set_num_threads(1)  # batched envs on 2 cores: ~15× faster than the default threads
-    check(cfg)
-    out = Path(HydraConfig.get().runtime.output_dir)
+    hydra_cfg = HydraConfig.get()
+    return run_pipeline(cfg, Path(hydra_cfg.runtime.output_dir), env_group=hydra_cfg.runtime.choices.get("env"),
+                        overrides=list(hydra_cfg.overrides.task))
+
+
+def run_pipeline(cfg: Config, out: Path, env_group: str | None = None, overrides: Sequence[str] = ()) -> dict:
+    """Validate ``cfg`` whole, take the run directory ``out`` (one process at a time) and run the
+    stages; returns the summary."""
+    check(cfg, env_group, overrides)
+    with RunDirectory(out):
+        return run_stages(cfg, out)
+
+
+def load_dfa(path: str | Path, env) -> DFA:
+    """A DFA file for ``env``: its symbols matched to the env's by name, and a task automaton."""
+    try:
+        return DFA.load(path).relabel(env.alphabet).check_task(f"DFA file {str(path)!r}")
+    except ValueError as err:
+        raise ValueError(f"dfa_path={str(path)!r}: {err}") from err
+
+
+def run_stages(cfg: Config, out: Path) -> dict:
     checkpoint = out / "student_checkpoint.pt"
-    if cfg.resume:
-        # The stages before the student are deterministic; reuse what the interrupted run wrote.
-        reuse = {"dataset_path": out / "dataset", "dfa_path": out / "dfa.json", "teacher_path": out / "teacher.pt"}
-        for key, path in reuse.items():
-            if getattr(cfg, key) is None and path.exists():
-                setattr(cfg, key, str(path))
     seconds: dict[str, float] = {}
     summary: dict[str, Any] = {"config": OmegaConf.to_container(cfg, resolve=True)}
     for key in ("dataset_path", "dfa_path", "teacher_path", "resume", "progress", "checkpoint_every", "logger"):
         summary["config"].pop(key)  # where artifacts come from and how runs are logged change no number
     summary["config"].pop("skip_done")
+    inputs = {}
+    for key in ("dataset_path", "dfa_path", "teacher_path"):
+        path = getattr(cfg, key)
+        if path is not None:
+            if not Path(path).exists():
+                raise ValueError(f"{key}={path!r} does not exist")
+            inputs[key] = provenance(path)
+    if inputs:  # a run built from reused artifacts says so, with their content hashes
+        summary["inputs"] = inputs
     if cfg.skip_done and (out / "summary.json").exists():
         done = json.loads((out / "summary.json").read_text())
         # The defaults as JSON would store them; OmegaConf.structured(Config) cannot resolve this
         # module's annotations inside a joblib worker, where the script is not __main__.
         defaults = json.loads(json.dumps(dataclasses.asdict(Config())))
-        if same_run(run_identity(done.get("config")), run_identity(summary["config"]), run_identity(defaults)):
+        if (same_run(run_identity(done.get("config")), run_identity(summary["config"]), run_identity(defaults))
+                and done.get("inputs", {}) == inputs):
             print(f"skip_done: {out} already holds this configuration's summary.json")
             return done
+
+    # What this run is: every stage's config (stop_after aside: a resumed run may go further) and
+    # its inputs. Resume continues only that run, and reuses only the artifacts it wrote.
+    identity = {"config": run_identity({k: v for k, v in summary["config"].items() if k != "stop_after"}),
+                "inputs": inputs}
+    record_path, reuse = out / "run.json", set()
+    if cfg.resume and record_path.exists():
+        record = RunRecord.load(record_path)
+        changed = differences(record.identity, identity)
+        if changed:
+            raise ValueError(f"cannot resume {out}: the configuration differs from the interrupted run's "
+                             f"({'; '.join(changed)})")
+        reuse = {name for name in ("dataset", "dfa.json", "teacher.pt") if record.verified(out, name)}
+    elif cfg.resume and any((out / name).exists() for name in ("dataset", "dfa.json", "teacher.pt", checkpoint.name)):
+        raise ValueError(f"cannot resume {out}: it holds artifacts but no run.json, so nothing says which run wrote "
+                         "them; start afresh without resume=true")
+    else:
+        record = RunRecord(identity)
+        record.save(record_path)
+
+    def wrote(name: str) -> None:
+        record.artifacts[name] = digest(out / name)
+        record.save(record_path)
+
     summary["code"] = code_version()
     env_kwargs = {} if cfg.env.time_limit is None else {"time_limit": cfg.env.time_limit}
     reference = make_env(cfg.env.name, **env_kwargs)  # one row: the true DFA, dataset checks, observations
     truth = reference.task_dfa()
+    # Every artifact the run was given is read and checked before the first stage.
+    given_dataset = OfflineDataset.load(cfg.dataset_path, env=reference) if cfg.dataset_path is not None else None
+    given_dfa = load_dfa(cfg.dfa_path, reference) if cfg.dfa_path is not None else None
+    given_teacher = TeacherFile.load(cfg.teacher_path) if cfg.teacher_path is not None else None
+    if given_teacher is not None and given_teacher.dfa.alphabet != reference.alphabet:
+        raise ValueError(f"teacher_path={cfg.teacher_path!r} was trained over the symbols "
+                         f"{given_teacher.dfa.alphabet}, but {cfg.env.name!r} labels steps with {reference.alphabet}")
     automaton_method = cfg.baseline in ("automaton", "crm")
     if cfg.stop_after is not None:
         stages = list(STAGES[:STAGES.index(cfg.stop_after) + 1])
@@ -281,11 +416,14 @@ def main(cfg: Config) -> dict:
     dataset = None
     if "collect" in stages:
         start = time.perf_counter()
-        if cfg.dataset_path is not None:
-            dataset = OfflineDataset.load(cfg.dataset_path, env=reference)
+        if given_dataset is not None:
+            dataset = given_dataset
+        elif "dataset" in reuse:
+            dataset = OfflineDataset.load(out / "dataset", env=reference)
         else:
             dataset = collect_dataset(cfg.env.name, "student", cfg.dataset.episodes, batch_size=cfg.dataset.batch_size,
                                       behaviour=behaviour, seed=cfg.seed, path=out / "dataset", **env_kwargs)
+            wrote("dataset")
         data_summary = dataset.summary()
         write_json(out / "dataset_summary.json", data_summary.to_dict())
         summary["dataset"] = data_summary.to_dict()
@@ -296,12 +434,15 @@ def main(cfg: Config) -> dict:
     dfa = truth  # replaced by the learned DFA unless dfa_source=ground_truth
     if "rpni" in stages:
         start = time.perf_counter()
-        if cfg.dfa_path is not None:
-            learned = DFA.load(cfg.dfa_path)
+        if given_dfa is not None:
+            learned = given_dfa
+        elif "dfa.json" in reuse:
+            learned = load_dfa(out / "dfa.json", reference)
         else:
             learned = rpni(dataset.traces(collapse_repeats=cfg.collapse_repeats), alphabet_size=len(dataset.alphabet),
                            alphabet=dataset.alphabet)
         learned.save(out / "dfa.json")
+        wrote("dfa.json")
         (out / "dfa.dot").write_text(learned.to_dot())
         learned.draw(out / "dfa.png")
         counterexample = learned.equivalent(truth)
@@ -313,6 +454,11 @@ def main(cfg: Config) -> dict:
         print(f"[rpni] {learned.num_states} states ({truth.num_states} in the true task DFA), {verdict}")
         if cfg.dfa_source == "learned":
             dfa = learned
+    reused_teacher = given_teacher if given_teacher is not None else (
+        TeacherFile.load(out / "teacher.pt") if "teacher.pt" in reuse else None)
+    if "teacher" in stages and reused_teacher is not None and reused_teacher.dfa != dfa:
+        raise ValueError(f"{cfg.teacher_path or out / 'teacher.pt'} was trained with another automaton "
+                         f"({reused_teacher.dfa}) than this run's ({dfa})")
 
     # 3. the surrogate teacher MDP
     model = None
@@ -334,14 +480,15 @@ def main(cfg: Config) -> dict:
             f"{int(model.counts.sum()):,} transitions counted")
 
     # 4. the teacher in surrogate ⊗ DFA, and its automaton-level Q table
-    automaton_q = None
+    automaton_q = teacher = None
     if "teacher" in stages:
         start = time.perf_counter()
-        if cfg.teacher_path is not None:
-            saved = torch.load(cfg.teacher_path, map_location="cpu", weights_only=False)
-            automaton_q = AutomatonQ.from_state_dict(saved["automaton_q"], source=cfg.teacher_path)
-            teacher_metrics, teacher_table = saved["metrics"], saved.get("table")
-            teacher_success = saved.get("success")
+        if reused_teacher is not None:
+            teacher = reused_teacher
+            if tuple(teacher.table.shape[::2]) != (model.num_states, model.num_actions):
+                raise ValueError(f"{cfg.teacher_path or out / 'teacher.pt'} holds a table over "
+                                 f"{teacher.table.shape[0]} states × {teacher.table.shape[2]} actions, but this run's "
+                                 f"surrogate has {model.num_states} × {model.num_actions}")
         else:
             teacher_cfg = dataclasses.replace(OmegaConf.to_object(cfg.teacher), baseline="no_distill", seed=cfg.seed,
                                               progress=cfg.progress)
@@ -350,38 +497,34 @@ def main(cfg: Config) -> dict:
                 env = SurrogateEnv(model, time_limit=teacher_time_limit, batch_size=[batch_size], seed=seed)
                 return make_agent_env(env, teacher_cfg, dfa, step_cost=cfg.env.step_cost, shaping=cfg.env.shaping)
 
-            teacher = train(teacher_env, teacher_cfg, eval_reward_key="reward",
+            trained = train(teacher_env, teacher_cfg, eval_reward_key="reward",
                             logger=make_logger(cfg.logger, out, "teacher"), description="teacher")
-            automaton_q = AutomatonQ.from_experience(teacher.replay_buffer[:], teacher.agent.policy[0],
-                                                     dfa.num_states, dfa.alphabet_size, alphabet=dfa.alphabet)
-            teacher_metrics = teacher.metrics
-            teacher_table = teacher.agent.policy[0].module.table.detach().clone()
+            table = trained.agent.policy[0].module.table.detach().clone()
             # Exact, not from a few greedy episodes: the surrogate is a known MDP.
             start_law = model.start_distribution()
-            teacher_success = {
-                "exact": float(start_law @ success_probability(
-                    model, dfa, teacher_time_limit, teacher_table.argmax(-1))[:, 0]),
+            success = {
+                "exact": float(start_law @ success_probability(model, dfa, teacher_time_limit, table.argmax(-1))[:, 0]),
                 "optimal": float(start_law @ success_probability(model, dfa, teacher_time_limit)[:, 0])}
-            torch_save_atomic({"loss": teacher.agent.loss.state_dict(), "automaton_q": automaton_q.state_dict(),
-                               "table": teacher_table, "success": teacher_success,
-                               "metrics": teacher_metrics, "config": dataclasses.asdict(teacher_cfg)},
-                              out / "teacher.pt")
-        if automaton_q.num_states != dfa.num_states or automaton_q.alphabet_size != dfa.alphabet_size:
-            raise ValueError(f"the teacher's AutomatonQ is {automaton_q.num_states}×{automaton_q.alphabet_size} but "
-                             f"the DFA has {dfa.num_states} states × {dfa.alphabet_size} symbols (teacher_path from "
-                             "another DFA?)")
+            teacher = TeacherFile(
+                table=table, dfa=dfa, metrics=trained.metrics, success=success,
+                automaton_q=AutomatonQ.from_experience(trained.replay_buffer[:], trained.agent.policy[0],
+                                                       dfa.num_states, dfa.alphabet_size, alphabet=dfa.alphabet),
+                loss=trained.agent.loss.state_dict(), config=dataclasses.asdict(teacher_cfg))
+            teacher.save(out / "teacher.pt")
+            wrote("teacher.pt")
+        automaton_q = teacher.automaton_q
         automaton_q.save(out / "automaton_q.pt")
         (out / "automaton_q.txt").write_text(automaton_q.to_table(dfa.alphabet) + "\n")
-        write_csv(out / "teacher_metrics.csv", teacher_metrics)
-        plot_runs({"teacher": teacher_metrics}, out / "teacher_curves.png", f"teacher in the {cfg.env.name} surrogate")
-        summary["teacher"] = curve_figures(teacher_metrics)
+        write_csv(out / "teacher_metrics.csv", teacher.metrics)
+        plot_runs({"teacher": teacher.metrics}, out / "teacher_curves.png", f"teacher in the {cfg.env.name} surrogate")
+        summary["teacher"] = curve_figures(teacher.metrics)
         exact = ""
-        if teacher_success is not None:
-            summary["teacher"]["success_exact"] = round(teacher_success["exact"], 4)
-            summary["teacher"]["success_optimal"] = round(teacher_success["optimal"], 4)
-            exact = f" (exactly {teacher_success['exact']:.1%}; the surrogate allows {teacher_success['optimal']:.1%})"
+        if teacher.success is not None:
+            summary["teacher"]["success_exact"] = round(teacher.success["exact"], 4)
+            summary["teacher"]["success_optimal"] = round(teacher.success["optimal"], 4)
+            exact = f" (exactly {teacher.success['exact']:.1%}; the surrogate allows {teacher.success['optimal']:.1%})"
         seconds["teacher"] = time.perf_counter() - start
-        print(f"[teacher] greedy success in the surrogate {teacher_metrics[-1]['success_rate']:.0%}{exact}\n"
+        print(f"[teacher] greedy success in the surrogate {teacher.metrics[-1]['success_rate']:.0%}{exact}\n"
               f"{automaton_q}")
 
     # 5. the student in the real env
@@ -416,18 +559,15 @@ def main(cfg: Config) -> dict:
             # network fitted to it, an actor-critic's critic fitted to it and its actor greedy on that.
             # A teacher_env surrogate's states are another map's cells, with no φ_s to lift through
             # (ddpg/td3 refuse it up front; a DQN student then starts from its initialisation).
-            if teacher_table is None:
-                raise ValueError(f"{cfg.teacher_path} holds no 'table' (written by an older train.py): "
-                                 "rerun the teacher stage or set distill_init=false")
             positions = dataset.steps["position"]
             observation, cells = reference.dynamics.observe(positions), model.state_abstraction()(positions)
             if student_cfg.algo == "dqn":
-                mse = fit_q_prior(agent.loss, observation, cells, teacher_table,
+                mse = fit_q_prior(agent.loss, observation, cells, teacher.table,
                                   action_abstraction=model.action_abstraction(), seed=cfg.seed)
                 summary["q_prior"] = {"mse": round(mse, 6), "states": positions.shape[0]}
                 print(f"[student] Q-network prior fitted to the teacher's lifted table (MSE {mse:.2g})")
             else:
-                mse = fit_critic_prior(agent.loss, observation, cells, teacher_table, env.action_spec_unbatched,
+                mse = fit_critic_prior(agent.loss, observation, cells, teacher.table, env.action_spec_unbatched,
                                        action_abstraction=model.action_abstraction(), seed=cfg.seed)
                 actor_q = fit_actor_prior(agent.loss, observation, cells, dfa.num_states, seed=cfg.seed)
                 summary["critic_prior"] = {"mse": round(mse, 6), "states": positions.shape[0],
@@ -471,7 +611,7 @@ def report_paragraph(cfg: Config, summary: dict, seconds: dict[str, float], out:
         method = cfg.baseline + (" + distillation" if cfg.distill else "")
         parts.append(f"a {cfg.algo.algo} student ({method}) at {student['success_rate']:.0%} greedy success after "
                      f"{student['frames']:,} frames ({reached}; {student['steps_per_episode']:.1f} steps per episode)")
-    written = sorted(p.name + ("/" if p.is_dir() else "") for p in out.iterdir() if p.name != ".hydra")
+    written = sorted(p.name + ("/" if p.is_dir() else "") for p in out.iterdir() if not p.name.startswith("."))
     timing = ", ".join(f"{k} {v:.0f} s" for k, v in seconds.items())
     return (f"{cfg.env.name}, seed {cfg.seed}: " + "; ".join(parts) + f". Took {sum(seconds.values()):.0f} s "
             f"({timing}). Wrote {out}: {', '.join(written)}.")

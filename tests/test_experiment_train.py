@@ -14,32 +14,14 @@ from pathlib import Path
 
 import pytest
 import torch
+from train_helpers import ROOT, SCRIPT, TINY, compose, error_text, read_csv, run
 
 from torchrl_automaton.automata import DFA
 from torchrl_automaton.data import OfflineDataset
 from torchrl_automaton.objectives import AutomatonQ
+from torchrl_automaton.pipeline import digest
 from torchrl_automaton.surrogate import TransitionModel, success_probability
-from torchrl_automaton.trainers import load_checkpoint
-
-ROOT = Path(__file__).resolve().parents[1]
-SCRIPT = ROOT / "experiments" / "train.py"
-# A small tabular run on Dungeon Quest: every stage, a few seconds each.
-TINY = ("env=dungeon_quest", "algo=qlearning", "dataset.episodes=1500", "surrogate.episodes=300",
-        "env.teacher_frames=2048", "env.frames.qlearning=2048", "progress=false")
-
-
-def run(*overrides, check=True, timeout=300):
-    result = subprocess.run([sys.executable, str(SCRIPT), *overrides], cwd=ROOT, capture_output=True, text=True,
-                            timeout=timeout)
-    if check and result.returncode != 0:
-        raise AssertionError(f"train.py {' '.join(overrides)} failed:\n"
-                             f"{result.stdout[-3000:]}\n{result.stderr[-3000:]}")
-    return result
-
-
-def read_csv(path: Path) -> list[dict[str, float]]:
-    with open(path, newline="") as f:
-        return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
+from torchrl_automaton.trainers import TeacherFile, load_checkpoint
 
 
 @pytest.fixture(scope="module")
@@ -63,19 +45,19 @@ def test_whole_pipeline_writes_every_artifact_and_is_reproducible(tiny_run, tmp_
                               "counterexample": None}
     assert (out / "dfa.dot").read_text().startswith("digraph")
     assert TransitionModel.load(out / "surrogate_model.pt").num_states == 25  # 10×10 coarsened by 2
-    teacher = torch.load(out / "teacher.pt", weights_only=False)
+    teacher = TeacherFile.load(out / "teacher.pt")
     automaton_q = AutomatonQ.load(out / "automaton_q.pt")
-    assert torch.equal(AutomatonQ.from_state_dict(teacher["automaton_q"]).q_avg, automaton_q.q_avg)
+    assert torch.equal(teacher.automaton_q.q_avg, automaton_q.q_avg) and teacher.dfa == dfa
     assert automaton_q.num_states == dfa.num_states and int(automaton_q.counts.sum()) == 2048
     assert "Q_avg" in (out / "automaton_q.txt").read_text()
     # the teacher's exact success in the surrogate, its greedy table's, below what the surrogate allows
     model = TransitionModel.load(out / "surrogate_model.pt")
-    greedy = teacher["loss"]["value_network_params.module.0.module.table"].argmax(-1)
-    success = success_probability(model, dfa, summary["surrogate"]["time_limit"], greedy)
+    assert torch.equal(teacher.table, teacher.loss["value_network_params.module.0.module.table"])
+    success = success_probability(model, dfa, summary["surrogate"]["time_limit"], teacher.table.argmax(-1))
     exact = float(model.start_distribution() @ success[:, 0])
-    assert summary["teacher"]["success_exact"] == round(exact, 4) == round(teacher["success"]["exact"], 4)
+    assert summary["teacher"]["success_exact"] == round(exact, 4) == round(teacher.success["exact"], 4)
     assert 0.0 <= summary["teacher"]["success_exact"] <= summary["teacher"]["success_optimal"] <= 1.0
-    student = torch.load(out / "student.pt", weights_only=False)
+    student = torch.load(out / "student.pt", weights_only=True)
     assert student["config"]["baseline"] == "distill" and student["config"]["algo"] == "qlearning"
     for name in ("teacher_metrics.csv", "student_metrics.csv"):
         rows = read_csv(out / name)
@@ -96,7 +78,11 @@ def test_reuses_the_stages_of_an_earlier_run(tiny_run, tmp_path):
     result = run(*TINY, f"dataset_path={first / 'dataset'}", f"dfa_path={first / 'dfa.json'}",
                  f"teacher_path={first / 'teacher.pt'}", f"hydra.run.dir={second}")
     assert "[teacher]" in result.stdout
-    assert json.loads((first / "summary.json").read_text()) == json.loads((second / "summary.json").read_text())
+    reused = json.loads((second / "summary.json").read_text())
+    # the same numbers, and the provenance of every reused artifact: its path and content hash
+    assert reused.pop("inputs") == {key: {"path": str(path), "sha256": digest(path)} for key, path in (
+        ("dataset_path", first / "dataset"), ("dfa_path", first / "dfa.json"), ("teacher_path", first / "teacher.pt"))}
+    assert json.loads((first / "summary.json").read_text()) == reused
     assert not (second / "dataset").exists()  # reused, not copied
 
 
@@ -161,8 +147,8 @@ def test_td3_student_starts_from_the_teachers_critic_prior(tmp_path):
     assert summary["critic_prior"]["states"] == summary["dataset"]["steps"]
     assert 0.0 <= summary["critic_prior"]["mse"] < 0.05
     assert isinstance(summary["critic_prior"]["actor_q"], float)
-    teacher = torch.load(out / "teacher.pt", weights_only=False)
-    assert teacher["table"].shape == (25, summary["dfa"]["states"], 4)  # 5×5 cells × ω × 4 directions
+    teacher = TeacherFile.load(out / "teacher.pt")
+    assert teacher.table.shape == (25, summary["dfa"]["states"], 4)  # 5×5 cells × ω × 4 directions
     assert summary["student"]["frames"] == 1024
 
 
@@ -178,30 +164,6 @@ def test_dqn_student_starts_from_the_lifted_table_only_when_the_surrogate_abstra
     # OfficeWorld's surrogate is the teacher's own map: no φ_s from the student's states to lift through
     run("env=officeworld", *tiny_dqn, f"hydra.run.dir={tmp_path / 'ow'}")
     assert "q_prior" not in json.loads((tmp_path / "ow" / "summary.json").read_text())
-
-
-def compose(*overrides):
-    """The run's config as Hydra composes it for the command line (schema registered by train.py)."""
-    import importlib.util
-
-    from hydra import compose as hydra_compose
-    from hydra import initialize_config_dir
-
-    module = sys.modules.get("train_script")
-    if module is None:
-        spec = importlib.util.spec_from_file_location("train_script", SCRIPT)
-        module = sys.modules["train_script"] = importlib.util.module_from_spec(spec)  # dataclasses look it up
-        spec.loader.exec_module(module)
-    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
-        return module, hydra_compose("train", overrides=list(overrides))
-
-
-def error_text(err: BaseException) -> str:
-    text = []
-    while err is not None:
-        text.append(str(err))
-        err = err.__cause__
-    return "\n".join(text)
 
 
 def test_code_version_names_the_commit_and_whether_tracked_code_changed(tmp_path):

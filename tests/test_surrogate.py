@@ -221,14 +221,14 @@ def test_model_save_load_round_trip_and_corrupt_files(tmp_path):
     assert torch.equal(again.label_counts, model.label_counts) and torch.equal(again.start_counts, model.start_counts)
     assert (again.alpha, again.support, again.grid_shape, again.info) == (0.5, "all", (5, 5), model.info)
     assert torch.equal(again.probabilities(), model.probabilities())
-    with pytest.raises(ValueError, match="no transition model file"):
+    with pytest.raises(ValueError, match="transition model file .* does not exist"):
         TransitionModel.load(tmp_path / "missing.pt")
     (tmp_path / "bad.pt").write_bytes(b"garbage" * 10)
-    with pytest.raises(ValueError, match="corrupt transition model file"):
+    with pytest.raises(ValueError, match="not a readable transition model file"):
         TransitionModel.load(tmp_path / "bad.pt")
     blob = (tmp_path / "m.pt").read_bytes()
     (tmp_path / "cut.pt").write_bytes(blob[: len(blob) // 2])
-    with pytest.raises(ValueError, match="corrupt transition model file"):
+    with pytest.raises(ValueError, match="not a readable transition model file"):
         TransitionModel.load(tmp_path / "cut.pt")
     torch.save({"format": "other"}, tmp_path / "other.pt")
     with pytest.raises(ValueError, match="not a transition model file"):

@@ -37,6 +37,7 @@ _EXPORTS = {
     "teacher_state_values": "torchrl_automaton.objectives",
     "TrainConfig": "torchrl_automaton.trainers",
     "TrainResult": "torchrl_automaton.trainers",
+    "TeacherFile": "torchrl_automaton.trainers",
     "train": "torchrl_automaton.trainers",
     "evaluate": "torchrl_automaton.trainers",
     "build_agent": "torchrl_automaton.trainers",

@@ -1,37 +1,114 @@
-"""Atomic file writes: a crash or a kill never leaves a half-written artifact behind."""
+"""Artifact files: atomic writes (a crash or a kill never leaves a half-written artifact behind),
+clear errors when the disk is full, and reads that never run code."""
 
 from __future__ import annotations
 
+import errno
 import io
 import os
+import pickle
+import shutil
 import tempfile
 from pathlib import Path
 from typing import Any
 
 
-def write_atomic(path: str | os.PathLike, data: bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file in the same folder and a rename."""
+def _umask() -> int:
+    # os.umask can only be read by setting it; put it straight back.
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def file_mode() -> int:
+    """The mode ``open()`` would give a new file under the current umask (mkstemp's is 0600)."""
+    return 0o666 & ~_umask()
+
+
+def dir_mode() -> int:
+    """The mode ``mkdir()`` would give a new folder under the current umask (mkdtemp's is 0700)."""
+    return 0o777 & ~_umask()
+
+
+def io_error(err: OSError, path: str | os.PathLike, what: str) -> OSError:
+    """``err`` again with a message that names what was being written and where."""
+    reason = "the disk is full" if err.errno in (errno.ENOSPC, errno.EDQUOT) else (err.strerror or str(err))
+    out = OSError(err.errno, f"could not write {what} to {os.fspath(path)}: {reason}")
+    out.filename = os.fspath(path)
+    return out
+
+
+def ensure_free_space(folder: str | os.PathLike, nbytes: int, what: str) -> None:
+    """Raise ``OSError(ENOSPC)`` naming ``what`` unless ``folder``'s filesystem has ``nbytes`` free.
+
+    Memory-mapped writes cannot report a full disk: the kernel kills the writer with SIGBUS. So
+    the space for a memory-mapped artifact is checked before it is written.
+    """
+    free = shutil.disk_usage(folder).free
+    if free < nbytes:
+        raise OSError(errno.ENOSPC, f"could not write {what} to {os.fspath(folder)}: it needs {nbytes:,} bytes and "
+                                    f"the disk has {free:,} free")
+
+
+def write_atomic(path: str | os.PathLike, data: bytes, what: str | None = None) -> None:
+    """Write ``data`` to ``path`` through a temporary file in the same folder and a rename.
+
+    The file gets the mode the umask allows, as ``open()`` would. An ``OSError`` (a full disk,
+    say) names ``path`` and ``what``, and the temporary file is removed on every failure.
+    """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    what = what or path.name
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    except OSError as err:
+        raise io_error(err, path, what) from err
     try:
         with os.fdopen(fd, "wb") as handle:
             handle.write(data)
             handle.flush()
             os.fsync(handle.fileno())
+        os.chmod(tmp, file_mode())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as err:
         os.unlink(tmp)
+        if isinstance(err, OSError):
+            raise io_error(err, path, what) from err
         raise
 
 
-def torch_save_atomic(obj: Any, path: str | os.PathLike) -> None:
+def torch_save_atomic(obj: Any, path: str | os.PathLike, what: str | None = None) -> None:
     """``torch.save(obj)`` to ``path`` atomically (serialized in memory, then :func:`write_atomic`)."""
     import torch
 
     buffer = io.BytesIO()
     torch.save(obj, buffer)
-    write_atomic(path, buffer.getvalue())
+    write_atomic(path, buffer.getvalue(), what)
+
+
+def torch_load_safe(path: str | os.PathLike, what: str) -> Any:
+    """``torch.load(path, weights_only=True)``: tensors and plain containers only, no code runs.
+
+    Raises ``ValueError`` naming ``what`` and ``path`` when the file is missing, a folder, truncated,
+    foreign, or holds anything but tensors, numbers, strings, lists, tuples and dicts (a pickled
+    object is refused before it is built).
+    """
+    import torch
+
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{what} {os.fspath(path)!r} is not a file" if path.exists()
+                         else f"{what} {os.fspath(path)!r} does not exist")
+    try:
+        return torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as err:
+        if "weights only" in str(err).lower():
+            # torch's own message suggests loading without weights_only, which would run the payload.
+            raise ValueError(f"{os.fspath(path)!r} is not a readable {what}: it is not a torch file of tensors and "
+                             "plain containers only (anything else is refused: loading it could run code)") from err
+        raise ValueError(f"{os.fspath(path)!r} is not a readable {what}: {err}") from err
+    except Exception as err:  # torch raises many types on a truncated or foreign file
+        raise ValueError(f"{os.fspath(path)!r} is not a readable {what}: {type(err).__name__}: {err}") from err
 
 
 def savefig_atomic(fig: Any, path: str | os.PathLike, dpi: int) -> None:

@@ -267,13 +267,54 @@ class DFA:
         delta = block_t[dfa.delta[representative]]
         return DFA(delta, dfa.accepting[representative], dfa.dead[representative], dfa.alphabet).canonical()
 
+    def relabel(self, alphabet: Sequence[str]) -> "DFA":
+        """The same automaton over ``alphabet``, a permutation of :attr:`alphabet`: symbols are
+        matched by name, so column ``i`` of the result is this DFA's column for ``alphabet[i]``.
+
+        Raises ``ValueError`` when ``alphabet`` names other symbols.
+
+        Example:
+            >>> dfa = DFA.from_transitions(3, ("none", "a", "b"), {(0, 1): 1, (1, 2): 2}, accepting=[2])
+            >>> swapped = dfa.relabel(("none", "b", "a"))
+            >>> swapped.accepts([[2, 1]]).tolist(), swapped.equivalent(dfa)
+            ([True], None)
+        """
+        alphabet = tuple(alphabet)
+        if sorted(alphabet) != sorted(self.alphabet):
+            raise ValueError(f"the DFA's symbols {self.alphabet} are not the symbols {alphabet} (matched by name)")
+        if alphabet == self.alphabet:
+            return self
+        columns = torch.tensor([self.alphabet.index(name) for name in alphabet])
+        return DFA(self.delta[:, columns], self.accepting, self.dead, alphabet)
+
+    def check_task(self, what: str = "the DFA") -> "DFA":
+        """Check that this is a task automaton as the product MDP reads it; return ``self``.
+
+        A task's dead states are absorbing sinks (every symbol leads from a dead state to a dead
+        state) and its start state 0 is not dead (every episode would end at its first step).
+        Raises ``ValueError`` naming ``what`` and the states at fault.
+        """
+        leaving = [q for q in self.dead.nonzero().flatten().tolist() if not bool(self.dead[self.delta[q]].all())]
+        if leaving:
+            raise ValueError(f"{what}: dead states {leaving} are not sinks (a symbol leads out of them); a task "
+                             "automaton's dead states are absorbing")
+        if bool(self.dead[0]):
+            raise ValueError(f"{what}: the start state 0 is dead, so every episode would end at once")
+        return self
+
     def equivalent(self, other: "DFA") -> list[int] | None:
         """``None`` if both automata give every sequence the same :class:`Output`, else a
-        shortest (then lexicographically least) sequence on which they differ."""
+        shortest (then lexicographically least) sequence on which they differ.
+
+        Symbols are matched by name: ``other`` is read through :meth:`relabel` onto this DFA's
+        alphabet, and the counterexample is in this DFA's symbol indices. Automata over other
+        symbol names raise ``ValueError``.
+        """
         if not isinstance(other, DFA):
             raise TypeError(f"other must be a DFA, got {type(other).__name__}")
         if other.alphabet_size != self.alphabet_size:
             raise ValueError(f"alphabet sizes differ: {self.alphabet_size} vs {other.alphabet_size}")
+        other = other.relabel(self.alphabet)
         rows_a, rows_b = self.delta.tolist(), other.delta.tolist()
         out_a, out_b = self.outputs.tolist(), other.outputs.tolist()
         parent: dict[tuple[int, int], tuple[tuple[int, int], int] | None] = {(0, 0): None}
@@ -390,7 +431,19 @@ class DFA:
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "DFA":
-        return cls.from_json(Path(path).read_text())
+        """Read a file written by :meth:`save`; a missing, unreadable or malformed file raises
+        ``ValueError`` naming ``path``."""
+        path = Path(path)
+        if not path.is_file():
+            raise ValueError(f"DFA file {os.fspath(path)!r} {'is not a file' if path.exists() else 'does not exist'}")
+        try:
+            text = path.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as err:
+            raise ValueError(f"DFA file {os.fspath(path)!r} is not readable JSON text: {err}") from err
+        try:
+            return cls.from_json(text)
+        except ValueError as err:
+            raise ValueError(f"DFA file {os.fspath(path)!r}: {err}") from err
 
     # ------------------------------------------------------------------ drawing
     def to_dot(self) -> str:

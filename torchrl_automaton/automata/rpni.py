@@ -24,6 +24,8 @@ from torchrl_automaton.automata.dfa import DFA, Output
 __all__ = ["rpni", "PrefixTree"]
 
 UNKNOWN = -1
+#: the largest alphabet :func:`rpni` takes: every prefix-tree node holds one slot per symbol
+MAX_ALPHABET = 1 << 16
 _OUTPUTS = frozenset(int(o) for o in Output)
 _INT_ONLY = frozenset({int})
 _LABEL_TYPES = frozenset({int, Output})
@@ -86,7 +88,8 @@ def _labels(label, index: int, length: int, seq) -> tuple[list[int] | None, int]
 
 def _show(seq, limit: int = 12) -> str:
     seq = list(seq)
-    body = ", ".join(str(int(a)) for a in seq[:limit])
+    # repr for anything but ints: this describes bad input too (string symbols, say).
+    body = ", ".join(str(a) if type(a) is int else repr(a) for a in seq[:limit])
     return f"[{body}{', ...' if len(seq) > limit else ''}] (length {len(seq)})"
 
 
@@ -107,6 +110,9 @@ class PrefixTree:
     def __init__(self, samples: Iterable, alphabet_size: int | None = None) -> None:
         if alphabet_size is not None and (type(alphabet_size) is not int or alphabet_size < 1):
             raise ValueError(f"alphabet_size must be a positive int, got {alphabet_size!r}")
+        if alphabet_size is not None and alphabet_size > MAX_ALPHABET:
+            raise ValueError(f"alphabet_size must be at most {MAX_ALPHABET:,} (every prefix-tree node holds one "
+                             f"slot per symbol), got {alphabet_size:,}")
         samples = samples if isinstance(samples, (list, tuple)) else list(samples)
         if alphabet_size is None:
             # A first pass for the alphabet keeps nothing per sample, so memory stays the tree's.
@@ -115,6 +121,9 @@ class PrefixTree:
                 seq = _sequence(_pair(sample, index)[0], index, None)
                 if seq:
                     alphabet_size = max(alphabet_size, 1 + max(seq))
+            if alphabet_size > MAX_ALPHABET:
+                raise ValueError(f"symbols must be below {MAX_ALPHABET:,} (every prefix-tree node holds one slot "
+                                 f"per symbol), got symbol {alphabet_size - 1:,}")
         self.alphabet_size = size = alphabet_size
         empty_row = [-1] * size
         child = list(empty_row)

@@ -42,7 +42,7 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 from torchrl.envs import EnvBase
 
-from torchrl_automaton._atomic import write_atomic
+from torchrl_automaton._atomic import dir_mode, ensure_free_space, io_error, write_atomic
 from torchrl_automaton.automata import EpisodeEnd, episode_traces
 
 __all__ = ["FORMAT", "FORMAT_VERSION", "DatasetSummary", "OfflineDataset", "env_signature"]
@@ -376,7 +376,10 @@ class OfflineDataset:
     def save(self, path: str | os.PathLike) -> None:
         """Write the dataset folder ``path`` (replacing a dataset already there).
 
-        A non-empty folder that is not a dataset is refused with ``ValueError``.
+        A non-empty folder that is not a dataset is refused with ``ValueError``. The free space is
+        checked first (a full disk under a memory-mapped write would kill the process with
+        SIGBUS); an ``OSError`` names the path, and the temporary folder is removed on every
+        failure. Files and folders get the modes the umask allows.
         """
         path = Path(path)
         if path.exists():
@@ -385,11 +388,20 @@ class OfflineDataset:
             if any(path.iterdir()) and not (path / "meta.json").is_file():
                 raise ValueError(f"dataset path {path} is a non-empty folder that holds no dataset; "
                                  "refusing to replace it")
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp"))
+        data = TensorDict({"steps": self.steps, "episodes": self.episodes}, batch_size=[])
+        what = f"the dataset ({self.num_episodes} episodes)"
         try:
-            TensorDict({"steps": self.steps, "episodes": self.episodes}, batch_size=[]).memmap(
-                tmp / "data", num_threads=0)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            # A full disk under a memory-mapped write is a SIGBUS, not an OSError: check first
+            # (the tensors' bytes, tensordict's per-file metadata and the JSON files).
+            nbytes = sum(t.numel() * t.element_size() for t in data.values(True, True))
+            ensure_free_space(path.parent, nbytes + 4096 * (data.numel() + len(data.keys(True, True)) + 16), what)
+            tmp = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp"))
+        except OSError as err:
+            raise io_error(err, path, what) from err
+        try:
+            os.chmod(tmp, dir_mode())
+            data.memmap(tmp / "data", num_threads=0)
             files = _file_digests(tmp / "data")
             write_atomic(tmp / "summary.json", json.dumps(self.summary().to_dict(), indent=2).encode())
             meta = {"format": FORMAT, "version": FORMAT_VERSION} | self.meta | {"files": files}
@@ -401,8 +413,10 @@ class OfflineDataset:
             os.replace(tmp, path)
             if old is not None:
                 shutil.rmtree(old, ignore_errors=True)
-        except BaseException:
+        except BaseException as err:
             shutil.rmtree(tmp, ignore_errors=True)
+            if isinstance(err, OSError):
+                raise io_error(err, path, what) from err
             raise
 
     @classmethod
@@ -411,7 +425,9 @@ class OfflineDataset:
 
         Raises ``ValueError`` naming what is wrong: a missing folder or ``meta.json``, another
         format or version, a missing or resized file, a failed checksum (``verify=False``
-        skips hashing, not the size check), inconsistent tensors, or a mismatch with ``env``.
+        skips hashing, not the size check), inconsistent tensors, a pickled entry (refused:
+        loading it could run code; ``meta.json`` is not protected by the checksums, so they
+        are no defence against a planted one), or a mismatch with ``env``.
         """
         path = Path(path)
         meta_path = path / "meta.json"
@@ -430,7 +446,8 @@ class OfflineDataset:
                              f"version {FORMAT_VERSION}")
         _check_files(path / "data", meta.get("files"), verify)
         try:
-            data = TensorDict.load_memmap(path / "data")
+            # Pickles refused: a pickled entry planted among the tensors would run code.
+            data = TensorDict.load_memmap(path / "data", allow_pickle=False)
             steps, episodes = data["steps"], data["episodes"]
         except Exception as err:  # any read failure means the files are damaged
             raise ValueError(f"corrupt dataset tensors under {path / 'data'}: {type(err).__name__}: {err}") from err

@@ -17,7 +17,7 @@ from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from tensordict.utils import NestedKey, unravel_key
 
-from torchrl_automaton._atomic import torch_save_atomic
+from torchrl_automaton._atomic import torch_load_safe, torch_save_atomic
 
 __all__ = ["AutomatonQ"]
 
@@ -347,13 +347,7 @@ class AutomatonQ:
     @classmethod
     def load(cls, path: str | os.PathLike) -> AutomatonQ:
         """Read a table written by :meth:`save`; a corrupt or foreign file raises ``ValueError``."""
-        try:
-            data = torch.load(path, map_location="cpu", weights_only=True)
-        except FileNotFoundError:
-            raise
-        except Exception as err:  # torch raises many types on a truncated/foreign file
-            raise ValueError(f"{os.fspath(path)!r} is not a readable AutomatonQ file: {err}") from err
-        return cls.from_state_dict(data, source=os.fspath(path))
+        return cls.from_state_dict(torch_load_safe(path, "AutomatonQ file"), source=os.fspath(path))
 
     @classmethod
     def from_state_dict(cls, data: object, *, source: str = "state dict") -> AutomatonQ:

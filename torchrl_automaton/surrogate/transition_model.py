@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING, Any
 
 import torch
 
-from torchrl_automaton._atomic import torch_save_atomic
+from torchrl_automaton._atomic import torch_load_safe, torch_save_atomic
 from torchrl_automaton.surrogate.abstraction import Abstraction, Identity, abstraction_from_dict
 
 if TYPE_CHECKING:
@@ -321,12 +321,7 @@ class TransitionModel:
             True
         """
         path = Path(path)
-        if not path.is_file():
-            raise ValueError(f"no transition model file at {path}")
-        try:
-            data = torch.load(path, map_location="cpu", weights_only=True)
-        except Exception as err:  # any unpickling failure means a damaged file
-            raise ValueError(f"corrupt transition model file {path}: {type(err).__name__}: {err}") from err
+        data = torch_load_safe(path, "transition model file")
         if not isinstance(data, dict) or data.get("format") != _FORMAT:
             raise ValueError(f"{path} is not a transition model file (format {_FORMAT!r} expected)")
         if data.get("version") != _VERSION:

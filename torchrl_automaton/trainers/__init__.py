@@ -34,6 +34,7 @@ from torchrl_automaton.trainers.builders import (
 from torchrl_automaton.trainers.checkpoint import load_checkpoint
 from torchrl_automaton.trainers.config import ALGOS, BASELINES, TrainConfig
 from torchrl_automaton.trainers.loop import EVAL_METRICS, TrainResult, evaluate, train
+from torchrl_automaton.trainers.teacher_file import TeacherFile
 
 __all__ = [
     "ALGOS",
@@ -43,6 +44,7 @@ __all__ = [
     "Agent",
     "ConcatMLP",
     "TabularQ",
+    "TeacherFile",
     "TrainConfig",
     "TrainResult",
     "agent_in_keys",

@@ -16,7 +16,7 @@ from typing import Any
 import torch
 from torchrl.data import TensorDictReplayBuffer
 
-from torchrl_automaton._atomic import torch_save_atomic
+from torchrl_automaton._atomic import torch_load_safe, torch_save_atomic
 from torchrl_automaton.trainers.builders import Agent
 from torchrl_automaton.trainers.config import TrainConfig
 
@@ -56,17 +56,16 @@ def save_checkpoint(path: str | os.PathLike, cfg: TrainConfig, agent: Agent, buf
         "counters": counters,
         "torch_rng": torch.get_rng_state(),
     }
-    torch_save_atomic(state, path)
+    torch_save_atomic(state, path, "training checkpoint")
 
 
 def load_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
-    """Read a checkpoint written by :func:`save_checkpoint` (raises ``ValueError`` if it is not one)."""
-    if not os.path.isfile(path):
-        raise ValueError(f"checkpoint {os.fspath(path)!r} does not exist")
-    try:
-        state = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as err:  # torch raises many types on a truncated or foreign file
-        raise ValueError(f"{os.fspath(path)!r} is not a readable training checkpoint: {err}") from err
+    """Read a checkpoint written by :func:`save_checkpoint` (raises ``ValueError`` if it is not one).
+
+    Only tensors and plain containers are read (``torch.load(weights_only=True)``): a file
+    holding any other pickled object is refused before it is built, so loading runs no code.
+    """
+    state = torch_load_safe(path, "training checkpoint")
     if not isinstance(state, dict) or state.get("format") != _FORMAT:
         raise ValueError(f"{os.fspath(path)!r} is not a torchrl_automaton training checkpoint")
     if state.get("version") != _VERSION:

@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
-__all__ = ["ALGOS", "BASELINES", "TrainConfig"]
+__all__ = ["ALGOS", "BASELINES", "MAX_SEED", "TrainConfig"]
+
+#: the largest seed: numpy's generators take seeds below 2**32, and runs add frame counts to it
+MAX_SEED = 2**31 - 1
 
 #: valid :attr:`TrainConfig.algo` values
 ALGOS: tuple[str, ...] = ("qlearning", "dqn", "ddpg", "td3")
@@ -133,6 +137,10 @@ class TrainConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise TypeError(f"TrainConfig.{name} must be a real number, got {type(value).__name__}")
+            if not math.isfinite(value):
+                raise ValueError(f"TrainConfig.{name} must be finite, got {value}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed <= MAX_SEED:
+            raise ValueError(f"TrainConfig.seed must be an int in [0, {MAX_SEED}], got {self.seed!r}")
         if not self.lr > 0:
             raise ValueError(f"TrainConfig.lr must be > 0, got {self.lr}")
         for name in ("gamma", "eps_init", "eps_end", "tau"):

@@ -6,6 +6,8 @@ flat index and a few gathers whatever the batch size (see ``benchmarks/transform
 
 from __future__ import annotations
 
+import inspect
+import math
 from dataclasses import dataclass, fields, replace
 
 import torch
@@ -181,6 +183,8 @@ class AutomatonTransform(Transform):
                             ("gamma", gamma), ("step_cost", step_cost)):
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise TypeError(f"{name} must be a real number, got {type(value).__name__}")
+            if not math.isfinite(value):
+                raise ValueError(f"{name} must be finite, got {value}")
         if not 0.0 <= gamma <= 1.0:
             raise ValueError(f"gamma must lie in [0, 1], got {gamma}")
         super().__init__()
@@ -446,6 +450,12 @@ class AutomatonTransform(Transform):
             raise ValueError(f"label entry {key!r} is not in the env's observation spec (keys: "
                              f"{sorted(map(str, observation_spec.keys(True, True)))}); add a "
                              "LabelingTransform before the AutomatonTransform or set label_key")
+        names = self._label_names()
+        if names is not None and tuple(names) != self.dfa.alphabet:
+            hint = (" (the same names in another order: use dfa.relabel(env.alphabet))"
+                    if sorted(names) == sorted(self.dfa.alphabet) else "")
+            raise ValueError(f"label {key!r} names the symbols {tuple(names)} but the DFA's alphabet is "
+                             f"{self.dfa.alphabet}; symbols are matched by name{hint}")
         spec = observation_spec[key]
         n = getattr(getattr(spec, "space", None), "n", None)
         if isinstance(spec, OneHot) and n != self.num_symbols:
@@ -454,6 +464,27 @@ class AutomatonTransform(Transform):
         if isinstance(spec, Categorical) and not isinstance(spec, OneHot) and n is not None and n > self.num_symbols:
             raise ValueError(f"label {key!r} takes {n} values but the DFA alphabet has only "
                              f"{self.num_symbols} {self.dfa.alphabet}")
+
+    def _label_names(self) -> tuple[str, ...] | None:
+        """The symbol names of whatever writes the label before this transform, where it says:
+        the nearest earlier transform with an ``alphabet`` that writes the label key (a
+        :class:`LabelingTransform`), else the base env's ``alphabet``."""
+        parent = self.parent
+        if parent is None:
+            return None
+        transform = getattr(parent, "transform", None)
+        earlier = list(getattr(transform, "transforms", [transform] if transform is not None else []))
+        for other in reversed(earlier):
+            writes_label = self.tensor_keys.label in getattr(other, "out_keys", ())
+            if writes_label and getattr(other, "alphabet", None) is not None:
+                return tuple(other.alphabet)
+        base = getattr(parent, "base_env", parent)
+        # getattr_static: batched envs forward unknown attributes to their workers (SerialEnv's
+        # __getattr__ recurses before they exist).
+        names = inspect.getattr_static(base, "alphabet", None)
+        if isinstance(names, property):
+            names = getattr(base, "alphabet")
+        return tuple(names) if isinstance(names, (tuple, list)) else None
 
     def _state_spec(self, shape: torch.Size, device) -> Categorical:
         return Categorical(self.num_states, shape=shape, dtype=torch.long, device=device)

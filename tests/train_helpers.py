@@ -1,0 +1,52 @@
+"""What the tests of ``experiments/train.py`` share: the script, a tiny configuration, running it
+as a user would (a subprocess) and composing its config as Hydra does (in-process)."""
+
+from __future__ import annotations
+
+import csv
+import importlib.util
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+SCRIPT = ROOT / "experiments" / "train.py"
+# A small tabular run on Dungeon Quest: every stage, a few seconds each.
+TINY = ("env=dungeon_quest", "algo=qlearning", "dataset.episodes=1500", "surrogate.episodes=300",
+        "env.teacher_frames=2048", "env.frames.qlearning=2048", "progress=false")
+
+
+def run(*overrides, check=True, timeout=300):
+    result = subprocess.run([sys.executable, str(SCRIPT), *overrides], cwd=ROOT, capture_output=True, text=True,
+                            timeout=timeout)
+    if check and result.returncode != 0:
+        raise AssertionError(f"train.py {' '.join(overrides)} failed:\n"
+                             f"{result.stdout[-3000:]}\n{result.stderr[-3000:]}")
+    return result
+
+
+def read_csv(path: Path) -> list[dict[str, float]]:
+    with open(path, newline="") as f:
+        return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
+
+
+def compose(*overrides):
+    """The run's config as Hydra composes it for the command line (schema registered by train.py)."""
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+
+    module = sys.modules.get("train_script")
+    if module is None:
+        spec = importlib.util.spec_from_file_location("train_script", SCRIPT)
+        module = sys.modules["train_script"] = importlib.util.module_from_spec(spec)  # dataclasses look it up
+        spec.loader.exec_module(module)
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+        return module, hydra_compose("train", overrides=list(overrides))
+
+
+def error_text(err: BaseException) -> str:
+    text = []
+    while err is not None:
+        text.append(str(err))
+        err = err.__cause__
+    return "\n".join(text)

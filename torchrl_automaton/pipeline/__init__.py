@@ -1,0 +1,6 @@
+"""The method as library calls. So far: the run directory a pipeline run owns (one process at a
+time, a record of its identity and artifacts, resume that reuses only what the run wrote)."""
+
+from torchrl_automaton.pipeline.run_dir import RunDirectory, RunRecord, differences, digest, provenance
+
+__all__ = ["RunDirectory", "RunRecord", "differences", "digest", "provenance"]
