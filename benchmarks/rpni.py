@@ -167,7 +167,7 @@ def bench_traces(count, seed, raw):
     if not raw:
         episodes, test = drop_zero(episodes), drop_zero(test)
     alphabet_size = len(ALPHABET)
-    dfa, t_ours, m_ours = measure(lambda: rpni(episodes, alphabet_size=alphabet_size))
+    dfa, t_ours, m_ours = measure(lambda: rpni(episodes, alphabet_size=alphabet_size, alphabet=ALPHABET))
     data = aalpy_prefix_data(episodes)
     model, t_them, m_them = measure(lambda: run_aalpy(data, "moore"))
     prefixes = [(seq[:i], labels[i]) for seq, labels in test for i in range(len(labels))]

@@ -112,7 +112,7 @@ def fidelity_and_rpni_tables(sizes: list[int], seeds: int) -> tuple[str, str]:
                                ("c_max", c.tv_max)):
                 acc[key].append(value)
             start = time.perf_counter()
-            dfa = rpni(data.traces(), alphabet_size=len(data.alphabet))
+            dfa = rpni(data.traces(), alphabet_size=len(data.alphabet), alphabet=data.alphabet)
             rpni_s.append(time.perf_counter() - start)
             hits += dfa.equivalent(truth) is None
             states.append(dfa.num_states)
@@ -132,7 +132,8 @@ def rpni_sweep_table(sizes: list[int], seeds: int) -> str:
         hits, start = 0, time.perf_counter()
         for seed in range(1000, 1000 + seeds):
             data = collect_dataset("dungeon_quest", num_episodes=n, seed=seed)
-            hits += rpni(data.traces(), alphabet_size=len(data.alphabet)).equivalent(truth) is None
+            learned = rpni(data.traces(), alphabet_size=len(data.alphabet), alphabet=data.alphabet)
+            hits += learned.equivalent(truth) is None
         rows.append(f"| {n:,} | {hits}/{seeds} | {(time.perf_counter() - start) / seeds:.2f} |")
     return "\n".join(rows)
 

@@ -256,7 +256,7 @@ def test_rpni_fails_from_uniform_random_data_of_the_same_size():
     # the explorer is what makes the default size enough: without it no episode succeeds
     data = collect_dataset("dungeon_quest", num_episodes=500, batch_size=500, seed=0,
                            behaviour=BehaviourConfig(explorer_fraction=0.0))
-    dfa = rpni(data.traces(), alphabet_size=len(data.alphabet))
+    dfa = rpni(data.traces(), alphabet_size=len(data.alphabet), alphabet=data.alphabet)
     assert dfa.equivalent(make_env("dungeon_quest").task_dfa()) is not None
 
 

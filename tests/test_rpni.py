@@ -225,3 +225,19 @@ def test_matches_textbook_rpni_on_sparse_samples(num_states, alphabet_size, seed
     if whole_labels:
         samples = [(seq, labels[-1] == A) for seq, labels in samples]
     assert rpni(samples, alphabet_size=alphabet_size) == reference_rpni(samples, alphabet_size)
+
+
+@pytest.mark.parametrize("samples, message", [
+    ([([1, 2], True), (["a", "b"], True)], r"sample 1: sequence must hold ints, got \['a', 'b'\]"),
+    ([([1], ["accept", "neutral"])], r"sample 0: per-prefix labels must be Output values 0/1/2, got \['accept'"),
+])
+def test_string_symbols_and_labels_name_the_sample(samples, message):
+    with pytest.raises((TypeError, ValueError), match=message):
+        rpni(samples)
+
+
+def test_a_huge_alphabet_is_refused_before_allocating_it():
+    with pytest.raises(ValueError, match="alphabet_size must be at most 65,536"):
+        rpni([([1, 2], True)], alphabet_size=10**9)
+    with pytest.raises(ValueError, match="symbols must be below 65,536"):
+        rpni([([10**9], True)])

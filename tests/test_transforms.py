@@ -479,3 +479,11 @@ def test_device_move_refreshes_the_tables():
     t = AutomatonTransform(quest_dfa()).to("cpu")
     assert t._tables[0] is t.next_state_table
     assert "AutomatonTransform(states=5" in repr(t)
+
+
+@pytest.mark.parametrize("name", ["step_cost", "accept_reward", "dead_reward", "gamma"])
+@pytest.mark.parametrize("value", [float("nan"), float("inf")])
+def test_non_finite_reward_coefficients_are_refused(name, value):
+    dfa = DFA.from_transitions(2, ("none", "goal"), {(0, 1): 1}, accepting=[1])
+    with pytest.raises(ValueError, match=f"{name} must be finite"):
+        AutomatonTransform(dfa, **{name: value})

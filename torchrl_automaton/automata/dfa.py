@@ -294,12 +294,12 @@ class DFA:
         state) and its start state 0 is not dead (every episode would end at its first step).
         Raises ``ValueError`` naming ``what`` and the states at fault.
         """
+        if bool(self.dead[0]):
+            raise ValueError(f"{what}: the start state 0 is dead, so every episode would end at once")
         leaving = [q for q in self.dead.nonzero().flatten().tolist() if not bool(self.dead[self.delta[q]].all())]
         if leaving:
             raise ValueError(f"{what}: dead states {leaving} are not sinks (a symbol leads out of them); a task "
                              "automaton's dead states are absorbing")
-        if bool(self.dead[0]):
-            raise ValueError(f"{what}: the start state 0 is dead, so every episode would end at once")
         return self
 
     def equivalent(self, other: "DFA") -> list[int] | None:

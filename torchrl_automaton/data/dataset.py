@@ -392,10 +392,13 @@ class OfflineDataset:
         what = f"the dataset ({self.num_episodes} episodes)"
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
-            # A full disk under a memory-mapped write is a SIGBUS, not an OSError: check first
-            # (the tensors' bytes, tensordict's per-file metadata and the JSON files).
-            nbytes = sum(t.numel() * t.element_size() for t in data.values(True, True))
-            ensure_free_space(path.parent, nbytes + 4096 * (data.numel() + len(data.keys(True, True)) + 16), what)
+        except OSError as err:
+            raise io_error(err, path, what) from err
+        # A full disk under a memory-mapped write is a SIGBUS, not an OSError: check first
+        # (the tensors' bytes, tensordict's per-file metadata and the JSON files).
+        nbytes = sum(t.numel() * t.element_size() for t in data.values(True, True))
+        ensure_free_space(path.parent, nbytes + 4096 * (len(data.keys(True, True)) + 16), what)
+        try:
             tmp = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp"))
         except OSError as err:
             raise io_error(err, path, what) from err

@@ -1,0 +1,69 @@
+"""The whole composed config is validated before the first stage: every bad value is refused
+with a message that names the option, and nothing the schema does not know is stored."""
+
+from __future__ import annotations
+
+import pytest
+from train_helpers import TINY, compose, run
+
+
+@pytest.mark.parametrize("overrides, message", [
+    (("distill_rho=2",), "distill_rho must be a finite number in"),
+    (("distill_rho=-1",), "distill_rho"),
+    (("distill_rho=nan",), "distill_rho"),
+    (("env.step_cost=nan",), "env.step_cost must be a finite number"),
+    (("algo.q_init=nan",), "algo: TrainConfig.q_init must be finite"),
+    (("algo.q_init=inf",), "algo: TrainConfig.q_init must be finite"),
+    (("teacher.lr=inf",), "teacher: TrainConfig.lr must be finite"),
+    (("teacher.algo=dqn",), "teacher.algo must be 'qlearning'"),
+    (("seed=-1",), "seed must be an int >= 0"),
+    (("seed=4294967296",), "seed must be at most"),
+    (("dataset.episodes=0",), "dataset.episodes must be an int >= 1"),
+    (("dataset.epsilon=1.5",), "dataset.epsilon"),
+    (("surrogate.alpha=-0.5",), "surrogate.alpha"),
+    (("surrogate.support=some",), "surrogate.support must be one of"),
+    (("env.surrogate_source=elsewhere",), "env.surrogate_source must be one of"),
+    (("env.time_limit=0",), "env.time_limit must be an int >= 1"),
+    (("env.grid_shape=[5]",), "env.grid_shape must be two cell counts"),
+    (("+foo=1",), r"unknown config keys \['foo'\]"),
+    (("+env.bar=2",), r"unknown config keys \['env.bar'\]"),
+    (("+algo.zzz=2",), r"unknown config keys \['algo.zzz'\]"),
+    (("+env.frames.ppo=5",), r"unknown config keys \['env.frames.ppo'\]"),
+])
+def test_bad_values_are_refused_naming_the_option(overrides, message):
+    module, cfg = compose(*TINY, *overrides)
+    with pytest.raises(ValueError, match=message):
+        module.check(cfg)
+
+
+def test_env_name_must_match_the_env_group():
+    module, cfg = compose("env=dungeon_quest", "env.name=officeworld")
+    with pytest.raises(ValueError, match="env.name='officeworld' does not match env='dungeon_quest'"):
+        module.check(cfg, env_group="dungeon_quest")
+    module.check(*compose("env=officeworld")[1:], env_group="officeworld")
+
+
+@pytest.mark.parametrize("env, override, message", [
+    ("dungeon_quest", "env.grid_shape=[3,3]", "env.grid_shape discretizes a continuous env"),
+    ("dungeon_quest_continuous", "env.factor=3", "env.factor coarsens a grid"),
+])
+def test_an_abstraction_option_the_env_ignores_is_refused(env, override, message):
+    module, cfg = compose(f"env={env}", override)
+    with pytest.raises(ValueError, match=message):
+        module.check(cfg, env_group=env, overrides=[override])
+    module.check(cfg, env_group=env)  # the same values left at the env's defaults pass
+
+
+def test_a_budget_the_collector_rounds_up_is_stated():
+    module, cfg = compose(*TINY, "env.frames.qlearning=2000")
+    with pytest.warns(UserWarning, match="algo.total_frames=2000 is not a multiple of algo.frames_per_batch=64: "
+                                         "the collector runs 2048 frames"):
+        module.check(cfg)
+
+
+def test_the_command_line_is_checked_before_any_stage(tmp_path):
+    result = run(*TINY, "env.name=officeworld", f"hydra.run.dir={tmp_path}", check=False)
+    assert result.returncode != 0 and "does not match env='dungeon_quest'" in result.stderr
+    result = run(*TINY, "env.grid_shape=[3,3]", "distill_rho=nan", f"hydra.run.dir={tmp_path}", check=False)
+    assert result.returncode != 0 and "distill_rho" in result.stderr
+    assert "[collect]" not in result.stdout and not (tmp_path / "dataset").exists()
