@@ -12,8 +12,10 @@ Stages, each writing its artifact into the Hydra run directory
 1. collect labelled episodes in the student env → ``dataset/``, ``dataset_summary.json``;
 2. traces → RPNI → ``dfa.json``, ``dfa.dot``, ``dfa.png`` (compared with the true task DFA);
 3. the surrogate teacher MDP from transition counts → ``surrogate_model.pt``;
-4. a tabular teacher in surrogate ⊗ DFA → ``teacher.pt``, ``teacher_metrics.csv``,
-   ``teacher_curves.png``; its experience → ``automaton_q.pt`` and ``automaton_q.txt``;
+4. a tabular teacher in surrogate ⊗ DFA, planned by value iteration (``teacher_method=planning``)
+   or learned by Q-learning (``teacher_method=qlearning``, the paper's) → ``teacher.pt``,
+   ``teacher_metrics.csv`` (and a learned teacher's ``teacher_curves.png``); its experience →
+   ``automaton_q.pt`` and ``automaton_q.txt``;
 5. the student in env ⊗ DFA (DistillationEstimator when ``distill=true``) → ``student.pt``,
    ``student_metrics.csv``, ``curves.png``, the resumable ``student_checkpoint.pt``;
 6. ``summary.json`` (final figures and the code's git commit; same code, config and seed ⇒ identical file) and
@@ -25,7 +27,10 @@ data or DFA for ``no_automaton``/``qas`` or with ``dfa_source=ground_truth`` and
 ``stop_after=surrogate`` ends after stage 3 (the automaton-learning half alone);
 ``resume=true`` continues an interrupted run in its run directory from the last student
 checkpoint; ``skip_done=true`` returns at once where the run directory's ``summary.json``
-already holds this configuration (a re-launched sweep runs only what is missing).
+already holds this configuration (a re-launched sweep runs only what is missing). The whole
+config is validated before the first stage; a run holds its directory alone (``.lock``) and
+records what it is in ``run.json``, which resume checks (docs/experiments.md, "What resume
+guarantees"). Nothing loaded from disk runs code.
 """
 
 from __future__ import annotations
@@ -62,15 +67,31 @@ from torchrl_automaton.objectives import (
     fit_critic_prior,
     fit_q_prior,
     init_table_from_automaton_q,
+    planned_experience,
+    value_iteration,
 )
 from torchrl_automaton.pipeline import RunDirectory, RunRecord, differences, digest, provenance
 from torchrl_automaton.surrogate import SOURCES as SURROGATE_SOURCES
 from torchrl_automaton.surrogate import SurrogateEnv, build_surrogate, source_role, success_probability
-from torchrl_automaton.trainers import ALGOS, TeacherFile, TrainConfig, build_agent, make_agent_env, train
+from torchrl_automaton.trainers import (
+    ALGOS,
+    TeacherFile,
+    TrainConfig,
+    build_agent,
+    evaluate,
+    find_automaton_transform,
+    make_agent_env,
+    train,
+)
 from torchrl_automaton.trainers.config import MAX_SEED
 from torchrl_automaton.trainers.curves import plot_runs
 
 BASELINES = ("automaton", "crm", "no_automaton", "qas")
+TEACHER_METHODS = ("planning", "qlearning")
+# The planned teacher's experience runs this many surrogate episodes side by side: 20k frames in
+# 79 batched steps (16 rows took 3 s of TorchRL step overhead), ~2 episodes per row at the
+# surrogates' time limits.
+PLANNED_EXPERIENCE_ROWS = 256
 DFA_SOURCES = ("learned", "ground_truth")
 STAGES = ("collect", "rpni", "surrogate", "teacher", "student")
 LOGGERS = ("csv", "tensorboard", "none")
@@ -122,6 +143,10 @@ class Config:
     distill_rho: float = 0.99
     distill_init: bool = True
     dfa_source: str = "learned"
+    # The schema's default is the method of runs made before the field existed (skip_done
+    # matches a stored config without it only at this default); conf/train.yaml picks planning.
+    teacher_method: str = "qlearning"
+    teacher_gap_warning: float = 0.01
     dataset: DatasetConfig = field(default_factory=DatasetConfig)
     collapse_repeats: bool = False
     surrogate: SurrogateConfig = field(default_factory=SurrogateConfig)
@@ -148,6 +173,7 @@ def check(cfg: Config, env_group: str | None = None, overrides: Sequence[str] = 
         raise ValueError(f"unknown config keys {unknown}: not in the schema (a typo, or a '+key' that nothing reads)")
     for name, value, choices in (("baseline", cfg.baseline, BASELINES), ("dfa_source", cfg.dfa_source, DFA_SOURCES),
                                  ("logger", cfg.logger, LOGGERS), ("env.name", cfg.env.name, ENV_NAMES),
+                                 ("teacher_method", cfg.teacher_method, TEACHER_METHODS),
                                  ("env.surrogate_source", cfg.env.surrogate_source, SURROGATE_SOURCES),
                                  ("surrogate.support", cfg.surrogate.support, ("all", "observed"))):
         if value not in choices:
@@ -170,6 +196,7 @@ def check(cfg: Config, env_group: str | None = None, overrides: Sequence[str] = 
     if len(cfg.env.grid_shape) != 2:
         raise ValueError(f"env.grid_shape must be two cell counts [rows, columns], got {list(cfg.env.grid_shape)}")
     for name, value, low, high in (("distill_rho", cfg.distill_rho, 0.0, 1.0),
+                                   ("teacher_gap_warning", cfg.teacher_gap_warning, 0.0, 1.0),
                                    ("env.step_cost", cfg.env.step_cost, -math.inf, math.inf),
                                    ("env.teacher_lr", cfg.env.teacher_lr, 0.0, math.inf),
                                    ("dataset.explorer_fraction", cfg.dataset.explorer_fraction, 0.0, 1.0),
@@ -497,32 +524,55 @@ def run_stages(cfg: Config, out: Path) -> dict:
                 env = SurrogateEnv(model, time_limit=teacher_time_limit, batch_size=[batch_size], seed=seed)
                 return make_agent_env(env, teacher_cfg, dfa, step_cost=cfg.env.step_cost, shaping=cfg.env.shaping)
 
-            trained = train(teacher_env, teacher_cfg, eval_reward_key="reward",
-                            logger=make_logger(cfg.logger, out, "teacher"), description="teacher")
-            table = trained.agent.policy[0].module.table.detach().clone()
+            if cfg.teacher_method == "planning":
+                # The surrogate is a known MDP: solve it, then roll the solution out ε-greedily
+                # for the experience AutomatonQ averages over.
+                env = teacher_env(teacher_cfg.num_envs, teacher_cfg.seed)
+                agent = build_agent(env, teacher_cfg)
+                with torch.no_grad():
+                    agent.policy[0].module.table.copy_(
+                        value_iteration(model, find_automaton_transform(env), teacher_cfg.gamma))
+                experience = planned_experience(teacher_env(PLANNED_EXPERIENCE_ROWS, teacher_cfg.seed),
+                                                agent.policy[0].module.table.detach(), teacher_cfg.total_frames,
+                                                teacher_cfg.eps_end, teacher_cfg.seed)
+                metrics = [{"frames": 0, "grad_steps": 0, **evaluate(
+                    teacher_env(teacher_cfg.eval_episodes, teacher_cfg.seed + 1), agent.policy, reward_key="reward")}]
+            else:
+                trained = train(teacher_env, teacher_cfg, eval_reward_key="reward",
+                                logger=make_logger(cfg.logger, out, "teacher"), description="teacher")
+                agent, experience, metrics = trained.agent, trained.replay_buffer[:], trained.metrics
+            table = agent.policy[0].module.table.detach().clone()
             # Exact, not from a few greedy episodes: the surrogate is a known MDP.
             start_law = model.start_distribution()
             success = {
                 "exact": float(start_law @ success_probability(model, dfa, teacher_time_limit, table.argmax(-1))[:, 0]),
                 "optimal": float(start_law @ success_probability(model, dfa, teacher_time_limit)[:, 0])}
             teacher = TeacherFile(
-                table=table, dfa=dfa, metrics=trained.metrics, success=success,
-                automaton_q=AutomatonQ.from_experience(trained.replay_buffer[:], trained.agent.policy[0],
-                                                       dfa.num_states, dfa.alphabet_size, alphabet=dfa.alphabet),
-                loss=trained.agent.loss.state_dict(), config=dataclasses.asdict(teacher_cfg))
+                table=table, dfa=dfa, metrics=metrics, success=success, loss=agent.loss.state_dict(),
+                automaton_q=AutomatonQ.from_experience(experience, agent.policy[0], dfa.num_states, dfa.alphabet_size,
+                                                       alphabet=dfa.alphabet),
+                config={"method": cfg.teacher_method, **dataclasses.asdict(teacher_cfg)})
             teacher.save(out / "teacher.pt")
             wrote("teacher.pt")
         automaton_q = teacher.automaton_q
         automaton_q.save(out / "automaton_q.pt")
         (out / "automaton_q.txt").write_text(automaton_q.to_table(dfa.alphabet) + "\n")
         write_csv(out / "teacher_metrics.csv", teacher.metrics)
-        plot_runs({"teacher": teacher.metrics}, out / "teacher_curves.png", f"teacher in the {cfg.env.name} surrogate")
+        if len(teacher.metrics) > 1:  # a planned teacher has one evaluation: no curve to draw
+            plot_runs({"teacher": teacher.metrics}, out / "teacher_curves.png",
+                      f"teacher in the {cfg.env.name} surrogate")
         summary["teacher"] = curve_figures(teacher.metrics)
         exact = ""
         if teacher.success is not None:
             summary["teacher"]["success_exact"] = round(teacher.success["exact"], 4)
             summary["teacher"]["success_optimal"] = round(teacher.success["optimal"], 4)
             exact = f" (exactly {teacher.success['exact']:.1%}; the surrogate allows {teacher.success['optimal']:.1%})"
+            gap = teacher.success["optimal"] - teacher.success["exact"]
+            if gap > cfg.teacher_gap_warning:
+                warnings.warn(f"the teacher's greedy success in the surrogate, {teacher.success['exact']:.1%}, is "
+                              f"{gap:.1%} below the surrogate's optimum {teacher.success['optimal']:.1%} (more than "
+                              f"teacher_gap_warning={cfg.teacher_gap_warning}): distillation can only pass on what "
+                              "the teacher knows", stacklevel=1)
         seconds["teacher"] = time.perf_counter() - start
         print(f"[teacher] greedy success in the surrogate {teacher.metrics[-1]['success_rate']:.0%}{exact}\n"
               f"{automaton_q}")

@@ -450,3 +450,23 @@ def test_resume_refuses_another_configuration(tmp_path):
         train(env_factory("dungeon_quest", cfg), cfg, checkpoint_path=tmp_path / "junk.pt", resume=True)
     with pytest.raises(ValueError, match="checkpoint_path"):
         train(env_factory("dungeon_quest", cfg), cfg, resume=True)
+
+
+def test_crm_keeps_the_reward_terms_added_after_the_automaton_on_every_counterfactual_row():
+    from torchrl_automaton.automata import DFA
+    from torchrl_automaton.transforms import AutomatonTransform
+
+    dfa = DFA.from_transitions(3, ("none", "a", "b"), {(0, 1): 1, (1, 2): 2}, accepting=[2])
+    automaton = AutomatonTransform(dfa, product_reward=True, step_cost=0.1)
+    omega, sigma = torch.tensor([0, 1]), torch.tensor([2, 0])
+    bonus = torch.tensor([0.25, -0.5])  # e.g. a state-dependent term a later reward transform added
+    real_product = automaton.reward_table[omega * 3 + sigma]
+    batch = TensorDict({"automaton_state": omega, "next": {
+        "label": sigma, "automaton_state": dfa.delta[omega, sigma], "reward": (real_product + bonus).unsqueeze(-1),
+        "terminated": torch.zeros(2, 1, dtype=torch.bool), "done": torch.zeros(2, 1, dtype=torch.bool)}}, [2])
+    out = counterfactual_transitions(batch, automaton)
+    rows = out["automaton_state"] * 3 + sigma.repeat(3)
+    expected = automaton.reward_table[rows] + bonus.repeat(3)
+    assert torch.allclose(out["next", "reward"].squeeze(-1), expected)
+    real = out["automaton_state"] == omega.repeat(3)
+    assert torch.allclose(out["next", "reward"][real].squeeze(-1), batch["next", "reward"].squeeze(-1))

@@ -83,6 +83,11 @@ def counterfactual_transitions(batch: TensorDictBase, automaton: AutomatonTransf
     result is ``[|Ω|·B]``, ω̃-major (rows ``q·B … q·B + B − 1`` use ω̃ = q), and contains the
     real transitions themselves (at ω̃ = the real ω).
 
+    Reward terms added after the automaton (a reward transform placed after it in the env)
+    are kept: every row gets the product reward of its ``(ω̃, σ)`` plus the real reward's
+    difference to the product reward of the real ``(ω, σ)``. A term that depends on ω itself
+    would have to be recomputed per row; such a term is not supported here.
+
     Termination: the automaton's flag of ``(ω̃, σ)`` OR-ed with the *env's own* termination,
     which the product env does not store separately; it is recovered as "terminated although
     the automaton did not terminate the real ``(ω, σ)``". When both ended the real step, the
@@ -140,8 +145,12 @@ def counterfactual_transitions(batch: TensorDictBase, automaton: AutomatonTransf
         out.set(keys.automaton_onehot, automaton.onehot_table[omega])
         out.set(("next", keys.automaton_onehot), automaton.onehot_table[nxt_omega])
     if automaton.product_reward:
+        # Reward terms that transforms after the automaton added (the real reward minus the
+        # product reward of the real (ω, σ)) are kept on every counterfactual row.
         reward = batch.get(("next", keys.reward))
-        out.set(("next", keys.reward), automaton.reward_table[flat].to(reward.dtype).reshape(Q * B, *reward.shape[1:]))
+        added = reward.reshape(B) - automaton.reward_table[omega_real * S + sigma].to(reward.dtype)
+        cf_reward = automaton.reward_table[flat].to(reward.dtype) + added.repeat(Q)
+        out.set(("next", keys.reward), cf_reward.reshape(Q * B, *reward.shape[1:]))
     term = (automaton.terminal_table[flat] | env_term.repeat(Q)).reshape(Q * B, *terminated.shape[1:])
     out.set(("next", keys.terminated), term)
     done = term if truncated is None else term | truncated.repeat(Q, *([1] * (truncated.ndim - 1)))

@@ -1,0 +1,123 @@
+"""The planned teacher: value iteration in surrogate ⊗ DFA against a hand-solved MDP, the Bellman
+equation on random surrogates, the exact success optimum, its experience, the pipeline's
+planned teacher and the warning for a teacher far from its surrogate's optimum."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from train_helpers import TINY, compose
+
+from torchrl_automaton.automata import DFA
+from torchrl_automaton.data import collect_dataset
+from torchrl_automaton.envs import make_env
+from torchrl_automaton.objectives import planned_experience, value_iteration
+from torchrl_automaton.surrogate import SurrogateEnv, TransitionModel, build_surrogate, success_probability
+from torchrl_automaton.trainers import TeacherFile, TrainConfig, make_agent_env
+from torchrl_automaton.transforms import AutomatonTransform
+
+ALPHABET = ("none", "key", "door")
+
+
+def corridor() -> tuple[TransitionModel, DFA]:
+    """Cells 0 – 1 – 2; action 1 moves right (0→1 emits key, 1→2 emits door), action 0 goes back
+    to 0. Task: key, then door; door first is fatal."""
+    model = TransitionModel.from_transitions(
+        states=torch.tensor([0, 0, 1, 1]), actions=torch.tensor([0, 1, 0, 1]),
+        next_states=torch.tensor([0, 1, 0, 2]), labels=torch.tensor([0, 1, 0, 2]),
+        starts=torch.tensor([0]), num_states=3, num_actions=2, alphabet=ALPHABET)
+    dfa = DFA.from_transitions(4, ALPHABET, {(0, 1): 1, (0, 2): 3, (1, 2): 2}, accepting=[2], dead=[3])
+    return model, dfa
+
+
+def test_value_iteration_matches_the_hand_solved_corridor():
+    model, dfa = corridor()
+    automaton = AutomatonTransform(dfa, product_reward=True, shaping=False, step_cost=0.1, gamma=0.9)
+    q = value_iteration(model, automaton, gamma=0.9, tolerance=1e-10).double()
+    start, has_key = 0, int(dfa.delta[0, 1])
+    # with the key, door from cell 1 accepts (+1); from cell 0 one step costs 0.1 first
+    assert q[1, has_key, 1] == pytest.approx(1.0)
+    assert q[0, has_key, 1] == pytest.approx(-0.1 + 0.9 * 1.0)
+    assert q[0, start, 1] == pytest.approx(-0.1 + 0.9 * 1.0)            # the key moves ω to has_key
+    assert q[0, start, 0] == pytest.approx(-0.1 + 0.9 * 0.8)            # waiting first
+    assert q[1, start, 1] == pytest.approx(-1.0)                        # door without the key: dead
+    assert q[1, start, 0] == pytest.approx(-0.1 + 0.9 * 0.8)
+    greedy = q.argmax(-1)
+    assert (int(greedy[0, start]), int(greedy[1, has_key]), int(greedy[1, start])) == (1, 1, 0)
+    assert success_probability(model, dfa, 5, greedy)[0, 0] == pytest.approx(1.0)
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(2, 5), st.integers(1, 3), st.integers(0, 10**6), st.sampled_from([0.5, 0.9, 0.99]))
+def test_value_iteration_solves_the_bellman_optimality_equation(num_states, num_actions, seed, gamma):
+    generator = torch.Generator().manual_seed(seed)
+    n = 40
+    model = TransitionModel.from_transitions(
+        states=torch.randint(num_states, (n,), generator=generator),
+        actions=torch.randint(num_actions, (n,), generator=generator),
+        next_states=torch.randint(num_states, (n,), generator=generator),
+        labels=torch.randint(3, (n,), generator=generator), starts=torch.tensor([0]),
+        num_states=num_states, num_actions=num_actions, alphabet=ALPHABET)
+    _, dfa = corridor()
+    automaton = AutomatonTransform(dfa, product_reward=True, gamma=gamma, step_cost=0.02)
+    q = value_iteration(model, automaton, gamma, tolerance=1e-9).double()
+    joint = model.probabilities().unsqueeze(-1) * model.label_probabilities()          # [S, A, S', Σ]
+    reward = automaton.reward_table.view(dfa.num_states, 3).double()
+    keep = (~automaton.terminal_table.view(dfa.num_states, 3)).double()
+    after = reward + gamma * keep * q.max(-1).values[:, dfa.delta]                      # [S', Q, Σ]
+    backup = torch.einsum("xays,yqs->xqa", joint, after)
+    assert torch.allclose(backup, q, atol=1e-5)  # a fixed point of the optimality operator
+
+
+@pytest.mark.parametrize("source", ["teacher_env", "student_abstracted"])
+def test_the_planned_policy_reaches_the_surrogates_exact_optimum(source):
+    role = "teacher" if source == "teacher_env" else "student"
+    data = collect_dataset("dungeon_quest", role, num_episodes=600, batch_size=300, seed=0)
+    surrogate = build_surrogate("dungeon_quest", source, dataset=data, seed=0)
+    model, dfa = surrogate.model, make_env("dungeon_quest").task_dfa()
+    greedy = value_iteration(model, AutomatonTransform(dfa, product_reward=True, step_cost=0.01), 0.99).argmax(-1)
+    start = model.start_distribution()
+    exact = float(start @ success_probability(model, dfa, surrogate.time_limit, greedy)[:, 0])
+    optimum = float(start @ success_probability(model, dfa, surrogate.time_limit)[:, 0])
+    assert optimum > 0.5 and exact >= optimum - 0.01
+
+
+def test_planned_experience_is_seeded_and_greedy_without_epsilon():
+    model, dfa = corridor()
+    cfg = TrainConfig(algo="qlearning", baseline="no_distill", target_update="none", replay=False, batch_size=1)
+    env = make_agent_env(SurrogateEnv(model, time_limit=6, batch_size=[4], seed=0), cfg, dfa)
+    table = torch.zeros(3, dfa.num_states, 2)
+    table[..., 1] = 1.0  # always right
+    greedy = planned_experience(env, table, 40, epsilon=0.0, seed=3)
+    assert greedy.shape[0] >= 40 and bool((greedy["action"] == 1).all())
+    first = planned_experience(env, table, 40, epsilon=0.5, seed=3)
+    again = planned_experience(env, table, 40, epsilon=0.5, seed=3)
+    assert torch.equal(first["action"], again["action"]) and bool((first["action"] == 0).any())
+    with pytest.raises(ValueError, match="epsilon"):
+        planned_experience(env, table, 40, epsilon=1.5, seed=3)
+
+
+def test_value_iteration_refuses_bad_inputs():
+    model, dfa = corridor()
+    with pytest.raises(ValueError, match="product_reward=True"):
+        value_iteration(model, AutomatonTransform(dfa), 0.9)
+    with pytest.raises(ValueError, match="gamma"):
+        value_iteration(model, AutomatonTransform(dfa, product_reward=True), 1.0)
+    other = DFA(dfa.delta, dfa.accepting, dfa.dead, ("none", "door", "key"))
+    with pytest.raises(ValueError, match="matched by name"):
+        value_iteration(model, AutomatonTransform(other, product_reward=True), 0.9)
+
+
+def test_the_pipelines_planned_teacher_is_at_its_optimum_and_a_learned_one_far_below_is_warned(tmp_path):
+    module, cfg = compose(*TINY, "stop_after=teacher")
+    assert cfg.teacher_method == "planning"  # the default
+    summary = module.run_pipeline(cfg, tmp_path / "planned")
+    assert summary["teacher"]["success_exact"] >= summary["teacher"]["success_optimal"] - 0.01
+    teacher = TeacherFile.load(tmp_path / "planned" / "teacher.pt")
+    assert teacher.config["method"] == "planning" and int(teacher.automaton_q.counts.sum()) >= 2048
+    module, cfg = compose(*TINY, "stop_after=teacher", "teacher_method=qlearning")
+    with pytest.warns(UserWarning, match="below the surrogate's optimum"):
+        summary = module.run_pipeline(cfg, tmp_path / "learned")
+    assert summary["teacher"]["success_optimal"] - summary["teacher"]["success_exact"] > 0.01
