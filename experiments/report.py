@@ -94,10 +94,15 @@ def method_name(config: dict) -> str:
     variants = []
     if config["baseline"] in ("automaton", "crm") and config["dfa_source"] == "ground_truth":
         variants.append("true DFA")
-    teacher_lr = config.get("teacher", {}).get("lr")
-    if config["distill"] and teacher_lr is not None and teacher_lr != env_teacher_lr(config["env"]["name"]):
-        variants.append(f"teacher α={teacher_lr}")
     defaults = train_schema()  # for runs made before a field existed, and to tell a deviation
+    # runs made before teacher_method existed had the Q-learning teacher (the schema's default)
+    planned = config.get("teacher_method", defaults.teacher_method) == "planning"
+    if config["distill"] and planned:
+        variants.append("planned teacher")
+    teacher_lr = config.get("teacher", {}).get("lr")
+    if (config["distill"] and not planned and teacher_lr is not None
+            and teacher_lr != env_teacher_lr(config["env"]["name"])):
+        variants.append(f"teacher α={teacher_lr}")
     if config["distill"] and config.get("distill_rho", defaults.distill_rho) != defaults.distill_rho:
         variants.append(f"ρ={config['distill_rho']}")
     # a dqn student has a prior only when its surrogate's states lift through φ_s (train.py)

@@ -123,6 +123,12 @@ def test_method_names_spell_out_ablations():
     assert report.method_name({**dungeon, "teacher": {"lr": 0.1}}) == "distill"
     assert report.method_name({**dungeon, "distill": False, "teacher": {"lr": 0.5}}) == "no_distill"
     assert report.method_name({**base, "env": {"name": "officeworld"}, "teacher": {"lr": 0.5}}) == "distill"
+    # which teacher: runs without teacher_method had the Q-learning teacher; a planned one's α means nothing
+    assert report.method_name({**base, "teacher_method": "planning"}) == "distill (planned teacher)"
+    assert report.method_name({**dungeon, "teacher_method": "planning", "teacher": {"lr": 0.5}}) == \
+        "distill (planned teacher)"
+    assert report.method_name({**base, "teacher_method": "qlearning"}) == "distill"
+    assert report.method_name({**base, "distill": False, "teacher_method": "planning"}) == "no_distill"
 
 
 def test_offline_frames_add_the_teacher_maps_frames_and_only_those():
