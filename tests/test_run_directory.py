@@ -12,14 +12,9 @@ import sys
 from pathlib import Path
 
 import pytest
-from train_helpers import TINY, compose, run
+from train_helpers import TINY, run, run_pipeline
 
 from torchrl_automaton.pipeline import RunDirectory, RunRecord, differences, digest
-
-
-def run_pipeline(out: Path, *overrides: str) -> dict:
-    module, cfg = compose(*TINY, *overrides)
-    return module.run_pipeline(cfg, out)
 
 
 @pytest.fixture(scope="module")

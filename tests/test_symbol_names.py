@@ -8,16 +8,11 @@ import json
 import pytest
 import torch
 from torchrl.envs import Compose, TransformedEnv
-from train_helpers import TINY, compose
+from train_helpers import run_pipeline
 
 from torchrl_automaton.automata import DFA
 from torchrl_automaton.envs import make_env
 from torchrl_automaton.transforms import AutomatonTransform, LabelingTransform
-
-
-def run_pipeline(out, *overrides):
-    module, cfg = compose(*TINY, *overrides)
-    return module.run_pipeline(cfg, out)
 
 
 def swapped_names(dfa: DFA, a: str, b: str) -> DFA:

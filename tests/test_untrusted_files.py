@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 import torch
 from tensordict import NonTensorData, TensorDict
-from train_helpers import ROOT, TINY, compose
+from train_helpers import ROOT, run_pipeline
 
 from torchrl_automaton._atomic import torch_load_safe
 from torchrl_automaton.data import OfflineDataset
@@ -31,10 +31,6 @@ class Payload:
     def __reduce__(self):
         return (os.system, (f"touch {self.marker}",))
 
-
-def run_pipeline(out: Path, *overrides: str) -> dict:
-    module, cfg = compose(*TINY, *overrides)
-    return module.run_pipeline(cfg, out)
 
 
 @pytest.fixture(scope="module")
@@ -111,29 +107,30 @@ def killed_copy(finished: Path, tmp_path: Path) -> Path:
     return out
 
 
-def test_planted_teacher_in_a_resumed_run_is_refused_even_with_its_digest_recorded(finished, tmp_path, marker):
-    out = killed_copy(finished, tmp_path)
+def plant_teacher(finished: Path, out: Path, marker: Path) -> None:
     quiet(finished / "teacher.pt", out / "teacher.pt", marker)
-    with pytest.raises(ValueError, match="teacher.pt changed since this run wrote it"):
+
+
+def plant_dataset(finished: Path, out: Path, marker: Path) -> None:
+    shutil.rmtree(out / "dataset")
+    planted_dataset(finished / "dataset", out / "dataset", marker)
+
+
+@pytest.mark.parametrize("name, plant, refusal", [
+    ("teacher.pt", plant_teacher, "not a readable teacher file.*could run code"),
+    ("dataset", plant_dataset, "corrupt dataset tensors"),
+])
+def test_a_planted_artifact_in_a_resumed_run_is_refused_even_with_its_digest_recorded(finished, tmp_path, marker,
+                                                                                       name, plant, refusal):
+    out = killed_copy(finished, tmp_path)
+    plant(finished, out, marker)
+    with pytest.raises(ValueError, match=f"{name} changed since this run wrote it"):
         run_pipeline(out, "resume=true")
     # an attacker who also rewrites run.json still cannot run code: the file is read safely
     record = RunRecord.load(out / "run.json")
-    record.artifacts["teacher.pt"] = digest(out / "teacher.pt")
+    record.artifacts[name] = digest(out / name)
     record.save(out / "run.json")
-    with pytest.raises(ValueError, match="not a readable teacher file.*could run code"):
-        run_pipeline(out, "resume=true")
-
-
-def test_planted_dataset_in_a_resumed_run_is_refused(finished, tmp_path, marker):
-    out = killed_copy(finished, tmp_path)
-    shutil.rmtree(out / "dataset")
-    planted_dataset(finished / "dataset", out / "dataset", marker)
-    with pytest.raises(ValueError, match="dataset changed since this run wrote it"):
-        run_pipeline(out, "resume=true")
-    record = RunRecord.load(out / "run.json")
-    record.artifacts["dataset"] = digest(out / "dataset")
-    record.save(out / "run.json")
-    with pytest.raises(ValueError, match="corrupt dataset tensors"):
+    with pytest.raises(ValueError, match=refusal):
         run_pipeline(out, "resume=true")
 
 

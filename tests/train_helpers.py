@@ -50,3 +50,9 @@ def error_text(err: BaseException) -> str:
         text.append(str(err))
         err = err.__cause__
     return "\n".join(text)
+
+
+def run_pipeline(out: Path, *overrides: str) -> dict:
+    """The tiny run with ``overrides``, in-process (``train.py``'s ``run_pipeline``) into ``out``."""
+    module, cfg = compose(*TINY, *overrides)
+    return module.run_pipeline(cfg, out)
