@@ -281,10 +281,13 @@ def same_run(stored: Any, current: Any, default: Any) -> bool:
 def run_identity(config: Any) -> Any:
     """``config`` without ``env.frames``, for ``same_run``: it holds every algo's budget, and this
     run's own is already resolved into ``algo.total_frames``; another algo's budget changes
-    nothing here (a DQN budget raised once made a sweep redo finished tabular runs)."""
+    nothing here (a DQN budget raised once made a sweep redo finished tabular runs). Without
+    distillation there is no teacher, so ``teacher_method`` changes nothing either."""
     if not isinstance(config, dict) or not isinstance(config.get("env"), dict):
         return config
-    return {**config, "env": {k: v for k, v in config["env"].items() if k != "frames"}}
+    teacherless = {"teacher_method"} if config.get("distill") is False else set()
+    return {**{k: v for k, v in config.items() if k not in teacherless},
+            "env": {k: v for k, v in config["env"].items() if k != "frames"}}
 
 
 def code_version(root: Path = Path(__file__).resolve().parent.parent) -> dict[str, Any]:

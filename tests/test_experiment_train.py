@@ -130,6 +130,20 @@ def test_same_run_ignores_the_budgets_of_other_algos_but_not_its_own():
     assert module.run_identity(None) is None and module.run_identity({"seed": 1}) == {"seed": 1}
 
 
+def test_the_teacher_method_is_part_of_a_runs_identity_only_when_it_distils():
+    module, _ = compose()
+    stored = {"distill": True, "env": {"name": "officeworld"}}  # made before teacher_method existed
+    defaults = module.run_identity(json.loads(json.dumps(module.dataclasses.asdict(module.Config()))))
+
+    def same(current):
+        return module.same_run(module.run_identity(stored), module.run_identity(current), defaults)
+
+    assert same({**stored, "teacher_method": "qlearning"})    # what those runs had
+    assert not same({**stored, "teacher_method": "planning"})
+    stored["distill"] = False
+    assert same({**stored, "teacher_method": "planning"})     # no teacher: nothing to redo
+
+
 def test_baselines_skip_the_stages_they_do_not_need(tmp_path):
     run(*TINY, "baseline=qas", "distill=false", f"hydra.run.dir={tmp_path / 'qas'}")
     assert set(json.loads((tmp_path / "qas" / "timings.json").read_text())) == {"student"}
