@@ -96,6 +96,30 @@ def test_canonical_is_invariant_under_renumbering(dfa):
     assert shuffled.canonical() == dfa.canonical()
 
 
+@given(dfas)
+def test_canonical_numbers_states_in_bfs_order(dfa):
+    # BFS over symbols in alphabet order: scanning [0] + delta row by row meets the states in the
+    # order 0, 1, 2, ... (a depth-first numbering is canonical too, but not this one).
+    canonical = dfa.canonical()
+    seen = []
+    for q in [0] + canonical.delta.flatten().tolist():
+        if q not in seen:
+            seen.append(q)
+    assert seen == list(range(canonical.num_states))
+    assert canonical.equivalent(dfa) is None
+
+
+def test_canonical_numbering_of_a_hand_made_dfa():
+    # 0 -a-> 3 -a-> 1 (accepting), 0 -b-> 2 -a-> 4 (dead); 5 is unreachable. BFS numbers the depth-1
+    # states 3, 2 as 1, 2 and then their successors in that order: 1 → 3 and 4 → 4.
+    dfa = DFA([[3, 2], [1, 1], [4, 4], [1, 3], [4, 4], [5, 5]], [False, True, False, False, False, False],
+              [False, False, False, False, True, False])
+    canonical = dfa.canonical()
+    assert canonical.delta.tolist() == [[1, 2], [3, 1], [4, 4], [3, 3], [4, 4]]
+    assert canonical.accepting.tolist() == [False, False, False, True, False]
+    assert canonical.dead.tolist() == [False, False, False, False, True]
+
+
 @settings(max_examples=60)
 @given(dfas, st.data())
 def test_minimize_is_equivalent_minimal_and_idempotent(dfa, data):
@@ -144,6 +168,36 @@ def test_equivalence_counterexample_is_real_and_shortest(a, b):
             assert int(a.output([prefix])[0]) == int(b.output([prefix])[0])
 
 
+def word_detector(word, alphabet_size):
+    """The DFA accepting exactly ``word``: a chain of prefixes, then a rejecting sink."""
+    length, sink = len(word), len(word) + 1
+    delta = torch.full((length + 2, alphabet_size), sink, dtype=torch.long)
+    for i, symbol in enumerate(word):
+        delta[i, symbol] = i + 1
+    accepting = torch.zeros(length + 2, dtype=torch.bool)
+    accepting[length] = True
+    return DFA(delta, accepting)
+
+
+@given(st.integers(2, 4).flatmap(lambda size: st.tuples(st.just(size), words(size, max_length=8))))
+def test_equivalence_counterexample_is_the_only_separating_word(size_and_word):
+    # Only ``word`` tells its detector from the empty language, so it is the counterexample, in
+    # reading order (a word read backwards is another word, accepted by neither).
+    size, word = size_and_word
+    detector, empty = word_detector(word, size), DFA([[0] * size], [False])
+    assert detector.equivalent(empty) == word
+    assert empty.equivalent(detector) == word
+    assert detector.equivalent(word_detector(word, size)) is None
+
+
+def test_equivalence_counterexample_is_read_from_the_initial_state():
+    a = word_detector([1, 2, 0, 2], 3)
+    b = word_detector([1, 2, 0, 1], 3)
+    word = a.equivalent(b)
+    assert word == [1, 2, 0, 1]  # shortlex least of the two separating words
+    assert a.output([word]).tolist() != b.output([word]).tolist()
+
+
 def _all_words(size, length):
     if length == 0:
         yield []
@@ -185,6 +239,10 @@ def test_json_round_trip(tmp_path_factory, dfa):
     ("alphabet", [1, 2], "field 'alphabet'"),
     ("accepting", [7], "field 'accepting'"),
     ("dead", "x", "field 'dead'"),
+    # JSON booleans are Python ints (True == 1): a document spelling states as true/false is refused
+    ("delta", [[False, True], [True, True]], "field 'delta'"),
+    ("accepting", [True], "field 'accepting'"),
+    ("dead", [False], "field 'dead'"),
 ])
 def test_malformed_json_names_the_field(field, value, match):
     doc = DFA([[0, 1], [1, 1]], [False, True], alphabet=("a", "b")).to_dict()
@@ -233,3 +291,5 @@ def test_equality_is_structural():
     assert a == DFA(torch.tensor([[0, 1], [1, 1]]), torch.tensor([False, True]))
     assert a != DFA([[0, 1], [1, 0]], [False, True])
     assert a != DFA([[0, 1], [1, 1]], [False, True], alphabet=("x", "y"))
+    neutral, dead = DFA([[0]], [False]), DFA([[0]], [False], dead=[True])
+    assert neutral != dead and dead == DFA([[0]], [False], dead=[True])

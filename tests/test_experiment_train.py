@@ -204,6 +204,18 @@ def error_text(err: BaseException) -> str:
     return "\n".join(text)
 
 
+def test_curve_figures_count_exactly_90_percent_as_reached():
+    module, _ = compose()
+    metrics = [{"frames": f, "success_rate": s} for f, s in ((0, 0.0), (1000, 0.5), (2000, 0.9), (3000, 1.0))]
+    figures = module.curve_figures(metrics)
+    assert figures["frames_to_90"] == 2000  # "≥ 90% success": 0.9 itself reaches it
+    # trapezoids: (0 + 0.5)/2 + (0.5 + 0.9)/2 + (0.9 + 1)/2 over three 1000-frame intervals
+    assert figures["success_auc"] == pytest.approx((0.25 + 0.7 + 0.95) / 3)
+    assert figures["success_rate"] == 1.0 and figures["frames"] == 3000  # the last evaluation's record
+    assert module.curve_figures(metrics[:2])["frames_to_90"] is None
+    assert module.curve_figures(metrics, threshold=0.5)["frames_to_90"] == 1000
+
+
 def test_code_version_names_the_commit_and_whether_tracked_code_changed(tmp_path):
     module, _ = compose()
     assert module.code_version(tmp_path) == {"commit": None, "modified": None}  # not a git checkout

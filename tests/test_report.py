@@ -49,6 +49,34 @@ def test_bootstrap_of_constant_runs_is_a_point():
     assert report.bootstrap_ci([np.full(5, 0.9), np.full(3, 0.9)]) == pytest.approx((0.9, 0.9, 0.9))
 
 
+def test_bootstrap_interval_is_the_2_5_and_97_5_percentiles_of_the_resampled_statistic():
+    # A statistic that ignores the resample and returns 0, 1, ..., RESAMPLES − 1 pins the
+    # interval to the percentiles taken, whatever the generator draws.
+    def ranks(values, axis=None):
+        return np.arange(report.RESAMPLES, dtype=float) if axis is not None else -1.0
+
+    centre, low, high = report.bootstrap_ci([np.zeros(3), np.ones(2)], statistic=ranks)
+    resampled = np.arange(report.RESAMPLES, dtype=float)
+    assert centre == -1.0  # the statistic of the pooled runs, not of a resample
+    assert (low, high) == (np.percentile(resampled, 2.5), np.percentile(resampled, 97.5))
+
+
+def test_bootstrap_resamples_within_each_stratum():
+    # One env's single run scored 0, another's nine scored 1: a stratified resample always holds
+    # one 0 and nine 1s, whose IQM is 1. Pooled resampling would draw several 0s now and then.
+    assert report.bootstrap_ci([np.zeros(1), np.ones(9)]) == (1.0, 1.0, 1.0)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.lists(st.tuples(finite, st.integers(1, 6)), min_size=1, max_size=4))
+def test_bootstrap_of_constant_strata_is_a_point(strata):
+    # Each stratum's runs agree (they may differ between strata): every stratified resample is a
+    # permutation of the pooled runs, so the mean of each resample is the pooled mean.
+    arrays = [np.full(n, value) for value, n in strata]
+    centre, low, high = report.bootstrap_ci(arrays, statistic=np.mean)
+    assert low == pytest.approx(centre, abs=1e-6) and high == pytest.approx(centre, abs=1e-6)
+
+
 def fake_run(root: Path, env: str, method: dict, seed: int, success: list[float], commit: str | None = None) -> None:
     out = root / f"{env}-{method['baseline']}-{method['distill']}-{seed}"
     out.mkdir(parents=True)

@@ -48,6 +48,44 @@ def test_identifies_target_from_characteristic_sample_and_supersets(alphabet_siz
     assert rpni(superset, alphabet_size=alphabet_size) == target
 
 
+def _first_visits(dfa: DFA) -> list[int]:
+    """States in the order a row-major scan of ``[0] + delta`` first meets them."""
+    seen: list[int] = []
+    for q in [0] + dfa.delta.flatten().tolist():
+        if q not in seen:
+            seen.append(q)
+    return seen
+
+
+def test_result_is_canonical_when_red_states_are_not_in_bfs_order():
+    # Red-blue promotes states in the order it meets them, which here is not the BFS order of the
+    # final automaton: the result must still be renumbered (and be the minimal automaton).
+    samples = [([1, 0, 0, 1, 0, 1], [D, N, D, D, D, A, N])]
+    dfa = rpni(samples, alphabet_size=2)
+    assert _first_visits(dfa) == list(range(dfa.num_states))  # BFS numbering: new states appear in order
+    assert dfa == dfa.canonical() == dfa.minimize()
+    assert label_prefixes(dfa, samples[0][0]) == samples[0][1]
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.sampled_from([2, 3]), st.data())
+def test_result_is_minimal_and_canonical(alphabet_size, data):
+    # Arbitrary consistent samples (every prefix gets one drawn output, whatever automaton that takes),
+    # not only those of a small target: there red states are often met in BFS order anyway.
+    sequences = data.draw(st.lists(st.lists(st.integers(0, alphabet_size - 1), max_size=7), min_size=1, max_size=6))
+    outputs: dict[tuple[int, ...], int] = {}
+    samples = []
+    for seq in sequences:
+        labels = [outputs.setdefault(tuple(seq[:i]), data.draw(st.sampled_from([N, A, D])))
+                  for i in range(len(seq) + 1)]
+        samples.append((seq, labels))
+    dfa = rpni(samples, alphabet_size=alphabet_size)
+    assert _first_visits(dfa) == list(range(dfa.num_states))
+    assert dfa == dfa.minimize()
+    for seq, labels in samples:
+        assert label_prefixes(dfa, seq) == labels
+
+
 def test_identification_fails_without_the_characteristic_pairs():
     """Guards the test above: a sample missing separating strings does not identify the target."""
     target = random_dfa(16, 2, seed=3)

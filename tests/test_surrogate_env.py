@@ -88,6 +88,25 @@ def test_sampling_frequencies_match_the_model_at_batch_4096(coarse_model):
     assert float(joint[:, :, 1:].sum()) > 100  # events were drawn, not only "none"
 
 
+def test_next_state_and_label_are_drawn_independently_given_the_transition():
+    # From (0, 0) the data went to 1 and to 2 twice each, and each of those emitted "a" once and "b"
+    # once: s' and σ are independent fair coins, so each of the four (s', σ) has probability 1/4.
+    # Drawing σ with the uniform that chose s' would only ever give (1, a) and (2, b).
+    model = TransitionModel.from_transitions(
+        states=torch.tensor([0, 0, 0, 0]), actions=torch.tensor([0, 0, 0, 0]),
+        next_states=torch.tensor([1, 1, 2, 2]), labels=torch.tensor([1, 2, 1, 2]),
+        starts=torch.tensor([0]), num_states=3, num_actions=1, alphabet=("none", "a", "b"))
+    assert model.label_probabilities()[0, 0, 1:, 1:].tolist() == [[0.5, 0.5], [0.5, 0.5]]
+    batch = 4096
+    env = SurrogateEnv(model, time_limit=10, batch_size=[batch], seed=0)
+    out = _step_from(env, torch.zeros(batch, dtype=torch.long), torch.zeros(batch, dtype=torch.long))
+    joint = torch.zeros(3, 3)
+    joint.index_put_((out["position"], out["label"]), torch.ones(batch), accumulate=True)
+    assert joint[0].sum() == 0 and joint[:, 0].sum() == 0
+    sigma = (0.25 * 0.75 / batch) ** 0.5
+    assert bool(((joint[1:, 1:] / batch - 0.25).abs() <= 5 * sigma).all()), joint
+
+
 def test_resets_follow_the_start_distribution():
     data = collect(make_env("dungeon_quest", "teacher", batch_size=[64], random_start=True), 500)
     model = TransitionModel.from_dataset(data)

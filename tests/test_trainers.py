@@ -187,6 +187,17 @@ def test_tabular_batch_sums_per_sample_updates():
     torch.testing.assert_close(table.detach(), expected, rtol=0, atol=1e-6)
 
 
+def test_make_agent_env_passes_transform_options_over_its_defaults():
+    base = make_env("dungeon_quest", role="teacher", batch_size=[2])
+    cfg = TrainConfig(baseline="no_distill", gamma=0.9)
+    default = find_automaton_transform(make_agent_env(base, cfg, base.task_dfa()))
+    assert (default.onehot, default.product_reward, default.gamma, default.step_cost) == (True, True, 0.9, 0.0)
+    tuned = find_automaton_transform(make_agent_env(base, cfg, base.task_dfa(), gamma=0.5, step_cost=0.1,
+                                                    shaping=False))
+    assert (tuned.onehot, tuned.product_reward, tuned.gamma, tuned.step_cost, tuned.shaping) == (
+        True, True, 0.5, 0.1, False)
+
+
 # ---------------------------------------------------------------- CRM
 def test_counterfactual_transitions_one_per_automaton_state():
     base = make_env("dungeon_quest", role="teacher", batch_size=[4], seed=0)
@@ -204,6 +215,7 @@ def test_counterfactual_transitions_one_per_automaton_state():
         assert (rows["automaton_state"] == q).all()
         torch.testing.assert_close(rows["next", "automaton_state"], dfa.delta[q, sigma])
         torch.testing.assert_close(rows["automaton_onehot"], torch.eye(Q)[[q] * B])
+        torch.testing.assert_close(rows["next", "automaton_onehot"], torch.eye(Q)[dfa.delta[q, sigma]])
         torch.testing.assert_close(rows["next", "reward"].squeeze(-1), transform.reward_table[q * S + sigma])
         # the env part is unchanged
         assert torch.equal(rows["next", "position"], real["next", "position"])
@@ -212,6 +224,39 @@ def test_counterfactual_transitions_one_per_automaton_state():
     index = real["automaton_state"] * B + torch.arange(B)
     for key in (("next", "reward"), ("next", "automaton_state"), ("next", "terminated"), ("next", "done")):
         assert torch.equal(cf[index][key], real[key])
+
+
+def test_counterfactual_termination_is_each_automaton_states_own():
+    # a then b accepts, c kills. Real steps: (A) ω=1 --b--> accept, ended by the automaton; (B) ω=0
+    # --none--> 0, ended by the env; (C) ω=0 --a--> 1, truncated; (D) ω=0 --c--> dead.
+    from torchrl_automaton.automata import DFA
+    from torchrl_automaton.transforms import AutomatonTransform
+
+    dfa = DFA.from_transitions(4, ("none", "a", "b", "c"), {(0, 1): 1, (1, 2): 2, (0, 3): 3, (1, 3): 3},
+                               accepting=[2], dead=[3])
+    transform = AutomatonTransform(dfa, onehot=True, product_reward=True, shaping=False)
+    omega, sigma = torch.tensor([1, 0, 0, 0]), torch.tensor([2, 0, 1, 3])
+    env_terminated = torch.tensor([False, True, False, False])
+    truncated = torch.tensor([False, False, True, False])
+    nxt = dfa.delta[omega, sigma]
+    real_terminated = dfa.accepting[nxt] | dfa.dead[nxt] | env_terminated
+    real = TensorDict({"automaton_state": omega, "automaton_onehot": torch.eye(4)[omega], "next": {
+        "label": sigma, "automaton_state": nxt, "automaton_onehot": torch.eye(4)[nxt],
+        "reward": torch.zeros(4, 1), "terminated": real_terminated.unsqueeze(-1),
+        "truncated": truncated.unsqueeze(-1), "done": (real_terminated | truncated).unsqueeze(-1)}}, [4])
+    cf = counterfactual_transitions(real, transform)
+    for q in range(4):
+        rows = cf[q * 4:(q + 1) * 4]
+        successor = dfa.delta[q, sigma]
+        terminated = dfa.accepting[successor] | dfa.dead[successor] | env_terminated
+        assert rows["next", "terminated"].squeeze(-1).tolist() == terminated.tolist(), q
+        assert rows["next", "done"].squeeze(-1).tolist() == (terminated | truncated).tolist(), q
+        assert torch.equal(rows["next", "truncated"].squeeze(-1), truncated)
+    by_step = cf["next", "terminated"].reshape(4, 4)  # [ω̃, real step]
+    # (A): b only ends the episode from ω̃ = 1 and in the terminal states 2, 3; from ω̃ = 0 it is a no-op
+    assert by_step[:, 0].tolist() == [False, True, True, True]
+    assert by_step[:, 1].tolist() == [True] * 4  # (B): the env's own termination holds for every ω̃
+    assert by_step[:, 2].tolist() == [False, False, True, True]  # (C): truncation is not termination
 
 
 def test_crm_online_update_is_one_synchronous_update_per_real_transition():
@@ -450,3 +495,123 @@ def test_resume_refuses_another_configuration(tmp_path):
         train(env_factory("dungeon_quest", cfg), cfg, checkpoint_path=tmp_path / "junk.pt", resume=True)
     with pytest.raises(ValueError, match="checkpoint_path"):
         train(env_factory("dungeon_quest", cfg), cfg, resume=True)
+
+
+def _round_trip_agent(algo: str, distill: bool, seed: int):
+    """A fresh agent of ``algo`` on Dungeon Quest (its networks from torch seed ``seed``) and its env."""
+    from torchrl_automaton.objectives import AutomatonQ, DistillationDQNLoss, DistillationTD3Loss
+
+    continuous = algo in ("ddpg", "td3")
+    cfg = TrainConfig(algo=algo, baseline="distill" if distill else "no_distill", eps_frames=100, noise_frames=100,
+                      **({"target_update": "soft"} if continuous else {"target_update": "hard",
+                                                                      "hard_update_period": 3}))
+    base = make_env("dungeon_quest_continuous" if continuous else "dungeon_quest",
+                    role="student" if continuous else "teacher", batch_size=[4], seed=0)
+    dfa = base.task_dfa()
+    env = make_agent_env(base, cfg, dfa)
+    kwargs = {}
+    if distill:
+        teacher = AutomatonQ.zeros(dfa.num_states, dfa.alphabet_size)
+        teacher.update(TensorDict({"automaton_state": torch.arange(dfa.num_states),
+                                   ("next", "label"): torch.arange(dfa.num_states) % dfa.alphabet_size},
+                                  [dfa.num_states]), torch.linspace(-1, 1, dfa.num_states))
+        kwargs = {"loss_cls": DistillationTD3Loss if continuous else DistillationDQNLoss,
+                  "loss_kwargs": {"automaton_q": teacher, "rho": 0.9}}
+    torch.manual_seed(seed)
+    return build_agent(env, cfg, **kwargs), env, cfg
+
+
+def _assert_same_state(a, b, path="state"):
+    """Recursive equality of (nested) state dicts: tensors bit for bit, everything else by ==."""
+    if isinstance(a, torch.Tensor):
+        assert isinstance(b, torch.Tensor) and a.dtype == b.dtype and torch.equal(a, b), path
+    elif isinstance(a, dict):
+        assert isinstance(b, dict) and a.keys() == b.keys(), (path, sorted(map(str, a)), sorted(map(str, b)))
+        for key in a:
+            _assert_same_state(a[key], b[key], f"{path}[{key!r}]")
+    elif isinstance(a, (list, tuple)):
+        assert isinstance(b, (list, tuple)) and len(a) == len(b), path
+        for i, (x, y) in enumerate(zip(a, b)):
+            _assert_same_state(x, y, f"{path}[{i}]")
+    else:
+        assert a == b, (path, a, b)
+
+
+def _differs(a, b) -> bool:
+    try:
+        _assert_same_state(a, b)
+    except AssertionError:
+        return True
+    return False
+
+
+@pytest.mark.parametrize("algo, distill", [("dqn", True), ("td3", False), ("td3", True)])
+def test_checkpoint_round_trip_restores_every_piece(algo, distill, tmp_path):
+    # Save a trained agent, restore it into one built from another seed, and compare every piece
+    # a checkpoint claims to hold (trainers/checkpoint.py's docstring), then one more update.
+    from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+
+    from torchrl_automaton.trainers.checkpoint import load_checkpoint, restore_checkpoint, save_checkpoint
+
+    agent, env, cfg = _round_trip_agent(algo, distill, seed=0)
+    batch = env.rollout(8, break_when_any_done=False).reshape(-1)
+    for step in range(5):  # 5 steps: the hard updater (period 3) is mid-period, TD3's actor has stepped
+        agent.update(batch.clone(), step)
+    agent.exploration.step(40)  # ε / σ part-way down its 100-frame schedule
+    buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(64), batch_size=8)
+    buffer.extend(batch)
+    counters = {"frames": 40, "grad_steps": 5, "metrics": [{"frames": 0, "success_rate": 0.0}], "last_eval": 0}
+    path = tmp_path / "checkpoint.pt"
+    torch.manual_seed(1234)
+    save_checkpoint(path, cfg, agent, buffer, counters)
+    draws_after_save = torch.rand(8)
+
+    fresh, _, _ = _round_trip_agent(algo, distill, seed=1)
+    fresh_buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(64), batch_size=8)
+    pieces = {
+        "loss": lambda a: a.loss.state_dict(),
+        "optimizers": lambda a: [opt.state_dict() for opt, _, _ in a.optimizers],
+        "exploration": lambda a: a.exploration.state_dict(),
+        "updater counter": lambda a: getattr(a.target_updater, "counter", None),
+    }
+    # every piece differs before the restore (else comparing it afterwards proves nothing)
+    for name, get in pieces.items():
+        if name != "updater counter" or algo == "dqn":
+            assert _differs(get(agent), get(fresh)), name
+    if distill:
+        assert not torch.equal(fresh.loss.value_estimator.eta, agent.loss.value_estimator.eta)
+    target = "target_value_network_params" if algo == "dqn" else "target_qvalue_network_params"
+    assert any(k.startswith(target) for k in agent.loss.state_dict())  # the target nets are in the loss's state
+
+    torch.manual_seed(999)  # another RNG state, which the restore must replace
+    restored = restore_checkpoint(load_checkpoint(path), cfg, fresh, fresh_buffer)
+    assert torch.equal(torch.rand(8), draws_after_save)
+    assert restored == counters
+    for name, get in pieces.items():
+        _assert_same_state(get(agent), get(fresh), name)
+    if distill:
+        assert torch.equal(fresh.loss.value_estimator.eta, agent.loss.value_estimator.eta)
+        assert int(fresh.loss.value_estimator.eta.sum()) == 5 * batch.shape[0]
+    assert len(fresh_buffer) == len(buffer)
+    _assert_same_state(fresh_buffer[:].to_dict(), buffer[:].to_dict(), "buffer")
+
+    # the restored agent continues as the saved one would: same loss, same parameters (Adam's moments)
+    for step in (5, 6):
+        torch.manual_seed(step)
+        expected = agent.update(batch.clone(), step)
+        torch.manual_seed(step)
+        assert fresh.update(batch.clone(), step) == expected
+    _assert_same_state(agent.loss.state_dict(), fresh.loss.state_dict(), "loss after two more updates")
+
+
+def test_load_checkpoint_refuses_other_files(tmp_path):
+    from torchrl_automaton.trainers import load_checkpoint
+
+    with pytest.raises(ValueError, match="does not exist"):
+        load_checkpoint(tmp_path / "missing.pt")
+    torch.save({"format": "something else", "version": 1}, tmp_path / "foreign.pt")
+    with pytest.raises(ValueError, match="not a torchrl_automaton training checkpoint"):
+        load_checkpoint(tmp_path / "foreign.pt")
+    torch.save({"format": "torchrl_automaton.train_checkpoint", "version": 99}, tmp_path / "future.pt")
+    with pytest.raises(ValueError, match="version 99"):
+        load_checkpoint(tmp_path / "future.pt")

@@ -159,6 +159,60 @@ def test_rollout_resets_rows_independently():
     assert rollout["next", "automaton_state"].tolist() == [[1, 2, 1, 1], [1, 1, 1, 1]]
 
 
+class NativeAutoResetEchoEnv(EchoEnv):
+    """An EchoEnv that TorchRL treats as resetting its finished rows inside ``step`` (as a gymnasium
+    vector env does): ``step_and_maybe_reset`` then skips ``env.reset`` and only calls the
+    transforms' ``_reset_on_native_autoreset``, so nothing but the transform keeps the other rows."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self._torchrl_native_autoreset = True
+
+
+@FAST
+@given(data=st.data(), batch=st.sampled_from([(3,), (2, 3)]))
+def test_native_auto_reset_resets_only_the_done_rows(data, batch):
+    dfa = quest_dfa()
+    horizon = 8
+    numel = torch.Size(batch).numel()
+    symbols = torch.tensor(data.draw(st.lists(st.integers(0, 3), min_size=horizon * numel,
+                                              max_size=horizon * numel))).reshape(*batch, horizon)
+    make = partial(AutomatonTransform, dfa, onehot=True, product_reward=True)
+    env = TransformedEnv(NativeAutoResetEchoEnv(4, batch), make())
+    assert env.__dict__.get("_torchrl_native_autoreset")
+    reference = scripted_rollout(TransformedEnv(EchoEnv(4, batch), make()), symbols)  # env.reset path
+    td = env.reset()
+    for t in range(horizon):
+        td["action"] = symbols[..., t]
+        stepped, td = env.step_and_maybe_reset(td)
+        done = reference["next", "done"][..., t, 0]
+        assert torch.equal(stepped["next", "done"].squeeze(-1), done)
+        # the next step starts from ω = 0 in the rows that ended, from their ω' in the others
+        expected = torch.where(done, 0, reference["next", "automaton_state"][..., t])
+        assert torch.equal(td["automaton_state"], expected)
+        assert torch.equal(td["automaton_onehot"], torch.nn.functional.one_hot(expected, dfa.num_states).float())
+        assert torch.equal(td["env_reward"].squeeze(-1), torch.where(done, 0.0, 0.25))
+        if t + 1 < horizon:
+            assert torch.equal(td["automaton_state"], reference["automaton_state"][..., t + 1])
+
+
+def test_a_skipped_row_is_not_ended_by_the_label_it_did_not_emit():
+    # "a a" accepts. Both rows are at ω = 1; only row 1 steps, but the EchoEnv writes label "a" in
+    # both rows: row 0's (ω, σ) = (1, a) is terminal, yet row 0 did not step.
+    dfa = DFA.from_transitions(3, ("none", "a"), {(0, 1): 1, (1, 1): 2}, accepting=[2])
+    env = TransformedEnv(EchoEnv(2, (2,)), AutomatonTransform(dfa, product_reward=True))
+    td = env.reset()
+    td["action"] = torch.tensor([1, 1])
+    td = step_mdp(env.step(td))
+    td["action"] = torch.tensor([1, 1])
+    td["_step"] = torch.tensor([False, True])
+    out = env.step(td)["next"]
+    assert out["label"].tolist() == [1, 1]
+    assert out["automaton_state"].tolist() == [1, 2]
+    assert out["done"].squeeze(-1).tolist() == [False, True]
+    assert out["terminated"].squeeze(-1).tolist() == [False, True]
+
+
 def test_skipped_rows_of_a_partial_step_keep_their_state():
     env = TransformedEnv(EchoEnv(4, (3,)), AutomatonTransform(quest_dfa()))
     td = env.reset()

@@ -207,6 +207,27 @@ def test_labeling_events_emit_a_region_once():
     assert plain.rollout(5, actions=[right, right, right, up, up])["next", "label"].tolist() == [0, 0, 1, 1, 1]
 
 
+def test_labeling_reset_emits_no_event_even_in_a_labelled_region():
+    # The start cell 0 is its own region: the reset writes label 0 (no step was taken) but keeps the
+    # region, so standing still emits nothing and coming back to cell 0 emits its symbol once.
+    def start_cell(obs):
+        return (obs.argmax(-1) == 0).long()
+
+    right, left = frozenlake.RIGHT, frozenlake.LEFT
+    for events in (True, False):
+        env = TransformedEnv(GymEnv("FrozenLake-v1", is_slippery=False),
+                             LabelingTransform(start_cell, ("none", "start"), events=events))
+        reset = env.reset()
+        assert reset["label"].item() == 0
+        episode = env.rollout(4, actions=[left, right, left, left])  # bump, leave, return, bump
+        assert episode["label"][0].item() == 0
+        if events:
+            assert reset["label_region"].item() == 1
+            assert episode["next", "label"].tolist() == [0, 0, 1, 0]
+        else:
+            assert episode["next", "label"].tolist() == [1, 0, 1, 1]
+
+
 # ------------------------------------------------------------------ the documented recipe
 def python_blocks(path: Path) -> list[str]:
     return re.findall(r"```python\n(.*?)```", path.read_text(), re.DOTALL) if path.exists() else []
