@@ -318,6 +318,24 @@ def test_evaluate_scripted(wrapped):
                        "reward_per_step": (1 / 16) / 2}
 
 
+def test_evaluate_means_are_exact_for_any_number_of_episodes():
+    # 9 of 10 episodes succeed: the success rate is 9/10 as Python spells it, not float32(0.9) =
+    # 0.8999999761..., which a "≥ 90% success" test (frames_to_90, teachers ≥ 90%) would miss.
+    base = make_env("dungeon_quest", role="teacher", batch_size=[10])
+
+    def nine_of_ten(td):
+        t = td["elapsed_steps"].clamp(max=len(SCRIPT) - 1)
+        action = torch.tensor(SCRIPT)[t]
+        action[9] = 0  # the last row bumps the top wall
+        return td.set("action", action)
+
+    metrics = evaluate(base, nine_of_ten)
+    assert metrics["success_rate"] == 0.9 and metrics["success_rate"] >= 0.9
+    assert metrics["reward_per_episode"] == 0.9
+    assert metrics["steps_per_episode"] == (9 * 16 + 50) / 10
+    assert metrics["reward_per_step"] == pytest.approx(0.9 / 16, rel=1e-12)
+
+
 def test_evaluate_counts_first_episode_only():
     base = make_env("dungeon_quest", role="teacher", batch_size=[2])
     # 100 steps: row 0 succeeds at step 16 and is reset; the rest must not count.

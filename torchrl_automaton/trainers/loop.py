@@ -117,8 +117,10 @@ def evaluate(env: EnvBase, policy: TensorDictModuleBase | Callable[[TensorDictBa
         reward_key = "env_reward" if "env_reward" in nxt else "reward"
     elif reward_key not in nxt:
         raise ValueError(f"reward_key {reward_key!r} is not in the rollout's 'next' entries {sorted(nxt.keys())}")
-    reward = nxt.get(reward_key).reshape(M, -1).float()
-    steps = in_episode.sum(1).float()
+    # float64 means: 9 successes in 10 episodes is 0.9, not float32(0.9) = 0.8999999761581421
+    # (which a "≥ 90% success" threshold would miss).
+    reward = nxt.get(reward_key).reshape(M, -1).double()
+    steps = in_episode.sum(1).double()
     returns = (reward * in_episode).sum(1)
     success = nxt.get("success", None)
     automaton = find_automaton_transform(env)
@@ -130,7 +132,7 @@ def evaluate(env: EnvBase, policy: TensorDictModuleBase | Callable[[TensorDictBa
     else:
         succeeded = (success.reshape(M, -1) & done & in_episode).any(1)
     return {
-        "success_rate": float(succeeded.float().mean()),
+        "success_rate": float(succeeded.double().mean()),
         "reward_per_episode": float(returns.mean()),
         "steps_per_episode": float(steps.mean()),
         "reward_per_step": float((returns / steps).mean()),
