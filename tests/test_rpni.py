@@ -1,4 +1,5 @@
 import copy
+import os
 import random
 import subprocess
 import sys
@@ -112,8 +113,10 @@ def test_result_is_independent_of_hash_seed():
         "print(rpni([(s, {0: 'n', 1: 'a', 2: 'd'}[l[-1]] == 'a') for s, l in random_strings(t, 200, 9, 1)],"
         " 3).to_json())"
     )
+    # PYTHONPATH passes through: run from a worktree (or a mutation copy), the child imports that tree
+    path = {"PYTHONPATH": os.environ["PYTHONPATH"]} if "PYTHONPATH" in os.environ else {}
     outputs = {subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True,
-                              env={"PYTHONHASHSEED": str(h), "PATH": ""}).stdout for h in (1, 12345)}
+                              env={"PYTHONHASHSEED": str(h), "PATH": "", **path}).stdout for h in (1, 12345)}
     assert len(outputs) == 1
 
 
