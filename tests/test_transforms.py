@@ -383,9 +383,12 @@ def test_offline_relabelling_equals_online(batch):
     online = env.rollout(40, break_when_any_done=False)
     assert online["next", "done"].any()
     offline = make()(strip(online))
+    # relabelling data collected through the transform changes nothing: its env_reward is kept
+    again = make()(online.clone())
     for key in ("automaton_state", "automaton_onehot", ("next", "automaton_state"), ("next", "automaton_onehot"),
                 ("next", "reward"), ("next", "env_reward"), ("next", "done"), ("next", "terminated")):
         assert torch.equal(offline[key], online[key]), key
+        assert torch.equal(again[key], online[key]), key
     # A collector batch that starts mid-episode carries its first ω at the root.
     later = strip(online[..., 13:], keep_start=True)
     relabelled = make()(later)

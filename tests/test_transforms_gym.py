@@ -181,6 +181,9 @@ def test_labeling_transform_validates_fn_output():
         env(lambda obs: obs.argmax(-1).float()).rollout(2)
     with pytest.raises(ValueError, match=r"expected \[0, 3\)"):
         env(lambda obs: obs.argmax(-1) + 5).rollout(2)
+    with pytest.raises(ValueError, match=r"symbols in \[3, 3\], expected \[0, 3\)"):  # Σ itself is out
+        env(lambda obs: torch.full_like(obs.argmax(-1), 3)).rollout(2)
+    assert env(lambda obs: torch.full_like(obs.argmax(-1), 2)).rollout(2)["next", "label"].tolist() == [2, 2]
     with pytest.raises(ValueError, match="shape"):
         env(lambda obs: obs).rollout(2)
     with pytest.raises(ValueError, match="reads 'pixels'"):
