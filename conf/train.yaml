@@ -14,7 +14,7 @@ distill: true             # distil the teacher's Q_avg into the student (baselin
 distill_rho: 0.99         # β = ρ^η: the teacher's weight decays with the student's visits of (ω, σ)
 distill_init: true        # start from the teacher (paper §4.3): qlearning table from Q_avg, ddpg/td3 critic+actor prior, dqn Q prior (student_abstracted only)
 dfa_source: learned       # learned (RPNI) | ground_truth (ablation)
-teacher_method: planning  # planning (value iteration in surrogate ⊗ DFA) | qlearning (the paper's: teacher.* below)
+teacher_method: qlearning # qlearning (the paper's: teacher.* below) | planning (value iteration in surrogate ⊗ DFA)
 teacher_gap_warning: 0.01 # warn when the teacher's exact success is this far below the surrogate's optimum
 dataset:
   episodes: 2000          # student-env episodes for RPNI (and the surrogate when abstracted)
@@ -26,7 +26,7 @@ surrogate:
   episodes: 2000          # teacher-map episodes when env.surrogate_source=teacher_env
   alpha: 0.0              # Laplace smoothing of the counts
   support: observed       # all | observed
-teacher:                  # tabular Q-learning in surrogate ⊗ DFA (planning: γ, and total_frames of ε=eps_end experience)
+teacher:                  # tabular Q-learning in surrogate ⊗ DFA (planning uses γ, and total_frames of ε=eps_end experience)
   algo: qlearning
   total_frames: ${env.teacher_frames}
   target_update: none

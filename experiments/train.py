@@ -143,8 +143,8 @@ class Config:
     distill_rho: float = 0.99
     distill_init: bool = True
     dfa_source: str = "learned"
-    # The schema's default is the method of runs made before the field existed (skip_done
-    # matches a stored config without it only at this default); conf/train.yaml picks planning.
+    # The method of runs made before the field existed: skip_done matches a stored config
+    # without it only at this default.
     teacher_method: str = "qlearning"
     teacher_gap_warning: float = 0.01
     dataset: DatasetConfig = field(default_factory=DatasetConfig)

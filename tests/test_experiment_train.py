@@ -59,16 +59,14 @@ def test_whole_pipeline_writes_every_artifact_and_is_reproducible(tiny_run, tmp_
     assert 0.0 <= summary["teacher"]["success_exact"] <= summary["teacher"]["success_optimal"] <= 1.0
     student = torch.load(out / "student.pt", weights_only=True)
     assert student["config"]["baseline"] == "distill" and student["config"]["algo"] == "qlearning"
-    student_rows, teacher_rows = read_csv(out / "student_metrics.csv"), read_csv(out / "teacher_metrics.csv")
-    assert student_rows[0]["frames"] == 0 and student_rows[-1]["frames"] == 2048
-    assert [row["frames"] for row in teacher_rows] == [0]  # planned, not learned: one greedy evaluation
-    for rows in (student_rows, teacher_rows):
+    for name in ("teacher_metrics.csv", "student_metrics.csv"):
+        rows = read_csv(out / name)
+        assert rows[0]["frames"] == 0 and rows[-1]["frames"] == 2048
         assert {"success_rate", "reward_per_episode", "steps_per_episode", "reward_per_step"} <= set(rows[0])
     assert summary["student"]["frames"] == 2048
-    assert summary["student"]["success_rate"] == student_rows[-1]["success_rate"]
-    for figure in ("dfa.png", "curves.png"):
+    assert summary["student"]["success_rate"] == read_csv(out / "student_metrics.csv")[-1]["success_rate"]
+    for figure in ("dfa.png", "curves.png", "teacher_curves.png"):
         assert (out / figure).read_bytes()[:4] == b"\x89PNG", figure
-    assert not (out / "teacher_curves.png").exists()  # one evaluation makes no curve
     assert set(json.loads((out / "timings.json").read_text())) == {"collect", "rpni", "surrogate", "teacher",
                                                                   "student"}
     # the torchrl CSVLogger's own files
