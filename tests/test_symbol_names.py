@@ -106,3 +106,18 @@ def test_a_dfa_file_that_is_no_task_automaton_is_refused(tmp_path, edit, message
     with pytest.raises(ValueError, match=f"dfa_path=.*{message}"):
         run_pipeline(tmp_path / "run", f"dfa_path={path}")
     assert not (tmp_path / "run" / "dataset").exists()
+
+
+def test_a_dataset_whose_names_are_permuted_is_refused_by_the_env(tmp_path):
+    from torchrl_automaton.data import OfflineDataset, collect_dataset
+
+    data = collect_dataset("dungeon_quest", "student", num_episodes=8, batch_size=8, seed=0)
+    data.save(tmp_path / "d")
+    meta = json.loads((tmp_path / "d" / "meta.json").read_text())
+    meta["alphabet"][1], meta["alphabet"][2] = meta["alphabet"][2], meta["alphabet"][1]  # key ↔ chest
+    (tmp_path / "d" / "meta.json").write_text(json.dumps(meta))
+    OfflineDataset.load(tmp_path / "d")  # a dataset on its own may name its symbols as it likes
+    with pytest.raises(ValueError, match="alphabet .*'chest', 'key'.* does not match"):
+        OfflineDataset.load(tmp_path / "d", env=make_env("dungeon_quest"))
+    with pytest.raises(ValueError, match="does not match"):
+        run_pipeline(tmp_path / "run", f"dataset_path={tmp_path / 'd'}")
