@@ -70,7 +70,7 @@ def test_traces_feed_rpni_and_recover_an_ordered_task():
     first = torch.where(terminal.any(1), terminal.float().argmax(1) + 1, torch.full((400,), 12))
     final = states.gather(1, (first - 1).unsqueeze(1)).squeeze(1)
     ends = torch.where(task.accepting[final], S, torch.where(task.dead[final], F, T))
-    learned = rpni(episode_traces(labels, first, ends), alphabet_size=3)
+    learned = rpni(episode_traces(labels, first, ends), alphabet_size=3, alphabet=task.alphabet)
     assert learned.equivalent(task) is None
 
 
