@@ -89,12 +89,16 @@ def env_teacher_lr(env: str) -> float:
 def method_name(config: dict) -> str:
     """The method and any deviation from the defaults that changes it (ablations)."""
     name = config["baseline"]
+    defaults = train_schema()  # for runs made before a field existed, and to tell a deviation
+    # runs made before transfer existed used the paper's (the schema's default), named "distill"
+    transfer = config.get("transfer", defaults.transfer) if config["distill"] else None
     if config["baseline"] == "automaton":
-        name = "distill" if config["distill"] else "no_distill"
+        name = {None: "no_distill", "paper": "distill"}.get(transfer, transfer)
+    elif transfer is not None:
+        name = f"{name} + {transfer}"
     variants = []
     if config["baseline"] in ("automaton", "crm") and config["dfa_source"] == "ground_truth":
         variants.append("true DFA")
-    defaults = train_schema()  # for runs made before a field existed, and to tell a deviation
     # runs made before teacher_method existed had the Q-learning teacher (the schema's default)
     planned = config.get("teacher_method", defaults.teacher_method) == "planning"
     if config["distill"] and planned:
@@ -111,6 +115,13 @@ def method_name(config: dict) -> str:
                "dqn": "no prior" if lifted else None}.get(config["algo"]["algo"])
     if config["distill"] and not config.get("distill_init", defaults.distill_init) and no_init:
         variants.append(no_init)
+    if config["distill"] and source_role(config["env"].get("surrogate_source", defaults.env.surrogate_source)) \
+            == "teacher":
+        variants.append("teacher map")
+    if config.get("student_reward", defaults.student_reward) == "env":
+        variants.append("env reward")
+    if config["distill"] and config.get("transfer_epsilon") is not None:
+        variants.append(f"ε₀={config['transfer_epsilon']}")
     if not config["env"].get("shaping", defaults.env.shaping):
         variants.append("no shaping")
     return name + (f" ({', '.join(variants)})" if variants else "")

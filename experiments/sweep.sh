@@ -29,11 +29,29 @@ multirun() {  # multirun PART OVERRIDES...: one Hydra multirun into $SWEEPS/PART
         hydra/launcher=joblib hydra.launcher.n_jobs="$JOBS" hydra.sweep.dir="$SWEEPS/$part"
 }
 
-methods() {  # methods PART ENV ALGO SEEDS: the five methods of the comparison
+methods() {  # methods PART ENV ALGO SEEDS: the methods of the comparison
     local part=$1 env=$2 algo=$3 seeds=$4
-    multirun "$part/automaton" env="$env" algo="$algo" seed="$seeds" distill=true,false
+    multirun "$part/automaton" env="$env" algo="$algo" seed="$seeds" distill=false
     multirun "$part/baselines" env="$env" algo="$algo" seed="$seeds" distill=false baseline=qas,crm
-    multirun "$part/true_dfa" env="$env" algo="$algo" seed="$seeds" distill=true dfa_source=ground_truth
+    # The transfer modes with the planned teacher in the student-abstracted surrogate (the defaults),
+    # alone and with CRM.
+    multirun "$part/transfer" env="$env" algo="$algo" seed="$seeds" distill=true transfer=lifted,advice
+    multirun "$part/crm_transfer" env="$env" algo="$algo" seed="$seeds" distill=true baseline=crm \
+        transfer=lifted,advice
+    # The paper's method as written: the Q-learning teacher in the surrogate of the paper's
+    # setting (the teacher map where the domain has one), with the product reward (the rows of
+    # $part/automaton/*distill=True*, made before transfer modes existed, are these runs: same
+    # config, same numbers) and with the env's own reward (the paper's and the reference code's
+    # student setting).
+    multirun "$part/paper" env="$env" algo="$algo" seed="$seeds" distill=true transfer=paper \
+        teacher_method=qlearning env.surrogate_source="$(paper_surrogate "$env")" student_reward=env
+}
+
+paper_surrogate() {  # the surrogate of the paper's setting for ENV (Appendix A's teacher maps)
+    case $1 in
+        dungeon_quest|dungeon_quest_continuous) echo student_abstracted ;;
+        *) echo teacher_env ;;
+    esac
 }
 
 part() {

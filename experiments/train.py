@@ -67,7 +67,9 @@ from torchrl_automaton.objectives import (
     fit_critic_prior,
     fit_q_prior,
     init_table_from_automaton_q,
+    lift_teacher_table,
     planned_experience,
+    teacher_state_values,
     value_iteration,
 )
 from torchrl_automaton.pipeline import RunDirectory, RunRecord, differences, digest, provenance
@@ -85,9 +87,14 @@ from torchrl_automaton.trainers import (
 )
 from torchrl_automaton.trainers.config import MAX_SEED
 from torchrl_automaton.trainers.curves import plot_runs
+from torchrl_automaton.transforms import PotentialAdvice
 
 BASELINES = ("automaton", "crm", "no_automaton", "qas")
 TEACHER_METHODS = ("planning", "qlearning")
+# paper: §4.3's Q_avg blend + init; lifted: the teacher's table through φ_s as the start;
+# advice: potential-based advice Φ = V_T(φ_s(s), ω) in the reward (docs/distillation.md)
+TRANSFERS = ("paper", "lifted", "advice")
+STUDENT_REWARDS = ("product", "env")
 # The planned teacher's experience runs this many surrogate episodes side by side: 20k frames in
 # 79 batched steps (16 rows took 3 s of TorchRL step overhead), ~2 episodes per row at the
 # surrogates' time limits.
@@ -100,6 +107,9 @@ DISTILLATION_LOSSES = {"qlearning": DistillationDQNLoss, "dqn": DistillationDQNL
 
 # `eps_frames: ${fraction:${.total_frames},0.5}` in the algo configs.
 OmegaConf.register_new_resolver("fraction", lambda total, share: int(total * share), replace=True)
+# The run directory names the transfer mode only where there is a teacher.
+OmegaConf.register_new_resolver("transfer_tag", lambda distill, transfer: f"-{transfer}" if distill else "",
+                                replace=True)
 
 
 @dataclass
@@ -109,7 +119,7 @@ class EnvConfig:
     step_cost: float = 0.01                # product-reward cost per non-terminal step
     shaping: bool = True                   # product reward: potential shaping from the DFA
     random_start: bool = False             # training rows start anywhere (evaluation: the map's start)
-    surrogate_source: str = "teacher_env"  # teacher_env | student_abstracted
+    surrogate_source: str = "student_abstracted"  # student_abstracted | teacher_env
     factor: int = 2                        # φ_s of student_abstracted (grid coarsening)
     grid_shape: list[int] = field(default_factory=lambda: [5, 5])  # φ_s of a continuous env
     teacher_frames: int = 20_000
@@ -143,8 +153,11 @@ class Config:
     distill_rho: float = 0.99
     distill_init: bool = True
     dfa_source: str = "learned"
-    # The method of runs made before the field existed: skip_done matches a stored config
-    # without it only at this default.
+    # The methods of runs made before these fields existed: skip_done matches a stored config
+    # without them only at these defaults (conf/train.yaml sets today's).
+    transfer: str = "paper"
+    student_reward: str = "product"
+    transfer_epsilon: float | None = None
     teacher_method: str = "qlearning"
     teacher_gap_warning: float = 0.01
     dataset: DatasetConfig = field(default_factory=DatasetConfig)
@@ -174,6 +187,8 @@ def check(cfg: Config, env_group: str | None = None, overrides: Sequence[str] = 
     for name, value, choices in (("baseline", cfg.baseline, BASELINES), ("dfa_source", cfg.dfa_source, DFA_SOURCES),
                                  ("logger", cfg.logger, LOGGERS), ("env.name", cfg.env.name, ENV_NAMES),
                                  ("teacher_method", cfg.teacher_method, TEACHER_METHODS),
+                                 ("transfer", cfg.transfer, TRANSFERS),
+                                 ("student_reward", cfg.student_reward, STUDENT_REWARDS),
                                  ("env.surrogate_source", cfg.env.surrogate_source, SURROGATE_SOURCES),
                                  ("surrogate.support", cfg.surrogate.support, ("all", "observed"))):
         if value not in choices:
@@ -217,9 +232,31 @@ def check(cfg: Config, env_group: str | None = None, overrides: Sequence[str] = 
                              "env.grid_shape)")
     if cfg.stop_after is not None and cfg.stop_after not in STAGES[:-1]:
         raise ValueError(f"stop_after must be one of {list(STAGES[:-1])} or null, got {cfg.stop_after!r}")
-    if cfg.distill and cfg.baseline != "automaton":
-        raise ValueError(f"distill=true distils into the automaton student; baseline={cfg.baseline!r} needs "
+    if cfg.distill and cfg.baseline not in ("automaton", "crm"):
+        raise ValueError(f"distill=true transfers into an automaton student; baseline={cfg.baseline!r} needs "
                          "distill=false")
+    if cfg.distill and cfg.baseline == "crm" and cfg.transfer == "paper":
+        raise ValueError("transfer=paper blends Q_avg into the automaton student's targets; with baseline=crm use "
+                         "transfer=lifted or transfer=advice (or distill=false)")
+    if cfg.transfer_epsilon is not None and not (math.isfinite(cfg.transfer_epsilon)
+                                                 and 0.0 <= cfg.transfer_epsilon <= 1.0):
+        raise ValueError(f"transfer_epsilon must be null or a number in [0, 1], got {cfg.transfer_epsilon}")
+    if cfg.distill and cfg.transfer != "paper":
+        paper_only = [k for k in override_keys(overrides) if k in ("distill_rho", "distill_init")]
+        if paper_only:
+            raise ValueError(f"{paper_only} configure transfer=paper (the Q_avg blend and its init); "
+                             f"transfer={cfg.transfer!r} does not read them")
+        if source_role(cfg.env.surrogate_source) != "student":
+            raise ValueError(f"transfer={cfg.transfer!r} maps student states to the teacher's through φ_s: it needs "
+                             "env.surrogate_source=student_abstracted, got "
+                             f"{cfg.env.surrogate_source!r} (or use transfer=paper)")
+    if cfg.student_reward == "env":
+        if cfg.baseline not in ("automaton",):
+            raise ValueError(f"student_reward=env is the automaton student's setting (the env's reward, ω in the "
+                             f"state); baseline={cfg.baseline!r} defines its own reward")
+        if cfg.distill and cfg.transfer != "paper":
+            raise ValueError(f"student_reward=env is the paper's student setting; use it with transfer=paper, not "
+                             f"transfer={cfg.transfer!r}")
     if cfg.baseline in ("no_automaton", "qas") and cfg.dfa_source != "learned":
         raise ValueError(f"baseline={cfg.baseline!r} uses no automaton; dfa_source does not apply")
     if (cfg.distill and cfg.distill_init and cfg.algo.algo in ("ddpg", "td3")
@@ -282,12 +319,15 @@ def run_identity(config: Any) -> Any:
     """``config`` without ``env.frames``, for ``same_run``: it holds every algo's budget, and this
     run's own is already resolved into ``algo.total_frames``; another algo's budget changes
     nothing here (a DQN budget raised once made a sweep redo finished tabular runs). Without
-    distillation there is no teacher, so ``teacher_method`` changes nothing either."""
+    distillation there is no surrogate and no teacher, so their settings (and the transfer's)
+    change nothing either."""
     if not isinstance(config, dict) or not isinstance(config.get("env"), dict):
         return config
-    teacherless = {"teacher_method"} if config.get("distill") is False else set()
-    return {**{k: v for k, v in config.items() if k not in teacherless},
-            "env": {k: v for k, v in config["env"].items() if k != "frames"}}
+    teacherless = config.get("distill") is False
+    skip = {"teacher_method", "transfer", "transfer_epsilon", "teacher", "surrogate"} if teacherless else set()
+    skip_env = {"frames"} | ({"surrogate_source", "teacher_frames", "teacher_lr"} if teacherless else set())
+    return {**{k: v for k, v in config.items() if k not in skip},
+            "env": {k: v for k, v in config["env"].items() if k not in skip_env}}
 
 
 def code_version(root: Path = Path(__file__).resolve().parent.parent) -> dict[str, Any]:
@@ -583,9 +623,22 @@ def run_stages(cfg: Config, out: Path) -> dict:
     # 5. the student in the real env
     if "student" in stages:
         start = time.perf_counter()
-        trainer_baseline = {"automaton": "distill" if cfg.distill else "no_distill"}.get(cfg.baseline, cfg.baseline)
+        paper = cfg.distill and cfg.transfer == "paper"
+        trainer_baseline = {"automaton": "distill" if paper else "no_distill"}.get(cfg.baseline, cfg.baseline)
+        # A student that starts from the teacher's values may explore less (transfer_epsilon).
+        # A teacher_env surrogate's states are another map's cells: no φ_s to fit a DQN prior through.
+        liftable = cfg.algo.algo != "dqn" or source_role(cfg.env.surrogate_source) == "student"
+        lifted = cfg.distill and cfg.transfer == "lifted"
+        prior = lifted or (paper and cfg.distill_init and liftable)
+        exploration = {"eps_init": cfg.transfer_epsilon} if prior and cfg.transfer_epsilon is not None else {}
         student_cfg = dataclasses.replace(OmegaConf.to_object(cfg.algo), baseline=trainer_baseline, seed=cfg.seed,
-                                          progress=cfg.progress)
+                                          progress=cfg.progress, **exploration)
+        advice = None
+        if cfg.distill and cfg.transfer == "advice":
+            advice = PotentialAdvice(teacher_state_values(teacher.table), student_cfg.gamma,
+                                     model.state_abstraction())
+            summary["advice"] = {"potential_min": round(float(advice.potential.min()), 6),
+                                 "potential_max": round(float(advice.potential.max()), 6)}
 
         def student_env(batch_size: int, seed: int):
             # Only the training rows start anywhere; evaluation (seed + 1) starts at the map's start.
@@ -593,21 +646,26 @@ def run_stages(cfg: Config, out: Path) -> dict:
             base = make_env(cfg.env.name, batch_size=[batch_size], seed=seed, **env_kwargs, **start_anywhere)
             if not automaton_method:
                 return make_agent_env(base, student_cfg)
-            return make_agent_env(base, student_cfg, dfa, step_cost=cfg.env.step_cost,
+            if cfg.student_reward == "env":  # the paper's student: the env's own reward, ω in the state
+                return make_agent_env(base, student_cfg, dfa, product_reward=False)
+            return make_agent_env(base, student_cfg, dfa, advice=None if advice is None else advice.clone(),
+                                  step_cost=cfg.env.step_cost,
                                   shaping=cfg.env.shaping)
 
         loss_cls, loss_kwargs = None, None
-        if cfg.distill:
+        if paper:
             loss_cls = DISTILLATION_LOSSES[student_cfg.algo]
             loss_kwargs = {"automaton_q": automaton_q, "rho": cfg.distill_rho}
         torch.manual_seed(student_cfg.seed)
         env = student_env(student_cfg.num_envs, student_cfg.seed)
         agent = build_agent(env, student_cfg, loss_cls=loss_cls, loss_kwargs=loss_kwargs)
-        if cfg.distill and cfg.distill_init and student_cfg.algo == "qlearning":
+        if lifted and student_cfg.algo == "qlearning":
+            # The teacher's table through φ_s: Q[s, ω, a] = Q_T[φ_s(s), ω, a].
+            lift_teacher_table(agent.policy[0].module, teacher.table, model.state_abstraction())
+        elif paper and cfg.distill_init and student_cfg.algo == "qlearning":
             # Paper §4.3: the student's Q-table starts from the teacher's automaton-level values.
             init_table_from_automaton_q(agent.policy[0].module, automaton_q)
-        elif cfg.distill and cfg.distill_init and (student_cfg.algo in ("ddpg", "td3") or (
-                student_cfg.algo == "dqn" and source_role(cfg.env.surrogate_source) == "student")):
+        elif prior and student_cfg.algo != "qlearning":
             # The network students start from the teacher's table lifted through φ_s (and φ_a): a DQN
             # network fitted to it, an actor-critic's critic fitted to it and its actor greedy on that.
             # A teacher_env surrogate's states are another map's cells, with no φ_s to lift through

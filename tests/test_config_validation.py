@@ -67,3 +67,35 @@ def test_the_command_line_is_checked_before_any_stage(tmp_path):
     result = run(*TINY, "env.grid_shape=[3,3]", "distill_rho=nan", f"hydra.run.dir={tmp_path}", check=False)
     assert result.returncode != 0 and "distill_rho" in result.stderr
     assert "[collect]" not in result.stdout and not (tmp_path / "dataset").exists()
+
+
+@pytest.mark.parametrize("overrides, message", [
+    (("transfer=distil",), "transfer must be one of"),
+    (("student_reward=shaped",), "student_reward must be one of"),
+    (("transfer_epsilon=1.5",), "transfer_epsilon must be null or a number in"),
+    (("transfer=lifted", "env.surrogate_source=teacher_env"), "transfer='lifted' maps student states"),
+    (("transfer=advice", "env.surrogate_source=teacher_env"), "transfer='advice' maps student states"),
+    (("transfer=paper", "baseline=crm"), "with baseline=crm use transfer=lifted or transfer=advice"),
+    (("transfer=lifted", "baseline=qas"), "baseline='qas' needs distill=false"),
+    (("student_reward=env", "baseline=crm", "distill=false"), "student_reward=env is the automaton student's"),
+    (("student_reward=env", "transfer=advice"), "use it with transfer=paper"),
+])
+def test_bad_transfer_settings_are_refused(overrides, message):
+    module, cfg = compose(*TINY, *overrides)
+    with pytest.raises(ValueError, match=message):
+        module.check(cfg, overrides=list(overrides))
+
+
+@pytest.mark.parametrize("option", ["distill_rho=0.5", "distill_init=false"])
+def test_paper_options_are_refused_with_another_transfer(option):
+    module, cfg = compose(*TINY, "transfer=lifted", option)
+    with pytest.raises(ValueError, match="configure transfer=paper"):
+        module.check(cfg, overrides=["transfer=lifted", option])
+    module.check(*compose(*TINY, "transfer=paper", option)[1:], overrides=["transfer=paper", option])
+
+
+@pytest.mark.parametrize("overrides", [("transfer=lifted", "baseline=crm"), ("transfer=advice", "baseline=crm"),
+                                       ("transfer=paper", "student_reward=env"), ("transfer_epsilon=0.3",)])
+def test_the_transfer_combinations_that_exist_pass(overrides):
+    module, cfg = compose(*TINY, *overrides)
+    module.check(cfg, overrides=list(overrides))

@@ -142,7 +142,9 @@ def test_method_names_spell_out_ablations():
     assert report.method_name({**base, "baseline": "qas", "distill": False}) == "qas"
     assert report.method_name({**base, "distill_init": False}) == "distill (no table init)"
     assert report.method_name({**base, "distill_init": False, "algo": {"algo": "td3"}}) == "distill (no prior)"
-    assert report.method_name({**base, "distill_init": False, "algo": {"algo": "dqn"}}) == "distill"
+    teacher_map = {"surrogate_source": "teacher_env"}
+    assert report.method_name({**base, "distill_init": False, "algo": {"algo": "dqn"}, "env": teacher_map}) == \
+        "distill (teacher map)"
     lifted = {**base, "algo": {"algo": "dqn"}, "env": {"surrogate_source": "student_abstracted"}}
     assert report.method_name({**lifted, "distill_init": False}) == "distill (no prior)"
     # a teacher α other than the one the env's config sets (conf/env/dungeon_quest.yaml: 0.1)
@@ -157,6 +159,22 @@ def test_method_names_spell_out_ablations():
         "distill (planned teacher)"
     assert report.method_name({**base, "teacher_method": "qlearning"}) == "distill"
     assert report.method_name({**base, "distill": False, "teacher_method": "planning"}) == "no_distill"
+
+
+def test_method_names_say_the_transfer_mode_and_its_setting():
+    base = {"baseline": "automaton", "distill": True, "dfa_source": "learned", "algo": {"algo": "qlearning"},
+            "env": {"shaping": True, "surrogate_source": "student_abstracted"}, "teacher_method": "planning"}
+    assert report.method_name({**base, "transfer": "lifted"}) == "lifted (planned teacher)"
+    assert report.method_name({**base, "transfer": "advice", "baseline": "crm"}) == "crm + advice (planned teacher)"
+    assert report.method_name({**base, "transfer": "paper"}) == "distill (planned teacher)"
+    assert report.method_name({**base, "transfer": "advice", "distill": False, "baseline": "crm"}) == "crm"
+    paper = {**base, "transfer": "paper", "teacher_method": "qlearning", "student_reward": "env",
+             "env": {"shaping": True, "surrogate_source": "teacher_env"}}
+    assert report.method_name(paper) == "distill (teacher map, env reward)"
+    assert report.method_name({**base, "transfer": "lifted", "transfer_epsilon": 0.3}) == \
+        "lifted (planned teacher, ε₀=0.3)"
+    # a run made before transfer existed is the paper's method
+    assert report.method_name({k: v for k, v in base.items() if k != "teacher_method"}) == "distill"
 
 
 def test_offline_frames_add_the_teacher_maps_frames_and_only_those():

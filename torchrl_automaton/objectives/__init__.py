@@ -5,8 +5,9 @@ TorchRL loss's TD target with it; ``DistillationDQNLoss`` / ``DistillationDDPGLo
 ``DistillationTD3Loss`` are TorchRL's losses with that estimator installed. The student starts
 from prior knowledge: a tabular one from ``Q_avg`` (``init_table_from_automaton_q``), a DDPG/TD3
 critic from the teacher's lifted table (``fit_critic_prior``) and its actor greedy on that
-critic (``fit_actor_prior``), a DQN network from the same table (``fit_q_prior``). The planned
-teacher solves surrogate ⊗ DFA by ``value_iteration``. See ``docs/distillation.md``.
+critic (``fit_actor_prior``), a DQN network from the same table (``fit_q_prior``). The lifted
+start puts the teacher's table through φ_s into a tabular student (``lift_teacher_table``).
+The planned teacher solves surrogate ⊗ DFA by ``value_iteration``. See ``docs/distillation.md``.
 """
 
 from torchrl_automaton.objectives.automaton_q import AutomatonQ
@@ -23,6 +24,7 @@ from torchrl_automaton.objectives.distillation import (
     DistillationTD3Loss,
     init_table_from_automaton_q,
 )
+from torchrl_automaton.objectives.lift import lift_teacher_table
 from torchrl_automaton.objectives.value_iteration import planned_experience, value_iteration
 
 __all__ = [
@@ -35,6 +37,7 @@ __all__ = [
     "fit_critic_prior",
     "fit_q_prior",
     "init_table_from_automaton_q",
+    "lift_teacher_table",
     "planned_experience",
     "teacher_state_values",
     "value_iteration",

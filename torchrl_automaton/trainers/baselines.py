@@ -7,28 +7,38 @@ and ``qas`` see the env as it is (its own reward); ``qas`` also reads ``task_fla
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import torch
 from tensordict import TensorDictBase
-from torchrl.envs import Compose, EnvBase, TransformedEnv
+from torchrl.envs import Compose, EnvBase, Transform, TransformedEnv
 
 from torchrl_automaton.automata import DFA
 from torchrl_automaton.trainers.config import TrainConfig
 from torchrl_automaton.transforms import AutomatonTransform
 
-__all__ = ["AUTOMATON_BASELINES", "counterfactual_transitions", "find_automaton_transform", "make_agent_env"]
+__all__ = [
+    "AUTOMATON_BASELINES",
+    "counterfactual_transitions",
+    "find_automaton_transform",
+    "make_agent_env",
+    "reward_transforms_after",
+]
 
 #: baselines whose agent sees ω and learns from the product reward
 AUTOMATON_BASELINES: tuple[str, ...] = ("distill", "no_distill", "crm")
 
 
-def make_agent_env(env: EnvBase, cfg: TrainConfig, dfa: DFA | None = None, **transform_kwargs: Any) -> EnvBase:
+def make_agent_env(env: EnvBase, cfg: TrainConfig, dfa: DFA | None = None, *, advice: Transform | None = None,
+                   **transform_kwargs: Any) -> EnvBase:
     """Wrap a benchmark/surrogate env for ``cfg.baseline``.
 
     Automaton baselines get ``AutomatonTransform(dfa, onehot=True, product_reward=True,
-    gamma=cfg.gamma, **transform_kwargs)``; ``no_automaton`` and ``qas`` get ``env`` unchanged
-    (and refuse a ``dfa``, which they would silently ignore).
+    gamma=cfg.gamma, **transform_kwargs)``, followed by ``advice`` (a reward transform such as
+    :class:`~torchrl_automaton.transforms.PotentialAdvice`) when given; ``no_automaton`` and
+    ``qas`` get ``env`` unchanged (and refuse a ``dfa`` or ``advice``, which they would
+    silently ignore).
 
     Example:
         >>> from torchrl_automaton.envs import make_env
@@ -49,8 +59,9 @@ def make_agent_env(env: EnvBase, cfg: TrainConfig, dfa: DFA | None = None, **tra
             raise ValueError(f"baseline {cfg.baseline!r} needs a dfa (a learned one, or env.task_dfa() for the "
                              "ground truth)")
         kwargs = {"onehot": True, "product_reward": True, "gamma": cfg.gamma} | transform_kwargs
-        return TransformedEnv(env, AutomatonTransform(dfa, **kwargs))
-    if dfa is not None or transform_kwargs:
+        automaton = AutomatonTransform(dfa, **kwargs)
+        return TransformedEnv(env, automaton if advice is None else Compose(automaton, advice))
+    if dfa is not None or advice is not None or transform_kwargs:
         raise ValueError(f"baseline {cfg.baseline!r} uses the env's own reward and no automaton; "
                          "got a dfa/transform options it would ignore")
     return env
@@ -74,7 +85,8 @@ def find_automaton_transform(env: EnvBase) -> AutomatonTransform | None:
     return None
 
 
-def counterfactual_transitions(batch: TensorDictBase, automaton: AutomatonTransform) -> TensorDictBase:
+def counterfactual_transitions(batch: TensorDictBase, automaton: AutomatonTransform,
+                               reward_transforms: Sequence[Transform] = ()) -> TensorDictBase:
     """Counterfactual reward-machine experience (CRM, Toro Icarte et al. 2018/2022).
 
     For each of the B real transitions ``(s, ω, a, σ, s')`` of a flat ``batch`` ``[B]``, emit one
@@ -83,10 +95,13 @@ def counterfactual_transitions(batch: TensorDictBase, automaton: AutomatonTransf
     result is ``[|Ω|·B]``, ω̃-major (rows ``q·B … q·B + B − 1`` use ω̃ = q), and contains the
     real transitions themselves (at ω̃ = the real ω).
 
-    Reward terms added after the automaton (a reward transform placed after it in the env)
-    are kept: every row gets the product reward of its ``(ω̃, σ)`` plus the real reward's
-    difference to the product reward of the real ``(ω, σ)``. A term that depends on ω itself
-    would have to be recomputed per row; such a term is not supported here.
+    Reward terms added after the automaton are kept. The ``reward_transforms`` (the
+    transforms after the automaton that write the reward, :func:`reward_transforms_after`;
+    e.g. :class:`~torchrl_automaton.transforms.PotentialAdvice`, whose advice depends on ω) are
+    recomputed on every row by their ``_step``, with the row's ω̃, ``δ(ω̃, σ)`` and termination,
+    in order. Whatever else the real reward holds beyond the product reward of the real
+    ``(ω, σ)`` passed through those transforms (a term added outside the env's transforms) is
+    added to every row unchanged.
 
     Termination: the automaton's flag of ``(ω̃, σ)`` OR-ed with the *env's own* termination,
     which the product env does not store separately; it is recovered as "terminated although
@@ -98,6 +113,9 @@ def counterfactual_transitions(batch: TensorDictBase, automaton: AutomatonTransf
             terminated / done / automaton_state)`` (and ``automaton_onehot`` if the transform
             writes it), as a collector over env ⊗ ``automaton`` produces them.
         automaton: the env's :class:`AutomatonTransform` (its reward and termination tables).
+        reward_transforms: transforms to recompute per row, applied in order to the product
+            reward (each is called as ``t._step(rows, rows["next"])``, so it must be a pure
+            function of the transition, as reward transforms are).
 
     Example:
         >>> import torch
@@ -144,15 +162,47 @@ def counterfactual_transitions(batch: TensorDictBase, automaton: AutomatonTransf
     if automaton.onehot:
         out.set(keys.automaton_onehot, automaton.onehot_table[omega])
         out.set(("next", keys.automaton_onehot), automaton.onehot_table[nxt_omega])
-    if automaton.product_reward:
-        # Reward terms that transforms after the automaton added (the real reward minus the
-        # product reward of the real (ω, σ)) are kept on every counterfactual row.
-        reward = batch.get(("next", keys.reward))
-        added = reward.reshape(B) - automaton.reward_table[omega_real * S + sigma].to(reward.dtype)
-        cf_reward = automaton.reward_table[flat].to(reward.dtype) + added.repeat(Q)
-        out.set(("next", keys.reward), cf_reward.reshape(Q * B, *reward.shape[1:]))
     term = (automaton.terminal_table[flat] | env_term.repeat(Q)).reshape(Q * B, *terminated.shape[1:])
     out.set(("next", keys.terminated), term)
     done = term if truncated is None else term | truncated.repeat(Q, *([1] * (truncated.ndim - 1)))
     out.set(("next", keys.done), done.reshape(out.get(("next", keys.done)).shape))
+    if automaton.product_reward:
+        reward = batch.get(("next", keys.reward))
+        cf_reward = automaton.reward_table[flat].to(reward.dtype).reshape(Q * B, *reward.shape[1:])
+        out.set(("next", keys.reward), cf_reward)
+        for transform in reward_transforms:
+            transform._step(out, out.get("next"))
+        # The real rows recomputed must give the real reward; what they lack is a term added
+        # outside these transforms, kept on every row.
+        real = torch.arange(B) + omega_real * B
+        added = reward.reshape(B) - out.get(("next", keys.reward)).reshape(Q * B)[real]
+        out.set(("next", keys.reward), out.get(("next", keys.reward)) + added.repeat(Q).reshape(cf_reward.shape))
     return out
+
+
+def reward_transforms_after(env: EnvBase, automaton: AutomatonTransform) -> list[Transform]:
+    """The transforms after ``automaton`` in ``env``'s chain that write its reward entry, in
+    the order they run (what :func:`counterfactual_transitions` recomputes per row).
+
+    Example:
+        >>> import torch
+        >>> from torchrl.envs import Compose, TransformedEnv
+        >>> from torchrl_automaton.envs import make_env
+        >>> from torchrl_automaton.transforms import PotentialAdvice
+        >>> base = make_env("dungeon_quest", role="teacher")
+        >>> automaton = AutomatonTransform(base.task_dfa(), product_reward=True)
+        >>> advice = PotentialAdvice(torch.zeros(25, automaton.num_states), 0.99)
+        >>> env = TransformedEnv(base, Compose(automaton, advice))
+        >>> reward_transforms_after(env, automaton) == [advice]
+        True
+    """
+    chain = []
+    while isinstance(env, TransformedEnv):
+        transforms = list(env.transform) if isinstance(env.transform, Compose) else [env.transform]
+        chain = transforms + chain
+        env = env.base_env
+    if not any(t is automaton for t in chain):
+        raise ValueError("automaton is not one of env's transforms")
+    after = chain[next(i for i, t in enumerate(chain) if t is automaton) + 1:]
+    reward = automaton.tensor_keys.reward
+    return [t for t in after if reward in t.out_keys]

@@ -24,6 +24,7 @@ from torchrl.objectives import LossModule
 from torchrl_automaton.trainers.baselines import (
     counterfactual_transitions,
     find_automaton_transform,
+    reward_transforms_after,
 )
 from torchrl_automaton.trainers.builders import Agent, build_agent
 from torchrl_automaton.trainers.checkpoint import load_checkpoint, restore_checkpoint, save_checkpoint
@@ -227,6 +228,8 @@ def train(
     automaton = find_automaton_transform(env)
     if cfg.baseline == "crm" and automaton is None:
         raise ValueError("baseline 'crm' needs an env wrapped in AutomatonTransform (see make_agent_env)")
+    # Reward terms after the automaton (advice) are recomputed on each counterfactual row.
+    crm_rewards = reward_transforms_after(env, automaton) if cfg.baseline == "crm" else []
     if agent is None:
         agent = build_agent(env, cfg, loss_cls=loss_cls, loss_kwargs=loss_kwargs)
     elif not isinstance(agent, Agent):
@@ -292,7 +295,7 @@ def train(
             result.frames += frames
             flat = data.reshape(-1)
             if cfg.baseline == "crm":
-                flat = counterfactual_transitions(flat, automaton)
+                flat = counterfactual_transitions(flat, automaton, crm_rewards)
             learning = result.frames > cfg.init_random_frames
             buffer.extend(flat)
             losses = []
