@@ -15,6 +15,7 @@ transfer: lifted          # paper (§4.3: Q_avg blend + init) | lifted (teacher 
 transfer_epsilon: null    # ε at the start of a student that starts from the teacher's values (null: algo.eps_init)
 student_reward: product   # product (DFA product reward, env.shaping/step_cost) | env (the env's own reward, ω in the state; transfer=paper)
 distill_rho: 0.99         # transfer=paper: β = ρ^η, the teacher's weight decays with the student's visits of (ω, σ)
+distill_rho_per: sample   # transfer=paper: ρ decays β per sampled replay entry (the reference's) | visit (per env frame: ρ^(1/samples per frame) per sample)
 distill_init: true        # transfer=paper: start from the teacher: qlearning table from Q_avg, ddpg/td3 critic+actor prior, dqn Q prior (student_abstracted only)
 dfa_source: learned       # learned (RPNI) | ground_truth (ablation)
 teacher_method: planning  # planning (value iteration in surrogate ⊗ DFA) | qlearning (the paper's: teacher.* below)

@@ -1,6 +1,7 @@
 """The whole pipeline (DESIGN.md, "The pipeline"), from the command line.
 
-    python experiments/train.py                                  # OfficeWorld, DQN student, distillation
+    python experiments/train.py                                  # OfficeWorld, DQN student, lifted transfer
+    python experiments/train.py transfer=advice                  # or paper (§4.3's Q_avg blend + init)
     python experiments/train.py env=dungeon_quest algo=qlearning distill=false seed=3
     python experiments/train.py baseline=qas distill=false       # or crm / no_automaton
     python experiments/train.py dfa_source=ground_truth          # ablation: the env's true DFA
@@ -12,12 +13,16 @@ Stages, each writing its artifact into the Hydra run directory
 1. collect labelled episodes in the student env → ``dataset/``, ``dataset_summary.json``;
 2. traces → RPNI → ``dfa.json``, ``dfa.dot``, ``dfa.png`` (compared with the true task DFA);
 3. the surrogate teacher MDP from transition counts → ``surrogate_model.pt``;
-4. a tabular teacher in surrogate ⊗ DFA, planned by value iteration (``teacher_method=planning``)
-   or learned by Q-learning (``teacher_method=qlearning``, the paper's) → ``teacher.pt``,
-   ``teacher_metrics.csv`` (and a learned teacher's ``teacher_curves.png``); its experience →
-   ``automaton_q.pt`` and ``automaton_q.txt``;
-5. the student in env ⊗ DFA (DistillationEstimator when ``distill=true``) → ``student.pt``,
-   ``student_metrics.csv``, ``curves.png``, the resumable ``student_checkpoint.pt``;
+4. a tabular teacher in surrogate ⊗ DFA, planned by value iteration (``teacher_method=planning``,
+   the default) or learned by Q-learning (``teacher_method=qlearning``, the paper's) →
+   ``teacher.pt``, ``teacher_metrics.csv`` (and a learned teacher's ``teacher_curves.png``); its
+   experience → ``automaton_q.pt`` and ``automaton_q.txt``;
+5. the student in env ⊗ DFA, with the teacher's knowledge when ``distill=true`` by the
+   ``transfer`` mode: ``lifted`` (the teacher's table through φ_s as the start: the tabular
+   student's table, a DQN network or a DDPG/TD3 critic fitted to it), ``advice`` (potential-based
+   advice Φ = V_T(φ_s(s), ω) added to the reward) or ``paper`` (the DistillationEstimator's
+   ``Q_avg`` blend + init, §4.3) → ``student.pt``, ``student_metrics.csv``, ``curves.png``, the
+   resumable ``student_checkpoint.pt``;
 6. ``summary.json`` (final figures and the code's git commit; same code, config and seed ⇒ identical file) and
    ``timings.json`` (wall clock per stage), plus the torchrl logger's files under ``logs/``.
 
@@ -151,6 +156,7 @@ class Config:
     baseline: str = "automaton"
     distill: bool = True
     distill_rho: float = 0.99
+    distill_rho_per: str = "sample"
     distill_init: bool = True
     dfa_source: str = "learned"
     # The methods of runs made before these fields existed: skip_done matches a stored config
@@ -189,6 +195,7 @@ def check(cfg: Config, env_group: str | None = None, overrides: Sequence[str] = 
                                  ("teacher_method", cfg.teacher_method, TEACHER_METHODS),
                                  ("transfer", cfg.transfer, TRANSFERS),
                                  ("student_reward", cfg.student_reward, STUDENT_REWARDS),
+                                 ("distill_rho_per", cfg.distill_rho_per, ("sample", "visit")),
                                  ("env.surrogate_source", cfg.env.surrogate_source, SURROGATE_SOURCES),
                                  ("surrogate.support", cfg.surrogate.support, ("all", "observed"))):
         if value not in choices:
@@ -242,7 +249,7 @@ def check(cfg: Config, env_group: str | None = None, overrides: Sequence[str] = 
                                                  and 0.0 <= cfg.transfer_epsilon <= 1.0):
         raise ValueError(f"transfer_epsilon must be null or a number in [0, 1], got {cfg.transfer_epsilon}")
     if cfg.distill and cfg.transfer != "paper":
-        paper_only = [k for k in override_keys(overrides) if k in ("distill_rho", "distill_init")]
+        paper_only = [k for k in override_keys(overrides) if k in ("distill_rho", "distill_rho_per", "distill_init")]
         if paper_only:
             raise ValueError(f"{paper_only} configure transfer=paper (the Q_avg blend and its init); "
                              f"transfer={cfg.transfer!r} does not read them")
@@ -259,7 +266,7 @@ def check(cfg: Config, env_group: str | None = None, overrides: Sequence[str] = 
                              f"transfer={cfg.transfer!r}")
     if cfg.baseline in ("no_automaton", "qas") and cfg.dfa_source != "learned":
         raise ValueError(f"baseline={cfg.baseline!r} uses no automaton; dfa_source does not apply")
-    if (cfg.distill and cfg.distill_init and cfg.algo.algo in ("ddpg", "td3")
+    if (cfg.distill and cfg.transfer == "paper" and cfg.distill_init and cfg.algo.algo in ("ddpg", "td3")
             and source_role(cfg.env.surrogate_source) != "student"):
         raise ValueError(f"distill_init=true for a {cfg.algo.algo} student fits its critic to the teacher's values "
                          "through φ_s of student states: it needs env.surrogate_source=student_abstracted, got "
@@ -277,6 +284,16 @@ def check(cfg: Config, env_group: str | None = None, overrides: Sequence[str] = 
         if total % batch:
             warnings.warn(f"{name}.total_frames={total} is not a multiple of {name}.frames_per_batch={batch}: the "
                           f"collector runs {-(-total // batch) * batch} frames", stacklevel=2)
+
+
+def sample_rho(rho: float, per: str, cfg: TrainConfig) -> float:
+    """The estimator's ρ (β decays per *sampled* replay entry) for a ``distill_rho`` stated per
+    ``per`` ∈ {``"sample"``, ``"visit"``}. With replay every env frame is sampled
+    ``utd · batch_size / frames_per_batch`` times on average (8 for the DQN config), so a
+    per-visit decay ρ needs ``ρ ** (1 / that)`` per sample; without replay each frame is trained
+    on ``utd`` times (once for the tabular config: the two are the same)."""
+    samples_per_visit = cfg.utd * cfg.batch_size / cfg.frames_per_batch if cfg.replay else float(cfg.utd)
+    return rho if per == "sample" else rho ** (1.0 / samples_per_visit)
 
 
 def unknown_keys(node: Any, schema: type, prefix: str = "") -> list[str]:
@@ -625,11 +642,11 @@ def run_stages(cfg: Config, out: Path) -> dict:
         start = time.perf_counter()
         paper = cfg.distill and cfg.transfer == "paper"
         trainer_baseline = {"automaton": "distill" if paper else "no_distill"}.get(cfg.baseline, cfg.baseline)
-        # A student that starts from the teacher's values may explore less (transfer_epsilon).
         # A teacher_env surrogate's states are another map's cells: no φ_s to fit a DQN prior through.
         liftable = cfg.algo.algo != "dqn" or source_role(cfg.env.surrogate_source) == "student"
         lifted = cfg.distill and cfg.transfer == "lifted"
         prior = lifted or (paper and cfg.distill_init and liftable)
+        # A student that starts from the teacher's values may explore less (transfer_epsilon).
         exploration = {"eps_init": cfg.transfer_epsilon} if prior and cfg.transfer_epsilon is not None else {}
         student_cfg = dataclasses.replace(OmegaConf.to_object(cfg.algo), baseline=trainer_baseline, seed=cfg.seed,
                                           progress=cfg.progress, **exploration)
@@ -655,7 +672,8 @@ def run_stages(cfg: Config, out: Path) -> dict:
         loss_cls, loss_kwargs = None, None
         if paper:
             loss_cls = DISTILLATION_LOSSES[student_cfg.algo]
-            loss_kwargs = {"automaton_q": automaton_q, "rho": cfg.distill_rho}
+            loss_kwargs = {"automaton_q": automaton_q,
+                           "rho": sample_rho(cfg.distill_rho, cfg.distill_rho_per, student_cfg)}
         torch.manual_seed(student_cfg.seed)
         env = student_env(student_cfg.num_envs, student_cfg.seed)
         agent = build_agent(env, student_cfg, loss_cls=loss_cls, loss_kwargs=loss_kwargs)
@@ -691,7 +709,7 @@ def run_stages(cfg: Config, out: Path) -> dict:
         torch_save_atomic({"loss": student.agent.loss.state_dict(), "config": dataclasses.asdict(student_cfg)},
                           out / "student.pt")
         write_csv(out / "student_metrics.csv", student.metrics)
-        label = f"{student_cfg.algo} {cfg.baseline}" + (" + distillation" if cfg.distill else "")
+        label = f"{student_cfg.algo} {cfg.baseline}" + (f" + {cfg.transfer} transfer" if cfg.distill else "")
         plot_runs({label: student.metrics}, out / "curves.png", f"{cfg.env.name}: student")
         summary["student"] = curve_figures(student.metrics)
         seconds["student"] = time.perf_counter() - start
@@ -719,7 +737,7 @@ def report_paragraph(cfg: Config, summary: dict, seconds: dict[str, float], out:
         student = summary["student"]
         reached = (f"first reached 90% at {student['frames_to_90']:,} frames" if student["frames_to_90"] is not None
                    else "never reached 90%")
-        method = cfg.baseline + (" + distillation" if cfg.distill else "")
+        method = cfg.baseline + (f" + {cfg.transfer} transfer" if cfg.distill else "")
         parts.append(f"a {cfg.algo.algo} student ({method}) at {student['success_rate']:.0%} greedy success after "
                      f"{student['frames']:,} frames ({reached}; {student['steps_per_episode']:.1f} steps per episode)")
     written = sorted(p.name + ("/" if p.is_dir() else "") for p in out.iterdir() if not p.name.startswith("."))

@@ -99,3 +99,16 @@ def test_paper_options_are_refused_with_another_transfer(option):
 def test_the_transfer_combinations_that_exist_pass(overrides):
     module, cfg = compose(*TINY, *overrides)
     module.check(cfg, overrides=list(overrides))
+
+
+def test_a_per_visit_rho_is_converted_to_the_estimators_per_sample_rho():
+    module, cfg = compose("env=officeworld", "algo=dqn")
+    student = module.OmegaConf.to_object(cfg.algo)
+    per_frame = student.utd * student.batch_size / student.frames_per_batch
+    assert per_frame == 8  # the DQN config: 4 steps of 128 samples per 64 frames
+    assert module.sample_rho(0.99, "sample", student) == 0.99
+    assert module.sample_rho(0.99, "visit", student) ** 8 == pytest.approx(0.99)
+    tabular = module.OmegaConf.to_object(compose(*TINY)[1].algo)
+    assert module.sample_rho(0.9, "visit", tabular) == pytest.approx(0.9)  # one update per frame
+    with pytest.raises(ValueError, match="distill_rho_per must be one of"):
+        module.check(compose(*TINY, "distill_rho_per=step")[1])
