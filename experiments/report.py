@@ -115,8 +115,8 @@ def method_name(config: dict) -> str:
                "dqn": "no prior" if lifted else None}.get(config["algo"]["algo"])
     if config["distill"] and not config.get("distill_init", defaults.distill_init) and no_init:
         variants.append(no_init)
-    if config["distill"] and source_role(config["env"].get("surrogate_source", defaults.env.surrogate_source)) \
-            == "teacher":
+    # which surrogate, where the run recorded it (every run since surrogate_source existed)
+    if config["distill"] and config["env"].get("surrogate_source") == "teacher_env":
         variants.append("teacher map")
     if config.get("student_reward", defaults.student_reward) == "env":
         variants.append("env reward")

@@ -31,27 +31,19 @@ multirun() {  # multirun PART OVERRIDES...: one Hydra multirun into $SWEEPS/PART
 
 methods() {  # methods PART ENV ALGO SEEDS: the methods of the comparison
     local part=$1 env=$2 algo=$3 seeds=$4
-    multirun "$part/automaton" env="$env" algo="$algo" seed="$seeds" distill=false
+    # distill=true is the paper's method as written (the default transfer=paper, the Q-learning
+    # teacher, the domain's surrogate of conf/env)
+    multirun "$part/automaton" env="$env" algo="$algo" seed="$seeds" distill=true,false
     multirun "$part/baselines" env="$env" algo="$algo" seed="$seeds" distill=false baseline=qas,crm
-    # The transfer modes with the planned teacher in the student-abstracted surrogate (the defaults),
+    multirun "$part/true_dfa" env="$env" algo="$algo" seed="$seeds" distill=true dfa_source=ground_truth
+    # The state-level transfer modes: the planned teacher in the student-abstracted surrogate,
     # alone and with CRM.
-    multirun "$part/transfer" env="$env" algo="$algo" seed="$seeds" distill=true transfer=lifted,advice
+    multirun "$part/transfer" env="$env" algo="$algo" seed="$seeds" distill=true transfer=lifted,advice \
+        teacher_method=planning env.surrogate_source=student_abstracted
     multirun "$part/crm_transfer" env="$env" algo="$algo" seed="$seeds" distill=true baseline=crm \
-        transfer=lifted,advice
-    # The paper's method as written: the Q-learning teacher in the surrogate of the paper's
-    # setting (the teacher map where the domain has one), with the product reward (the rows of
-    # $part/automaton/*distill=True*, made before transfer modes existed, are these runs: same
-    # config, same numbers) and with the env's own reward (the paper's and the reference code's
-    # student setting).
-    multirun "$part/paper" env="$env" algo="$algo" seed="$seeds" distill=true transfer=paper \
-        teacher_method=qlearning env.surrogate_source="$(paper_surrogate "$env")" student_reward=env
-}
-
-paper_surrogate() {  # the surrogate of the paper's setting for ENV (Appendix A's teacher maps)
-    case $1 in
-        dungeon_quest|dungeon_quest_continuous) echo student_abstracted ;;
-        *) echo teacher_env ;;
-    esac
+        transfer=lifted,advice teacher_method=planning env.surrogate_source=student_abstracted
+    # The paper's student setting: the env's own reward with ω in the state (as the reference code).
+    multirun "$part/paper_env_reward" env="$env" algo="$algo" seed="$seeds" distill=true student_reward=env
 }
 
 part() {

@@ -1,7 +1,7 @@
 """The whole pipeline (DESIGN.md, "The pipeline"), from the command line.
 
-    python experiments/train.py                                  # OfficeWorld, DQN student, lifted transfer
-    python experiments/train.py transfer=advice                  # or paper (§4.3's Q_avg blend + init)
+    python experiments/train.py                                  # OfficeWorld, DQN student, distillation
+    python experiments/train.py env=dungeon_quest transfer=lifted teacher_method=planning   # or transfer=advice
     python experiments/train.py env=dungeon_quest algo=qlearning distill=false seed=3
     python experiments/train.py baseline=qas distill=false       # or crm / no_automaton
     python experiments/train.py dfa_source=ground_truth          # ablation: the env's true DFA
@@ -13,15 +13,15 @@ Stages, each writing its artifact into the Hydra run directory
 1. collect labelled episodes in the student env → ``dataset/``, ``dataset_summary.json``;
 2. traces → RPNI → ``dfa.json``, ``dfa.dot``, ``dfa.png`` (compared with the true task DFA);
 3. the surrogate teacher MDP from transition counts → ``surrogate_model.pt``;
-4. a tabular teacher in surrogate ⊗ DFA, planned by value iteration (``teacher_method=planning``,
-   the default) or learned by Q-learning (``teacher_method=qlearning``, the paper's) →
+4. a tabular teacher in surrogate ⊗ DFA, planned by value iteration (``teacher_method=planning``)
+   or learned by Q-learning (``teacher_method=qlearning``, the paper's and the default) →
    ``teacher.pt``, ``teacher_metrics.csv`` (and a learned teacher's ``teacher_curves.png``); its
    experience → ``automaton_q.pt`` and ``automaton_q.txt``;
 5. the student in env ⊗ DFA, with the teacher's knowledge when ``distill=true`` by the
    ``transfer`` mode: ``lifted`` (the teacher's table through φ_s as the start: the tabular
    student's table, a DQN network or a DDPG/TD3 critic fitted to it), ``advice`` (potential-based
-   advice Φ = V_T(φ_s(s), ω) added to the reward) or ``paper`` (the DistillationEstimator's
-   ``Q_avg`` blend + init, §4.3) → ``student.pt``, ``student_metrics.csv``, ``curves.png``, the
+   advice Φ = V_T(φ_s(s), ω) added to the reward) or ``paper`` (the default: the
+   DistillationEstimator's ``Q_avg`` blend + init, §4.3) → ``student.pt``, ``student_metrics.csv``, ``curves.png``, the
    resumable ``student_checkpoint.pt``;
 6. ``summary.json`` (final figures and the code's git commit; same code, config and seed ⇒ identical file) and
    ``timings.json`` (wall clock per stage), plus the torchrl logger's files under ``logs/``.
@@ -124,7 +124,7 @@ class EnvConfig:
     step_cost: float = 0.01                # product-reward cost per non-terminal step
     shaping: bool = True                   # product reward: potential shaping from the DFA
     random_start: bool = False             # training rows start anywhere (evaluation: the map's start)
-    surrogate_source: str = "student_abstracted"  # student_abstracted | teacher_env
+    surrogate_source: str = "teacher_env"  # teacher_env | student_abstracted
     factor: int = 2                        # φ_s of student_abstracted (grid coarsening)
     grid_shape: list[int] = field(default_factory=lambda: [5, 5])  # φ_s of a continuous env
     teacher_frames: int = 20_000

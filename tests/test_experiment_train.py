@@ -58,18 +58,16 @@ def test_whole_pipeline_writes_every_artifact_and_is_reproducible(tiny_run, tmp_
     assert summary["teacher"]["success_exact"] == round(exact, 4) == round(teacher.success["exact"], 4)
     assert 0.0 <= summary["teacher"]["success_exact"] <= summary["teacher"]["success_optimal"] <= 1.0
     student = torch.load(out / "student.pt", weights_only=True)
-    # the default transfer (lifted) starts from the teacher's table and trains with the plain loss
-    assert student["config"]["baseline"] == "no_distill" and student["config"]["algo"] == "qlearning"
-    assert summary["config"]["transfer"] == "lifted" and summary["config"]["teacher_method"] == "planning"
-    for name, last in (("teacher_metrics.csv", 0), ("student_metrics.csv", 2048)):  # a planned teacher: one row
+    assert student["config"]["baseline"] == "distill" and student["config"]["algo"] == "qlearning"
+    assert summary["config"]["transfer"] == "paper" and summary["config"]["teacher_method"] == "qlearning"
+    for name, last in (("teacher_metrics.csv", 2048), ("student_metrics.csv", 2048)):
         rows = read_csv(out / name)
         assert rows[0]["frames"] == 0 and rows[-1]["frames"] == last
         assert {"success_rate", "reward_per_episode", "steps_per_episode", "reward_per_step"} <= set(rows[0])
     assert summary["student"]["frames"] == 2048
     assert summary["student"]["success_rate"] == read_csv(out / "student_metrics.csv")[-1]["success_rate"]
-    for figure in ("dfa.png", "curves.png"):
+    for figure in ("dfa.png", "curves.png", "teacher_curves.png"):
         assert (out / figure).read_bytes()[:4] == b"\x89PNG", figure
-    assert not (out / "teacher_curves.png").exists()  # a planned teacher has no learning curve
     assert set(json.loads((out / "timings.json").read_text())) == {"collect", "rpni", "surrogate", "teacher",
                                                                   "student"}
     # the torchrl CSVLogger's own files
@@ -176,15 +174,14 @@ def test_dqn_student_starts_from_the_lifted_table_only_when_the_surrogate_abstra
     summary = json.loads((tmp_path / "dq" / "summary.json").read_text())
     assert summary["q_prior"]["states"] == summary["dataset"]["steps"]
     assert 0.0 <= summary["q_prior"]["mse"] < 0.05
-    run("env=dungeon_quest", *tiny_dqn, "transfer=paper", "distill_init=false",
-        f"hydra.run.dir={tmp_path / 'dq_noinit'}")
+    run("env=dungeon_quest", *tiny_dqn, "distill_init=false", f"hydra.run.dir={tmp_path / 'dq_noinit'}")
     assert "q_prior" not in json.loads((tmp_path / "dq_noinit" / "summary.json").read_text())
-    # OfficeWorld's teacher map is another map: no φ_s from the student's states to lift through
-    run("env=officeworld", *tiny_dqn, "transfer=paper", "env.surrogate_source=teacher_env",
-        f"hydra.run.dir={tmp_path / 'ow'}")
+    # OfficeWorld's surrogate is its teacher map, another map: no φ_s from the student's states to lift through
+    run("env=officeworld", *tiny_dqn, f"hydra.run.dir={tmp_path / 'ow'}")
     assert "q_prior" not in json.loads((tmp_path / "ow" / "summary.json").read_text())
     # the advice student starts from its initialisation and gets the teacher's values as a potential
-    run("env=dungeon_quest", *tiny_dqn, "transfer=advice", f"hydra.run.dir={tmp_path / 'dq_advice'}")
+    run("env=dungeon_quest", *tiny_dqn, "transfer=advice", "teacher_method=planning",
+        f"hydra.run.dir={tmp_path / 'dq_advice'}")
     advised = json.loads((tmp_path / "dq_advice" / "summary.json").read_text())
     assert "q_prior" not in advised and advised["advice"]["potential_max"] > advised["advice"]["potential_min"]
 

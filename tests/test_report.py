@@ -142,9 +142,7 @@ def test_method_names_spell_out_ablations():
     assert report.method_name({**base, "baseline": "qas", "distill": False}) == "qas"
     assert report.method_name({**base, "distill_init": False}) == "distill (no table init)"
     assert report.method_name({**base, "distill_init": False, "algo": {"algo": "td3"}}) == "distill (no prior)"
-    teacher_map = {"surrogate_source": "teacher_env"}
-    assert report.method_name({**base, "distill_init": False, "algo": {"algo": "dqn"}, "env": teacher_map}) == \
-        "distill (teacher map)"
+    assert report.method_name({**base, "distill_init": False, "algo": {"algo": "dqn"}}) == "distill"
     lifted = {**base, "algo": {"algo": "dqn"}, "env": {"surrogate_source": "student_abstracted"}}
     assert report.method_name({**lifted, "distill_init": False}) == "distill (no prior)"
     # a teacher α other than the one the env's config sets (conf/env/dungeon_quest.yaml: 0.1)

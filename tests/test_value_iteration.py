@@ -119,8 +119,7 @@ def test_the_pipelines_planned_teacher_is_at_its_optimum_and_a_learned_one_far_b
     assert [row["frames"] for row in teacher.metrics] == [0]  # planned, not learned: one greedy evaluation
     assert not (tmp_path / "planned" / "teacher_curves.png").exists()  # one evaluation makes no curve
     module, cfg = compose(*TINY, "stop_after=teacher")
-    assert cfg.teacher_method == "planning"  # the default
-    module, cfg = compose(*TINY, "stop_after=teacher", "teacher_method=qlearning")  # the paper's learned teacher
+    assert cfg.teacher_method == "qlearning"  # the default, the paper's learned teacher
     with pytest.warns(UserWarning, match="below the surrogate's optimum"):
         summary = module.run_pipeline(cfg, tmp_path / "learned")
     assert summary["teacher"]["success_optimal"] - summary["teacher"]["success_exact"] > 0.01

@@ -6,7 +6,7 @@ shaping: true             # product reward: potential shaping γΦ(ω') − Φ(�
 random_start: false       # training rows start anywhere (evaluation always from the map's start)
 # where the surrogate teacher's data comes from: student_abstracted (student data through φ_s)
 # or teacher_env (the small teacher map)
-surrogate_source: student_abstracted
+surrogate_source: teacher_env
 factor: 2                 # φ_s of student_abstracted on a grid: coarsening factor
 grid_shape: [5, 5]        # φ_s of student_abstracted on the plane: discretization
 teacher_frames: 20000     # tabular teacher in surrogate ⊗ DFA
