@@ -70,7 +70,7 @@ from torchrl_automaton.objectives import (
     planned_experience,
     value_iteration,
 )
-from torchrl_automaton.pipeline import RunDirectory, RunRecord, differences, digest, provenance
+from torchrl_automaton.pipeline import RunDirectory, RunRecord, differences, digest, provenance, resume_on_restart
 from torchrl_automaton.surrogate import SOURCES as SURROGATE_SOURCES
 from torchrl_automaton.surrogate import SurrogateEnv, build_surrogate, source_role, success_probability
 from torchrl_automaton.trainers import (
@@ -359,6 +359,7 @@ def run_pipeline(cfg: Config, out: Path, env_group: str | None = None, overrides
     """Validate ``cfg`` whole, take the run directory ``out`` (one process at a time) and run the
     stages; returns the summary."""
     check(cfg, env_group, overrides)
+    cfg.resume = resume_on_restart(cfg.resume, out)  # a restarted SLURM job continues its run
     with RunDirectory(out):
         return run_stages(cfg, out)
 

@@ -1,6 +1,8 @@
 """The method as library calls. So far: the run directory a pipeline run owns (one process at a
-time, a record of its identity and artifacts, resume that reuses only what the run wrote)."""
+time, a record of its identity and artifacts, resume that reuses only what the run wrote, and that a
+restarted SLURM job does by itself)."""
 
+from torchrl_automaton.pipeline.restart import restart_count, resume_on_restart
 from torchrl_automaton.pipeline.run_dir import RunDirectory, RunRecord, differences, digest, provenance
 
-__all__ = ["RunDirectory", "RunRecord", "differences", "digest", "provenance"]
+__all__ = ["RunDirectory", "RunRecord", "differences", "digest", "provenance", "restart_count", "resume_on_restart"]
