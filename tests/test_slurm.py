@@ -123,7 +123,8 @@ def test_restart_count_reads_slurms_variable(tmp_path):
 @pytest.mark.slow
 def test_submitit_slurm_sweep_equals_the_basic_launcher(cluster, tmp_path):
     slurm, basic = tmp_path / "slurm", tmp_path / "basic"
-    sweep = (*TINY, "seed=0,1", "distill=true,false")
+    # skip_done=true from the first launch: it is part of the run directories' names
+    sweep = (*TINY, "seed=0,1", "distill=true,false", "skip_done=true")
     # SUBMITIT_LOG_LEVEL=ERROR: without accounting every sacct poll fails and warns (docs/experiments.md)
     quiet = {**cluster, "SUBMITIT_LOG_LEVEL": "ERROR"}
     start = time.monotonic()
@@ -150,7 +151,9 @@ def test_submitit_slurm_sweep_equals_the_basic_launcher(cluster, tmp_path):
     missing = next(name for name in names if "distill=False" in name and "seed=1" in name)
     (slurm / missing / "summary.json").unlink()
     kept = {name: (slurm / name / "summary.json").stat().st_mtime_ns for name in names if name != missing}
-    launch(quiet, *SLURM, *sweep, "skip_done=true", f"hydra.sweep.dir={slurm}")
+    launch(quiet, *SLURM, *sweep, f"hydra.sweep.dir={slurm}")
+    logs = "".join(p.read_text() for p in (slurm / ".submitit").glob("*_*/*_log.out"))
+    assert logs.count("skip_done: ") == 3 and len(list((slurm / ".submitit").glob("*_*/*_log.out"))) == 8
     assert {name: (slurm / name / "summary.json").stat().st_mtime_ns for name in kept} == kept
     assert (slurm / missing / "summary.json").read_bytes() == (basic / missing / "summary.json").read_bytes()
 
@@ -193,8 +196,6 @@ def test_a_requeued_job_continues_from_its_student_checkpoint(cluster, tmp_path)
         sweep_log.close()
 
     assert 0 < killed_at["frames"] < frames, f"requeued at {killed_at['frames']} frames, not mid-student"
-    job_logs = "".join(p.read_text() for p in (out.parent / ".submitit").rglob("*_log.out"))
-    assert "SLURM restarted job" in job_logs and "(1 restart)" in job_logs, job_logs[-3000:]
     # It did not start over: the first attempt's dataset and teacher are reused, not redone (the
     # DFA and the run record are written again, with the same content).
     assert first_attempt(out) == written
@@ -213,3 +214,5 @@ def test_a_requeued_job_continues_from_its_student_checkpoint(cluster, tmp_path)
     assert summary["student"]["frames"] == frames and summary["config"] == expected["config"]
     assert {k: summary[k] for k in ("dataset", "dfa", "teacher")} == {k: expected[k] for k in ("dataset", "dfa",
                                                                                               "teacher")}
+    job_logs = "".join(p.read_text() for p in (out.parent / ".submitit").rglob("*_log.out"))
+    assert "SLURM restarted job" in job_logs and "(1 restart)" in job_logs, job_logs[-3000:]
