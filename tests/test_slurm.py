@@ -18,6 +18,7 @@ import time
 from pathlib import Path
 
 import pytest
+import torch
 from train_helpers import ROOT, SCRIPT, TINY, read_csv, run
 
 from torchrl_automaton.pipeline import restart_count, resume_on_restart
@@ -207,8 +208,11 @@ def test_a_requeued_job_continues_from_its_student_checkpoint(cluster, tmp_path)
     before = [r for r in rows if r["frames"] <= killed_at["frames"]]
     assert before == killed_at["metrics"] == uninterrupted[:len(before)]
     after = [(r, u) for r, u in zip(rows, uninterrupted) if r["frames"] > killed_at["frames"]]
+    tables = [torch.load(path / "student.pt", weights_only=True)["loss"] for path in (out, tmp_path / "plain")]
+    same_table = all(torch.equal(tables[0][k], tables[1][k]) for k in tables[1])
     print(f"requeued at {killed_at['frames']} of {frames} frames; of the {len(after)} evaluations after it, "
-          f"{sum(r != u for r, u in after)} differ from the uninterrupted run's (resume reseeds the env)")
+          f"{sum(r != u for r, u in after)} differ from the uninterrupted run's; final student state "
+          f"{'equal to' if same_table else 'different from'} the uninterrupted run's (resume reseeds the env)")
     summary = json.loads((out / "summary.json").read_text())
     expected = json.loads((tmp_path / "plain" / "summary.json").read_text())
     assert summary["student"]["frames"] == frames and summary["config"] == expected["config"]
