@@ -70,7 +70,8 @@ from torchrl_automaton.objectives import (
     planned_experience,
     value_iteration,
 )
-from torchrl_automaton.pipeline import RunDirectory, RunRecord, differences, digest, provenance, resume_on_restart
+from torchrl_automaton.pipeline import RunDirectory, RunRecord, differences, digest, provenance
+from torchrl_automaton.pipeline.restart import exits_kept, resume_on_restart
 from torchrl_automaton.surrogate import SOURCES as SURROGATE_SOURCES
 from torchrl_automaton.surrogate import SurrogateEnv, build_surrogate, source_role, success_probability
 from torchrl_automaton.trainers import (
@@ -360,7 +361,7 @@ def run_pipeline(cfg: Config, out: Path, env_group: str | None = None, overrides
     stages; returns the summary."""
     check(cfg, env_group, overrides)
     cfg.resume = resume_on_restart(cfg.resume, out)  # a restarted SLURM job continues its run
-    with RunDirectory(out):
+    with RunDirectory(out), exits_kept():  # submitit's exit after a timeout requeue stays an exit
         return run_stages(cfg, out)
 
 

@@ -19,9 +19,11 @@ from pathlib import Path
 
 import pytest
 import torch
+from tensordict import TensorDict
+from tensordict.nn import TensorDictParams
 from train_helpers import ROOT, SCRIPT, TINY, read_csv, run
 
-from torchrl_automaton.pipeline import restart_count, resume_on_restart
+from torchrl_automaton.pipeline import exits_kept, restart_count, resume_on_restart
 from torchrl_automaton.trainers import load_checkpoint
 
 CLUSTER = ROOT / "scripts" / "local_slurm.sh"
@@ -119,6 +121,25 @@ def test_restart_count_reads_slurms_variable(tmp_path):
     assert resume_on_restart(True, tmp_path / "elsewhere", {})  # asked for: resume's own checks apply
     assert not resume_on_restart(False, tmp_path, {})            # not a restart
     assert resume_on_restart(False, tmp_path, {"SLURM_RESTART_COUNT": "1"})
+
+
+def test_an_exit_inside_torchrls_loss_stays_an_exit():
+    # submitit's sys.exit after a timeout requeue can land inside torchrl's DQN loss, in
+    # tensordict's to_module context, whose __exit__ turns it into a RuntimeError (tensordict
+    # 0.15): Hydra would then record a failed run. exits_kept (around run_pipeline's stages)
+    # gives the exit back.
+    module = torch.nn.Linear(2, 2)
+    params = TensorDictParams(TensorDict.from_module(module))
+    with pytest.raises(SystemExit) as info:
+        with exits_kept(), params.to_module(module, preserve_module_state=False):
+            sys.exit(-1)
+    assert info.value.code == -1
+    with pytest.raises(KeyboardInterrupt):
+        with exits_kept(), params.to_module(module, preserve_module_state=False):
+            raise KeyboardInterrupt
+    with pytest.raises(ValueError, match="other errors"):  # anything else passes unchanged
+        with exits_kept(), params.to_module(module, preserve_module_state=False):
+            raise ValueError("other errors")
 
 
 @pytest.mark.slow

@@ -2,7 +2,8 @@
 time, a record of its identity and artifacts, resume that reuses only what the run wrote, and that a
 restarted SLURM job does by itself)."""
 
-from torchrl_automaton.pipeline.restart import restart_count, resume_on_restart
+from torchrl_automaton.pipeline.restart import exits_kept, restart_count, resume_on_restart
 from torchrl_automaton.pipeline.run_dir import RunDirectory, RunRecord, differences, digest, provenance
 
-__all__ = ["RunDirectory", "RunRecord", "differences", "digest", "provenance", "restart_count", "resume_on_restart"]
+__all__ = ["RunDirectory", "RunRecord", "differences", "digest", "provenance", "exits_kept", "restart_count",
+           "resume_on_restart"]

@@ -7,15 +7,21 @@ the same run directory, with ``SLURM_RESTART_COUNT`` > 0 in its environment. Suc
 as ``resume=true`` would, with all of resume's checks (``run.json``'s identity, the artifacts'
 digests, the checkpoint's configuration): it reuses the dataset, DFA and teacher it wrote and
 continues the student from ``student_checkpoint.pt``.
+
+At its time limit submitit requeues the job from a signal handler and then calls ``sys.exit``,
+wherever the run is. The ``SystemExit`` must reach submitit as itself: submitit then writes no
+result, and the restarted job's result is the one the sweep waits for. ``exits_kept`` sees to it
+where a library turns the exit into another error (see there).
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 
-__all__ = ["restart_count", "resume_on_restart"]
+__all__ = ["exits_kept", "restart_count", "resume_on_restart"]
 
 
 def restart_count(environ: Mapping[str, str] | None = None) -> int:
@@ -48,11 +54,12 @@ def resume_on_restart(resume: bool, out: str | os.PathLike, environ: Mapping[str
         >>> import tempfile
         >>> from pathlib import Path
         >>> from torchrl_automaton.pipeline import resume_on_restart
-        >>> with tempfile.TemporaryDirectory() as tmp:
+        >>> with tempfile.TemporaryDirectory() as tmp:  # doctest: +ELLIPSIS
         ...     first = resume_on_restart(False, tmp, {"SLURM_RESTART_COUNT": "1"})
         ...     _ = (Path(tmp) / "run.json").write_text("{}")
-        ...     restarted = resume_on_restart(False, tmp, {"SLURM_RESTART_COUNT": "1"})
+        ...     restarted = resume_on_restart(False, tmp, {"SLURM_RESTART_COUNT": "1", "SLURM_JOB_ID": "7"})
         ...     fresh = resume_on_restart(False, tmp, {"SLURM_RESTART_COUNT": "0"})
+        SLURM restarted job 7 (1 restart): resuming ... as resume=true would
         >>> first, restarted, fresh
         (False, True, False)
     """
@@ -65,3 +72,44 @@ def resume_on_restart(resume: bool, out: str | os.PathLike, environ: Mapping[str
     print(f"SLURM restarted job {environ.get('SLURM_JOB_ID', '?')} ({count} restart{'s' * (count > 1)}): "
           f"resuming {os.fspath(out)} as resume=true would")
     return True
+
+
+@contextlib.contextmanager
+def exits_kept() -> Iterator[None]:
+    """Re-raise a ``SystemExit`` or ``KeyboardInterrupt`` that code inside the block turned into
+    another exception while handling it.
+
+    tensordict's ``to_module`` context (in torchrl's DQN loss, among others) returns a
+    TensorDict from ``__exit__``; when an exception passes through it, Python tests that value
+    for truth, which raises ``RuntimeError: Converting a tensordict to boolean value is not
+    permitted`` with the original exception as its context. For submitit's ``sys.exit`` after a
+    timeout requeue, Hydra would record that ``RuntimeError`` as the run's failure and the sweep
+    would fail, although SLURM runs the job again.
+
+    Example:
+        >>> from torchrl_automaton.pipeline import exits_kept
+        >>> class Truthless:
+        ...     def __bool__(self):
+        ...         raise RuntimeError("no truth value")
+        >>> class Context:
+        ...     def __enter__(self):
+        ...         return self
+        ...     def __exit__(self, *exc):
+        ...         return Truthless()  # Python tests it for truth when an exception passes
+        >>> try:
+        ...     with exits_kept(), Context():
+        ...         raise SystemExit(-1)
+        ... except BaseException as err:
+        ...     caught = err
+        >>> type(caught).__name__, caught.code
+        ('SystemExit', -1)
+    """
+    try:
+        yield
+    except Exception as err:
+        cause = err.__context__
+        while cause is not None:
+            if isinstance(cause, (SystemExit, KeyboardInterrupt)):
+                raise cause from err
+            cause = cause.__context__
+        raise
