@@ -120,6 +120,7 @@ def test_restart_count_reads_slurms_variable(tmp_path):
     (tmp_path / "run.json").write_text("{}")
     assert resume_on_restart(True, tmp_path / "elsewhere", {})  # asked for: resume's own checks apply
     assert not resume_on_restart(False, tmp_path, {})            # not a restart
+    assert not resume_on_restart(False, tmp_path / "fresh", {"SLURM_RESTART_COUNT": "1"})  # restarted before run.json
     assert resume_on_restart(False, tmp_path, {"SLURM_RESTART_COUNT": "1"})
 
 
