@@ -2,32 +2,47 @@
 
     python benchmarks/training.py [--frames 8192] [--steps 500]
 
-For ``qlearning`` (5×5 Dungeon Quest teacher ⊗ DFA, online: batch 1, no replay), ``dqn``
-(10×10 Dungeon Quest ⊗ DFA, batch 128) and ``td3`` (continuous Dungeon Quest ⊗ DFA, batch
-128) it reports, with one torch thread:
+The anchor is a **plain vectorized tabular Q-learning loop** on the same batched env ⊗ DFA
+(16 envs, ``step_and_maybe_reset``, ε-greedy from the table, one ``index_put_`` of the 16
+transitions per env step, no collector, buffer or TorchRL loss): the speed of the env itself
+with the least training work around it. Each tabular row is compared with the anchor on its own
+env, measured in the same run, as ``plain / train`` (1.0 = as fast as the plain loop).
+
+Rows, with one torch thread:
+
+* ``qlearning``: tabular Q-learning on the 5×5 Dungeon Quest teacher map and on the 10×10
+  student map, one table update per collected batch of 64 frames (``batch_size=64``, no
+  replay), and ``qlearning (online)``: one update per frame (``batch_size=1``);
+* ``dqn`` (10×10 Dungeon Quest ⊗ DFA, batch 128) and ``td3`` (continuous Dungeon Quest ⊗
+  DFA, batch 128).
+
+Columns:
 
 * collection: frames/s of the ``Collector`` with the exploration policy, no training;
-* gradient steps/s: ``loss → backward → optimizer step(s) → target update`` on replay samples
-  (for ``qlearning``, on batch-1 chunks of a collected batch as the loop does);
-* end to end: ``train`` over ``--frames`` frames (final evaluation included) with the
+* gradient steps/s: ``Agent.update`` on samples of the collected data (for ``qlearning``, a
+  table update on a chunk of ``batch_size`` rows, as the loop does);
+* end to end: ``train`` over ``--frames`` frames (its two greedy evaluations included) with the
   configuration's update ratio, as frames/s and gradient steps/s.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import time
 
 import torch
 from torchrl.collectors import Collector
 
 from torchrl_automaton.envs import make_env
-from torchrl_automaton.trainers import TrainConfig, build_agent, make_agent_env, train
+from torchrl_automaton.trainers import TrainConfig, build_agent, find_automaton_transform, make_agent_env, train
 
+_TABULAR = {"algo": "qlearning", "target_update": "none", "replay": False, "lr": 0.5, "gamma": 0.99,
+            "frames_per_batch": 64, "num_envs": 16, "eval_episodes": 16, "eps_frames": 5000}
 CONFIGS = {
-    "qlearning": ("dungeon_quest", "teacher", TrainConfig(
-        algo="qlearning", target_update="none", replay=False, batch_size=1, lr=0.5, gamma=0.99,
-        frames_per_batch=64, num_envs=16, eval_episodes=16)),
+    "qlearning": ("dungeon_quest", "teacher", TrainConfig(**_TABULAR, batch_size=64)),
+    "qlearning-student": ("dungeon_quest", "student", TrainConfig(**_TABULAR, batch_size=64)),
+    "qlearning-online": ("dungeon_quest", "teacher", TrainConfig(**_TABULAR, batch_size=1)),
     "dqn": ("dungeon_quest", "student", TrainConfig(
         algo="dqn", batch_size=128, utd=2, lr=1e-3, frames_per_batch=64, num_envs=16, eval_episodes=16)),
     "td3": ("dungeon_quest_continuous", "student", TrainConfig(
@@ -44,6 +59,31 @@ def env_fn(name: str, role: str, cfg: TrainConfig):
     return make
 
 
+def plain_loop(name: str, role: str, cfg: TrainConfig, frames: int) -> float:
+    """Frames/s of the anchor: plain vectorized tabular Q-learning on the same env ⊗ DFA."""
+    env = env_fn(name, role, cfg)(cfg.num_envs, 0)
+    transform = find_automaton_transform(env)
+    n, alpha, gamma = cfg.num_envs, cfg.lr, cfg.gamma
+    table = torch.zeros(env.num_cells, transform.num_states, int(env.action_spec_unbatched.space.n))
+    generator = torch.Generator().manual_seed(0)
+    td = env.reset()
+    start = time.perf_counter()
+    for step in range(frames // n):
+        eps = max(cfg.eps_end, cfg.eps_init - (cfg.eps_init - cfg.eps_end) * step * n / cfg.eps_frames)
+        s, w = td["position"], td["automaton_state"]
+        greedy = table[s, w].argmax(-1)
+        random = torch.randint(table.shape[-1], (n,), generator=generator)
+        td["action"] = torch.where(torch.rand(n, generator=generator) < eps, random, greedy)
+        out, td = env.step_and_maybe_reset(td)
+        nxt = out["next"]
+        a = out["action"]
+        bootstrap = table[nxt["position"], nxt["automaton_state"]].max(-1).values
+        target = nxt["reward"].squeeze(-1) + gamma * (~nxt["terminated"].squeeze(-1)) * bootstrap
+        q = table[s, w, a]
+        table.index_put_((s, w, a), q + alpha * (target - q))
+    return frames // n * n / (time.perf_counter() - start)
+
+
 def bench(algo: str, frames: int, steps: int) -> dict[str, float]:
     name, role, cfg = CONFIGS[algo]
     make = env_fn(name, role, cfg)
@@ -58,7 +98,7 @@ def bench(algo: str, frames: int, steps: int) -> dict[str, float]:
     collect_fps = frames / (time.perf_counter() - start)
     collector.shutdown()
     data = torch.cat(batches)
-    chunk = 1 if algo == "qlearning" else cfg.batch_size
+    chunk = cfg.batch_size
     start = time.perf_counter()
     for i in range(steps):
         index = torch.randint(data.shape[0], (chunk,))
@@ -66,8 +106,11 @@ def bench(algo: str, frames: int, steps: int) -> dict[str, float]:
     grad_sps = steps / (time.perf_counter() - start)
     cfg = TrainConfig(**{**cfg.__dict__, "total_frames": frames})
     result = train(make, cfg)
+    # The anchor right after, so that both see the same load on the shared machine.
+    plain = plain_loop(name, role, cfg, frames) if cfg.algo == "qlearning" else float("nan")
     return {"collect_fps": collect_fps, "grad_sps": grad_sps, "train_fps": result.frames / result.seconds,
-            "train_grad_sps": result.grad_steps / result.seconds, "utd": result.grad_steps / result.frames}
+            "train_grad_sps": result.grad_steps / result.seconds, "utd": result.grad_steps / result.frames,
+            "plain_fps": plain}
 
 
 def main() -> None:
@@ -78,14 +121,15 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
     print("| algo | env | batch | collection frames/s | gradient steps/s | train: frames/s | "
-          "train: grad steps/s | grad steps per frame |")
-    print("|---|---|---|---:|---:|---:|---:|---:|")
+          "train: grad steps/s | grad steps per frame | plain loop frames/s (anchor) | plain / train |")
+    print("|---|---|---|---:|---:|---:|---:|---:|---:|---:|")
     for algo in args.algos:
         r = bench(algo, args.frames, args.steps)
         name, role, cfg = CONFIGS[algo]
-        batch = 1 if algo == "qlearning" else cfg.batch_size
-        print(f"| {algo} | {name} ({role}) | {batch} | {r['collect_fps']:,.0f} | {r['grad_sps']:,.0f} | "
-              f"{r['train_fps']:,.0f} | {r['train_grad_sps']:,.0f} | {r['utd']:.3g} |", flush=True)
+        anchor = ("– | –" if math.isnan(r["plain_fps"])
+                  else f"{r['plain_fps']:,.0f} | **{r['plain_fps'] / r['train_fps']:.2f}×**")
+        print(f"| {algo} | {name} ({role}) | {cfg.batch_size} | {r['collect_fps']:,.0f} | {r['grad_sps']:,.0f} | "
+              f"{r['train_fps']:,.0f} | {r['train_grad_sps']:,.0f} | {r['utd']:.3g} | {anchor} |", flush=True)
 
 
 if __name__ == "__main__":

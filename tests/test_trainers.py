@@ -132,7 +132,7 @@ def test_same_seed_same_metrics_td3():
     assert a.metrics == b.metrics
 
 
-# ---------------------------------------------------------------- tabular = DQNLoss + SGD
+# ---------------------------------------------------------------- tabular: TD targets of the DQNLoss, table writes
 def _transition(position, omega, action, reward, next_position, next_omega, terminated):
     B = len(position)
     term = torch.tensor(terminated).reshape(B, 1)
@@ -159,15 +159,13 @@ def test_tabular_step_equals_q_learning_update(terminated):
     target = r + (0.0 if terminated else gamma * Q[s2, w2].max())
     expected[s, w, a] = Q[s, w, a] + alpha * (target - Q[s, w, a])
 
-    optimizer = agent.optimizers[0][0]
-    optimizer.zero_grad()
-    agent.loss(_transition([s], [w], [a], [r], [s2], [w2], [terminated]))["loss"].backward()
-    optimizer.step()
+    assert agent.optimizers == []  # no gradient step: the table is written directly
+    agent.update(_transition([s], [w], [a], [r], [s2], [w2], [terminated]))
     torch.testing.assert_close(table.table.detach(), expected, rtol=0, atol=1e-6)
 
 
-def test_tabular_batch_sums_per_sample_updates():
-    # Distinct (s, ω, a) rows of one batch: each gets its own full α-update (reduction="sum").
+def test_tabular_batch_gives_every_distinct_entry_its_own_update():
+    # Distinct (s, ω, a) rows of one batch: each gets its own full α-update.
     alpha, gamma = 0.5, 0.95
     cfg = TrainConfig(algo="qlearning", target_update="none", lr=alpha, gamma=gamma)
     base = make_env("dungeon_quest", role="teacher", batch_size=[1])
@@ -180,10 +178,7 @@ def test_tabular_batch_sums_per_sample_updates():
     expected = Q.clone()
     expected[0, 0, 3] += alpha * (gamma * Q[1, 0].max() - Q[0, 0, 3])
     expected[3, 2, 1] += alpha * (1.0 - Q[3, 2, 1])
-    optimizer = agent.optimizers[0][0]
-    optimizer.zero_grad()
-    agent.loss(batch)["loss"].backward()
-    optimizer.step()
+    agent.update(batch)
     torch.testing.assert_close(table.detach(), expected, rtol=0, atol=1e-6)
 
 

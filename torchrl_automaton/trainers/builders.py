@@ -1,8 +1,10 @@
 """Per-algorithm agents: networks, exploration, TorchRL loss, optimizers and target updates.
 
-Every agent is trained by TorchRL's own loss (``DQNLoss``, ``DDPGLoss``, ``TD3Loss``) or a
+Every agent is built around TorchRL's own loss (``DQNLoss``, ``DDPGLoss``, ``TD3Loss``) or a
 subclass of it passed as ``loss_cls`` (the distillation losses of
 ``torchrl_automaton.objectives``), so :func:`~torchrl_automaton.trainers.train` is one loop.
+The deep agents take gradient steps on it; the tabular agent (:class:`TableAgent`) takes its
+targets from the same loss's value estimator and writes them into the table with tensor ops.
 """
 
 from __future__ import annotations
@@ -16,7 +18,8 @@ from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule, TensorDictModuleBase, TensorDictSequential
 from torch import nn
 from torchrl.data import Binary, Categorical, Composite, OneHot, TensorSpec
-from torchrl.envs import EnvBase
+from torchrl.envs import EnvBase, ExplorationType
+from torchrl.envs.utils import exploration_type
 from torchrl.modules import (
     MLP,
     AdditiveGaussianModule,
@@ -38,7 +41,7 @@ from torchrl.objectives.utils import TargetNetUpdater
 
 from torchrl_automaton.trainers.config import TrainConfig
 
-__all__ = ["Agent", "ConcatMLP", "TabularQ", "agent_in_keys", "build_agent"]
+__all__ = ["Agent", "ConcatMLP", "TableAgent", "TableExplorationPolicy", "TabularQ", "agent_in_keys", "build_agent"]
 
 
 class TabularQ(nn.Module):
@@ -88,6 +91,66 @@ class TabularQ(nn.Module):
 
     def forward(self, *inputs: torch.Tensor) -> torch.Tensor:
         return self.table[self.index(*inputs)]
+
+    @torch.no_grad()
+    def update_(self, index: Sequence[torch.Tensor], action: torch.Tensor, target: torch.Tensor,
+                alpha: float) -> torch.Tensor:
+        """Move ``Q[index, action]`` towards ``target`` with step ``alpha`` for a whole batch, in place.
+
+        ``index`` is the table index of each transition (as :meth:`index` returns it, k long
+        tensors ``[B]``), ``action`` long ``[B]``, ``target`` float ``[B]``, computed by the
+        caller from the table as it was before this call. Returns the TD errors
+        ``target − Q[index, action]`` (before the update), ``[B]``.
+
+        Two transitions of one batch on the same entry: the entry ends where applying the
+        transitions one at a time, in batch order, with these targets would leave it. An entry
+        ``q`` hit k times with targets ``y_1 … y_k`` becomes
+        ``(1 − α)^k·q + Σ_i α·(1 − α)^(k − i)·y_i``; with one hit that is ``q + α·(y − q)``.
+        A stable sort groups the hits of each entry (their batch order kept) and one
+        ``index_add_`` sums each group. Only the targets are batch-synchronous: a target that
+        reads an entry written earlier in the batch sees its value before the batch, as DQN's
+        targets all come from one network state.
+
+        Example:
+            >>> import torch
+            >>> q = TabularQ((2,), num_actions=1)
+            >>> s, a = torch.tensor([0, 0, 1]), torch.zeros(3, dtype=torch.long)
+            >>> q.update_((s,), a, torch.tensor([1.0, 1.0, 4.0]), alpha=0.5).tolist()
+            [1.0, 1.0, 4.0]
+            >>> q.table[:, 0].tolist()   # entry 0: 0 → 0.5 → 0.75; entry 1: 0 → 2
+            [0.75, 2.0]
+        """
+        index = tuple(index)
+        if len(index) != len(self.sizes):
+            raise ValueError(f"TabularQ.update_ expects {len(self.sizes)} index tensors, got {len(index)}")
+        if not isinstance(alpha, (int, float)) or isinstance(alpha, bool) or not alpha > 0:
+            raise ValueError(f"alpha must be a real number > 0, got {alpha!r}")
+        batch = action.shape
+        if action.ndim != 1 or target.shape != batch or any(i.shape != batch for i in index):
+            raise ValueError(f"index, action and target must all have shape [B]; got index "
+                             f"{[list(i.shape) for i in index]}, action {list(action.shape)}, target "
+                             f"{list(target.shape)}")
+        flat = torch.zeros_like(action)
+        for i, (x, n) in enumerate(zip((*index, action), (*self.sizes, self.num_actions))):
+            if x.numel() and not bool(((x >= 0) & (x < n)).all()):
+                what = "action" if i == len(self.sizes) else f"index {i}"
+                raise ValueError(f"{what} must lie in [0, {n}), got values in "
+                                 f"[{int(x.min())}, {int(x.max())}]")
+            flat = flat * n + x
+        values = self.table.view(-1)
+        target = target.to(values.dtype)
+        td_error = target - values[flat]
+        entries, order = torch.sort(flat, stable=True)
+        unique, group, hits = torch.unique_consecutive(entries, return_inverse=True, return_counts=True)
+        # later = how many hits of the same entry come after this one in batch order
+        first = hits.cumsum(0) - hits
+        later = (hits[group] - 1) - (torch.arange(flat.numel(), device=flat.device) - first[group])
+        keep = 1.0 - alpha
+        weights = alpha * torch.pow(torch.tensor(keep, dtype=values.dtype, device=values.device), later)
+        pulled = torch.zeros(unique.numel(), dtype=values.dtype, device=values.device)
+        pulled.index_add_(0, group, weights * target[order])
+        values[unique] = values[unique] * keep ** hits.to(values.dtype) + pulled
+        return td_error
 
 
 class ConcatMLP(nn.Module):
@@ -174,6 +237,97 @@ class Agent:
         return float(total.detach())
 
 
+class TableExplorationPolicy(TensorDictModuleBase):
+    """``TensorDictSequential(policy, EGreedyModule)`` of a table agent, in one module.
+
+    It writes what that chain writes (``action_value``, ``action``, ``chosen_action_value``)
+    from the same table, ε and action spec, drawing the same random numbers in the same order
+    (tested), without the TensorDict plumbing of three modules: it takes about half the time
+    of the chain, which at 16 envs was a quarter of an env step. Categorical action specs only.
+
+    Args:
+        value: the ``TensorDictModule`` around the :class:`TabularQ` (``policy[0]``).
+        exploration: the ``EGreedyModule`` whose ``eps`` is annealed.
+    """
+
+    def __init__(self, value: TensorDictModule, exploration: EGreedyModule) -> None:
+        super().__init__()
+        self.value = value
+        self.exploration = exploration
+        self.in_keys = list(value.in_keys)
+        self.out_keys = ["action_value", "action", "chosen_action_value"]
+        self._action_spec = exploration.spec["action"]
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        values = self.value.module(*(tensordict.get(k) for k in self.in_keys))
+        action = torch.argmax(values, dim=-1)
+        chosen = values.gather(-1, action.unsqueeze(-1))
+        if exploration_type() in (ExplorationType.RANDOM, None):
+            # EGreedyModule's draws: the coin of every row first, then the random actions.
+            explore = torch.rand(tensordict.shape, device=values.device) < self.exploration.eps
+            action = torch.where(explore, self._action_spec.rand(tensordict.shape), action)
+        tensordict.set("action_value", values)
+        tensordict.set("action", action)
+        tensordict.set("chosen_action_value", chosen)
+        return tensordict
+
+
+@dataclass
+class TableAgent(Agent):
+    """The tabular Q-learning agent: a :class:`TabularQ` updated from a whole batch with tensor ops.
+
+    It is an :class:`Agent` like the others (the loop calls :meth:`update` on each chunk or
+    replay sample), and keeps TorchRL's ``DQNLoss`` (or a subclass such as
+    ``DistillationDQNLoss``) as ``loss``: the loss holds the table's parameters and target
+    copy, its ``state_dict`` is what a checkpoint saves, and its value estimator computes the
+    targets. ``optimizers`` is empty: there is no gradient step.
+
+    One update on a batch of B transitions:
+
+    1. ``Q_next = max_a' Q_target[s', ω', a']`` for all B rows at once (``Q_target`` is the
+       table itself with ``target_update="none"``, else the loss's hard-updated copy);
+    2. ``y = loss.value_estimator.value_estimate(batch, next_value=Q_next)``: TD(0)
+       ``r + γ·(1 − terminated)·Q_next`` with the loss's γ and keys, blended with the
+       teacher as ``β·Q_avg[ω,σ] + (1 − β)·y`` when the estimator is a
+       ``DistillationEstimator`` (which also counts the batch into η); CRM's counterfactual
+       rows are ordinary rows of the batch;
+    3. :meth:`TabularQ.update_` with step ``alpha``: every row's entry moves towards its
+       target; several rows on one entry act as if applied one after the other in batch order
+       (see there). With ``batch_size=1`` and no replay this is online Q-learning.
+
+    Attributes:
+        alpha: the step size α (``TrainConfig.lr``).
+        table_key: where the table sits in ``loss.value_network_params`` and
+            ``loss.target_value_network_params``.
+    """
+
+    alpha: float = 0.5
+    table_key: tuple[str, ...] = ()
+
+    @property
+    def table(self) -> TabularQ:
+        """The Q-table module the policy reads (``policy[0].module``)."""
+        return self.policy[0].module
+
+    def update(self, batch: TensorDictBase, step: int = 0) -> float:
+        """One tabular update on the whole ``batch``; returns the summed squared TD error."""
+        table = self.table
+        with torch.no_grad():
+            index = table.index(*(batch.get(k) for k in self.in_keys))
+            next_index = table.index(*(batch.get(("next", k)) for k in self.in_keys))
+            target_table = self.loss.target_value_network_params.get(self.table_key)
+            reward = batch.get(("next", self.loss.tensor_keys.reward))
+            next_value = target_table[next_index].max(-1).values.reshape(reward.shape).to(reward.dtype)
+            target = self.loss.value_estimator.value_estimate(batch, next_value=next_value)
+            action = batch.get(self.loss.tensor_keys.action)
+            if action.ndim == 2:  # a one-hot action space
+                action = action.argmax(-1)
+            td_error = table.update_(index, action.long(), target.reshape(action.shape[0]), self.alpha)
+        if self.target_updater is not None:
+            self.target_updater.step()
+        return float(td_error.pow(2).sum())
+
+
 def _discrete_size(spec: TensorSpec, key: str) -> int:
     if isinstance(spec, Binary):
         return 2 ** int(spec.shape[-1])
@@ -211,10 +365,10 @@ def build_agent(
 ) -> Agent:
     """Build the agent of ``cfg.algo`` for ``env`` (already wrapped for ``cfg.baseline``).
 
-    * ``qlearning``: :class:`TabularQ` over ``(position, ω)`` + ``QValueModule``, ``DQNLoss``
-      with ``delay_value=False`` (target = online table, or a hard copy with
-      ``target_update="hard"``), summed squared TD error and SGD with ``lr = α/2``: the gradient
-      of ``(q − y)²`` is ``2(q − y)``, so one step is exactly ``q ← q + α(y − q)`` per sample.
+    * ``qlearning``: a :class:`TableAgent`: :class:`TabularQ` over ``(position, ω)`` +
+      ``QValueModule``, ``DQNLoss`` with ``delay_value=False`` (target = online table, or a
+      hard copy with ``target_update="hard"``) for its parameters and targets, and
+      ``q ← q + α(y − q)`` (``α = lr``) applied to a whole batch at once.
     * ``dqn``: :class:`ConcatMLP` over ``observation ⊕ automaton_onehot``, Adam, optional double DQN.
     * ``ddpg`` / ``td3``: tanh-bounded actor and critic MLPs over the same inputs (the critic also
       reads ``action``), Adam for each, soft target updates (TD3: delayed actor, target smoothing).
@@ -260,9 +414,7 @@ def build_agent(
             "loss_function": "l2", "delay_value": cfg.target_update != "none", "double_dqn": cfg.double_dqn,
             "action_space": action_spec, "reduction": "sum" if tabular else "mean"}, loss_kwargs)
         loss.make_value_estimator(gamma=cfg.gamma)
-        params = list(loss.parameters())
-        optimizer = (torch.optim.SGD(params, lr=cfg.lr / 2) if tabular else torch.optim.Adam(params, lr=cfg.lr))
-        optimizers = [(optimizer, ("loss",), 1)]
+        optimizers = [] if tabular else [(torch.optim.Adam(list(loss.parameters()), lr=cfg.lr), ("loss",), 1)]
         exploration = EGreedyModule(action_spec, eps_init=cfg.eps_init, eps_end=cfg.eps_end,
                                     annealing_num_steps=max(cfg.eps_frames, 1))
     else:
@@ -306,6 +458,13 @@ def build_agent(
     else:
         updater = SoftUpdate(loss, tau=cfg.tau)
     exploration_policy = TensorDictSequential(policy, exploration)
+    if cfg.algo == "qlearning":
+        if not isinstance(action_spec, OneHot):
+            exploration_policy = TableExplorationPolicy(policy[0], exploration)
+        table = policy[0].module.table
+        table_key = next(k for k, v in loss.value_network_params.items(True, True) if v.data_ptr() == table.data_ptr())
+        return TableAgent(policy, exploration_policy, exploration, loss, optimizers, updater, in_keys,
+                          alpha=cfg.lr, table_key=table_key)
     # validate() refuses an actor penalty for discrete algorithms
     return Agent(policy, exploration_policy, exploration, loss, optimizers, updater, in_keys,
                  actor_penalty=cfg.actor_penalty)

@@ -13,12 +13,14 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.envs import EnvBase, ExplorationType, InitTracker, TransformedEnv, set_exploration_type
+from torchrl.modules import AdditiveGaussianModule, EGreedyModule, OrnsteinUhlenbeckProcessModule
 from torchrl.objectives import LossModule
 
 from torchrl_automaton.trainers.baselines import (
@@ -63,6 +65,40 @@ class TrainResult:
         if not self.metrics:
             raise ValueError("this TrainResult holds no evaluation record")
         return self.metrics[-1]
+
+
+# The annealed buffer (value, initial, final) of each exploration module the builders make.
+_ANNEALED = {EGreedyModule: ("eps", "eps_init", "eps_end"),
+             OrnsteinUhlenbeckProcessModule: ("eps", "eps_init", "eps_end"),
+             AdditiveGaussianModule: ("sigma", "sigma_init", "sigma_end")}
+
+
+def anneal(exploration: torch.nn.Module, frames: int) -> None:
+    """``exploration.step(frames)`` with the same float32 result, without its per-frame tensor ops.
+
+    TorchRL's modules repeat ``x ← max(x_end, x − (x_init − x_end) / N)`` once per frame as
+    tensor operations (~20 µs each, over a millisecond per 64-frame batch). The decrement is
+    non-negative, so the sequence only falls: the clamp at ``x_end`` acts at the end or not at
+    all, and the ``frames`` float32 subtractions are one ``np.subtract.accumulate``, the same
+    IEEE operations in the same order (bit for bit, tested). A module of another type, or off
+    the CPU, is stepped as it is.
+    """
+    names = _ANNEALED.get(type(exploration))
+    value = getattr(exploration, names[0]) if names is not None else None
+    initial, final = (getattr(exploration, n) for n in names[1:]) if names is not None else (None, None)
+    if (value is None or value.device.type != "cpu" or not exploration.annealing_num_steps > 0
+            or not value.dtype == initial.dtype == final.dtype or frames < 1):
+        exploration.step(frames)  # also raises TorchRL's own error for annealing_num_steps <= 0
+        return
+    # The decrement is computed by the very expression TorchRL uses, so it is the same float32.
+    decrement = ((initial - final) / exploration.annealing_num_steps).numpy()
+    if decrement < 0:  # a rising schedule is clamped at every step: not this recursion
+        exploration.step(frames)
+        return
+    steps = np.full(frames + 1, decrement, dtype=decrement.dtype)
+    steps[0] = value.detach().numpy()
+    last = np.subtract.accumulate(steps)[-1]
+    value.data.fill_(float(max(last, final.numpy())))
 
 
 def _time_limit(env: EnvBase) -> int | None:
@@ -313,7 +349,7 @@ def train(
             if losses:
                 mean = sum(losses) / len(losses)
                 loss_ema = mean if loss_ema != loss_ema else 0.9 * loss_ema + 0.1 * mean
-            agent.exploration.step(frames)
+            anneal(agent.exploration, frames)
             collector.update_policy_weights_()
             if bar is not None:
                 bar.update(frames)
