@@ -11,6 +11,11 @@
     AALpy (Moore mode) as one sample per distinct labelled prefix, its native format.
     "raw" keeps symbol 0 in the traces; "dropped 0" is what the pipeline feeds RPNI.
 
+"ours" runs the default backend (the merge loop compiled by numba where installed: the
+``fast`` extra), "ours, Python" the pure-Python loop; both must give the identical DFA (the
+script stops otherwise). numba compiles on the first call of a fresh install (its cache then
+keeps it); that one-off cost is printed apart and not in the table.
+
 Time is wall-clock of the learner call alone (inputs built beforehand). Peak memory is the
 tracemalloc peak of a second, separate call (tracemalloc slows Python down, so it is not timed).
 Held-out accuracy: fraction of fresh strings (a) or fresh episodes' prefixes (b) whose output
@@ -32,6 +37,7 @@ import tracemalloc
 import torch
 
 from torchrl_automaton.automata import DFA, Output, rpni
+from torchrl_automaton.automata.rpni import numba
 from torchrl_automaton.automata.samples import random_dfa
 
 NONE, KEY, CHEST, SWORD, SHIELD, DRAGON = range(6)
@@ -142,22 +148,39 @@ def pta_nodes(samples):
     return PrefixTree(samples).num_nodes
 
 
-def row(name, ours, theirs, nodes):
+def row(name, ours, python_seconds, theirs, nodes):
     (ours_size, ours_acc, ours_t, ours_mem), (th_size, th_acc, th_t, th_mem) = ours, theirs
-    print(f"| {name} | {nodes:,} | {ours_t:.2f} | {th_t:.2f} | **{th_t / ours_t:.1f}×** | "
-          f"{ours_mem / 2**20:.1f} ({ours_mem / nodes:.0f} B/node) | {th_mem / 2**20:.1f} | "
-          f"{ours_size} / {th_size} | {ours_acc:.3f} / {th_acc:.3f} |", flush=True)
+    print(f"| {name} | {nodes:,} | {ours_t:.2f} | {python_seconds:.2f} | {th_t:.2f} | **{th_t / ours_t:.1f}×** | "
+          f"{th_t / python_seconds:.1f}× | {ours_mem / 2**20:.1f} ({ours_mem / nodes:.0f} B/node) | "
+          f"{th_mem / 2**20:.1f} | {ours_size} / {th_size} | {ours_acc:.3f} / {th_acc:.3f} |", flush=True)
+
+
+def same_dfa(a: DFA, b: DFA) -> bool:
+    return (a.alphabet == b.alphabet and torch.equal(a.delta, b.delta) and torch.equal(a.accepting, b.accepting)
+            and torch.equal(a.dead, b.dead))
+
+
+def learn(samples, **kwargs):
+    """Our RPNI with the default backend, and the pure-Python seconds; both DFAs must be equal."""
+    dfa, seconds, memory = measure(lambda: rpni(samples, **kwargs))
+    gc.collect()
+    start = time.perf_counter()
+    python = rpni(samples, **kwargs, backend="python")
+    python_seconds = time.perf_counter() - start
+    if not same_dfa(dfa, python):
+        raise AssertionError("the numba and the pure-Python merge loops learned different DFAs")
+    return dfa, seconds, memory, python_seconds
 
 
 def bench_abbadingo(states, symbols, count, seed):
     target = random_dfa(states, symbols, seed=seed, dead_fraction=0.0, accept_fraction=0.5)
     train = abbadingo(target, count, seed + 1)
     test = abbadingo(target, 2000, seed + 2)
-    dfa, t_ours, m_ours = measure(lambda: rpni(train, alphabet_size=symbols))
+    dfa, t_ours, m_ours, t_python = learn(train, alphabet_size=symbols)
     model, t_them, m_them = measure(lambda: run_aalpy(train, "dfa"))
     acc_ours = sum(bool(dfa.accepts([s])[0]) == label for s, label in test) / len(test)
     acc_them = sum(aalpy_predict(model, s) == label for s, label in test) / len(test)
-    row(f"(a) {states} st / Σ={symbols}, {count:,} strings", (dfa.num_states, acc_ours, t_ours, m_ours),
+    row(f"(a) {states} st / Σ={symbols}, {count:,} strings", (dfa.num_states, acc_ours, t_ours, m_ours), t_python,
         (len(model.states), acc_them, t_them, m_them), pta_nodes(train))
 
 
@@ -167,7 +190,7 @@ def bench_traces(count, seed, raw):
     if not raw:
         episodes, test = drop_zero(episodes), drop_zero(test)
     alphabet_size = len(ALPHABET)
-    dfa, t_ours, m_ours = measure(lambda: rpni(episodes, alphabet_size=alphabet_size, alphabet=ALPHABET))
+    dfa, t_ours, m_ours, t_python = learn(episodes, alphabet_size=alphabet_size, alphabet=ALPHABET)
     data = aalpy_prefix_data(episodes)
     model, t_them, m_them = measure(lambda: run_aalpy(data, "moore"))
     prefixes = [(seq[:i], labels[i]) for seq, labels in test for i in range(len(labels))]
@@ -176,7 +199,7 @@ def bench_traces(count, seed, raw):
     acc_them = sum(aalpy_predict(model, s) == label for s, label in prefixes) / len(prefixes)
     equal = "≡ target" if dfa.equivalent(quest_dfa()) is None else "≠ target"
     row(f"(b) {count:,} episodes, {'raw' if raw else 'dropped 0'} ({equal})",
-        (dfa.num_states, acc_ours, t_ours, m_ours), (len(model.states), acc_them, t_them, m_them),
+        (dfa.num_states, acc_ours, t_ours, m_ours), t_python, (len(model.states), acc_them, t_them, m_them),
         pta_nodes(episodes))
 
 
@@ -186,11 +209,15 @@ def main():
     parser.add_argument("--quick", action="store_true", help="small sizes (smoke test)")
     args = parser.parse_args()
     torch.set_num_threads(1)
+    start = time.perf_counter()
+    rpni([([1], True)])  # numba: compile, or load the compiled loop from its cache
+    backend = f"numba {numba.__version__}" if numba is not None else "pure Python (numba not installed)"
     print(f"machine: {platform.processor() or platform.machine()}, {platform.python_version()}, "
-          f"torch {torch.__version__}, seed {args.seed}\n")
-    print("| set | PTA nodes | ours (s) | AALpy (s) | speed-up | ours peak MiB | AALpy peak MiB "
-          "| states ours / AALpy | held-out acc ours / AALpy |")
-    print("|---|---|---|---|---|---|---|---|---|")
+          f"torch {torch.__version__}, seed {args.seed}; default backend {backend}, first call "
+          f"{time.perf_counter() - start:.2f} s\n")
+    print("| set | PTA nodes | ours (s) | ours, Python (s) | AALpy (s) | speed-up | speed-up, Python "
+          "| ours peak MiB | AALpy peak MiB | states ours / AALpy | held-out acc ours / AALpy |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     sizes = (1000, 5000) if args.quick else (1000, 5000, 20000)
     for states, symbols in ((8, 8), (32, 2)):
         for count in sizes:

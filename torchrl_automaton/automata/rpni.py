@@ -17,11 +17,20 @@ from __future__ import annotations
 from array import array
 from typing import Iterable, Sequence
 
+import numpy as np
 import torch
 
 from torchrl_automaton.automata.dfa import DFA, Output
 
-__all__ = ["rpni", "PrefixTree"]
+try:  # the optional compiled merge loop (``pip install torchrl-automaton[fast]``)
+    import numba
+except ImportError:  # pragma: no cover - exercised where numba is absent
+    numba = None
+
+__all__ = ["BACKENDS", "rpni", "PrefixTree"]
+
+#: the merge loops :func:`rpni` can run: ``"auto"`` is ``"numba"`` where numba is installed
+BACKENDS: tuple[str, ...] = ("auto", "python", "numba")
 
 UNKNOWN = -1
 #: the largest alphabet :func:`rpni` takes: every prefix-tree node holds one slot per symbol
@@ -172,39 +181,133 @@ class PrefixTree:
         return len(self.output)
 
 
-def rpni(
-    samples: Iterable[tuple[Sequence[int] | torch.Tensor, object]],
-    alphabet_size: int | None = None,
-    alphabet: Sequence[str] | None = None,
-) -> DFA:
-    """Learn a minimal DFA consistent with labelled sequences (red-blue RPNI).
+def _int32_array(values: list[int], chunk: int = 1 << 16) -> np.ndarray:
+    """The list as int32 (4 bytes a slot instead of an 8-byte pointer plus an int object),
+    emptied from its end chunk by chunk as it is copied, so that the list and the array never
+    both exist whole (the peak stays the list's, under 100 bytes per prefix-tree node)."""
+    chunks = []
+    end = len(values)
+    while end > 0:
+        start = max(0, end - chunk)
+        chunks.append(np.array(values[start:end], dtype=np.int32))
+        del values[start:end]
+        end = start
+    return np.concatenate(chunks[::-1]) if chunks else np.empty(0, np.int32)
 
-    Args:
-        samples: ``(sequence, label)`` pairs. ``sequence`` holds ints in ``[0, alphabet_size)``
-            (taken literally: symbol 0 is an ordinary symbol here). ``label`` is a ``bool`` or an
-            :class:`Output` for the whole sequence (``False`` means ``NEUTRAL``), or
-            ``len(sequence) + 1`` Outputs, one per prefix, empty prefix first.
-        alphabet_size: number of symbols; by default one more than the largest symbol seen.
-        alphabet: optional symbol names for the result.
 
-    Prefixes nobody labelled come out ``NEUTRAL``; transitions the data never shows are
-    self-loops. The caller's samples are never modified.
+def _grow(buffer: np.ndarray, used: int) -> np.ndarray:
+    bigger = np.empty(2 * buffer.shape[0] + 16, buffer.dtype)
+    bigger[:used] = buffer[:used]
+    return bigger
 
-    Example:
-        >>> from torchrl_automaton.automata import Output, rpni
-        >>> N, A, D = Output.NEUTRAL, Output.ACCEPT, Output.DEAD
-        >>> samples = [([1, 2], [N, N, A]), ([2], [N, D]), ([1, 1, 2], [N, N, N, A])]
-        >>> dfa = rpni(samples, alphabet_size=3)
-        >>> dfa.num_states, dfa.accepts([[1, 1, 1, 2]]).tolist()
-        (4, [True])
+
+def _red_blue_arrays(child: np.ndarray, output: np.ndarray, size: int) -> np.ndarray:
+    """The red-blue loop of :func:`_red_blue_python` over NumPy arrays, compiled by numba.
+
+    The same steps in the same order (blue slots, red states, the fold's LIFO stack, children
+    in symbol order, undo on conflict), so the merges and hence the DFA are identical; only
+    the containers differ: ``child`` int32 ``[nodes · Σ]`` and ``output`` int8 ``[nodes]``,
+    changed in place. Returns the red nodes in order.
     """
-    tree = PrefixTree(samples, alphabet_size)
-    size = tree.alphabet_size
-    if alphabet is not None and len(alphabet) != size:
-        raise ValueError(f"alphabet has {len(alphabet)} names but alphabet_size is {size}")
-    child, output = tree.child, tree.output
+    nodes = output.shape[0]
+    red = np.empty(nodes, np.int32)
+    red[0] = 0
+    num_red = 1
+    is_red = np.zeros(nodes, np.bool_)
+    is_red[0] = True
+    stack_q = np.empty(1024, np.int64)
+    stack_n = np.empty(1024, np.int64)
+    changed_slots = np.empty(1024, np.int64)
+    changed_outputs = np.empty(1024, np.int64)
+    row = np.empty(size, child.dtype)
+    resolved = 0
+    while True:
+        slots = num_red * size
+        while resolved < slots:
+            c = child[red[resolved // size] * size + resolved % size]
+            if c < 0 or not is_red[c]:
+                break
+            resolved += 1
+        position = resolved
+        while position < slots:
+            c = child[red[position // size] * size + position % size]
+            if c >= 0 and not is_red[c]:
+                break
+            position += 1
+        if position == slots:
+            break
+        blue_slot = red[position // size] * size + position % size
+        blue = child[blue_slot]
+        merged = False
+        for i in range(num_red):
+            r = red[i]
+            child[blue_slot] = r
+            # fold(r, blue), as in _red_blue_python
+            num_slots = num_outputs = 0
+            stack_q[0], stack_n[0] = r, blue
+            top = 1
+            ok = True
+            while top > 0:
+                top -= 1
+                q, n = stack_q[top], stack_n[top]
+                out_n = output[n]
+                if out_n != UNKNOWN:
+                    out_q = output[q]
+                    if out_q == UNKNOWN:
+                        output[q] = out_n
+                        if num_outputs == changed_outputs.shape[0]:
+                            changed_outputs = _grow(changed_outputs, num_outputs)
+                        changed_outputs[num_outputs] = q
+                        num_outputs += 1
+                    elif out_q != out_n:
+                        for k in range(num_slots):
+                            child[changed_slots[k]] = -1
+                        for k in range(num_outputs):
+                            output[changed_outputs[k]] = UNKNOWN
+                        ok = False
+                        break
+                base_n = n * size
+                if q == n:  # the Python loop reads a copy of n's row, which it may overwrite
+                    for k in range(size):
+                        row[k] = child[base_n + k]
+                slot = q * size
+                for k in range(size):
+                    c = row[k] if q == n else child[base_n + k]
+                    if c >= 0:
+                        t = child[slot]
+                        if t < 0:
+                            child[slot] = c
+                            if num_slots == changed_slots.shape[0]:
+                                changed_slots = _grow(changed_slots, num_slots)
+                            changed_slots[num_slots] = slot
+                            num_slots += 1
+                        else:
+                            if top == stack_q.shape[0]:
+                                stack_q = _grow(stack_q, top)
+                                stack_n = _grow(stack_n, top)
+                            stack_q[top], stack_n[top] = t, c
+                            top += 1
+                    slot += 1
+            if ok:
+                merged = True
+                break
+        if not merged:
+            child[blue_slot] = blue
+            red[num_red] = blue
+            num_red += 1
+            is_red[blue] = True
+    return red[:num_red]
+
+
+if numba is not None:
+    _grow = numba.njit(cache=True)(_grow)
+    _red_blue_compiled = numba.njit(cache=True)(_red_blue_arrays)
+
+
+def _red_blue_python(child: list[int], output: array, size: int) -> list[int]:
+    """Red-blue state merging on the prefix tree, in place; returns the red nodes in order."""
     red = [0]
-    is_red = bytearray(tree.num_nodes)
+    is_red = bytearray(len(output))
     is_red[0] = 1
     changed_slots: list[int] = []
     changed_outputs: list[int] = []
@@ -273,14 +376,66 @@ def rpni(
             child[blue_slot] = blue
             red.append(blue)
             is_red[blue] = 1
+    return red
+
+
+def rpni(
+    samples: Iterable[tuple[Sequence[int] | torch.Tensor, object]],
+    alphabet_size: int | None = None,
+    alphabet: Sequence[str] | None = None,
+    *,
+    backend: str = "auto",
+) -> DFA:
+    """Learn a minimal DFA consistent with labelled sequences (red-blue RPNI).
+
+    Args:
+        samples: ``(sequence, label)`` pairs. ``sequence`` holds ints in ``[0, alphabet_size)``
+            (taken literally: symbol 0 is an ordinary symbol here). ``label`` is a ``bool`` or an
+            :class:`Output` for the whole sequence (``False`` means ``NEUTRAL``), or
+            ``len(sequence) + 1`` Outputs, one per prefix, empty prefix first.
+        alphabet_size: number of symbols; by default one more than the largest symbol seen.
+        alphabet: optional symbol names for the result.
+        backend: the merge loop: ``"python"`` (pure Python), ``"numba"`` (the same loop
+            compiled, ~20× faster where merging dominates; needs the ``fast`` extra) or
+            ``"auto"`` (numba where installed). Both give the identical DFA (tested).
+
+    Prefixes nobody labelled come out ``NEUTRAL``; transitions the data never shows are
+    self-loops. The caller's samples are never modified.
+
+    Example:
+        >>> from torchrl_automaton.automata import Output, rpni
+        >>> N, A, D = Output.NEUTRAL, Output.ACCEPT, Output.DEAD
+        >>> samples = [([1, 2], [N, N, A]), ([2], [N, D]), ([1, 1, 2], [N, N, N, A])]
+        >>> dfa = rpni(samples, alphabet_size=3)
+        >>> dfa.num_states, dfa.accepts([[1, 1, 1, 2]]).tolist()
+        (4, [True])
+    """
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    if backend == "numba" and numba is None:
+        raise ValueError("backend='numba' needs numba (pip install torchrl-automaton[fast]); "
+                         "backend='auto' falls back to the pure-Python loop")
+    tree = PrefixTree(samples, alphabet_size)
+    size = tree.alphabet_size
+    if alphabet is not None and len(alphabet) != size:
+        raise ValueError(f"alphabet has {len(alphabet)} names but alphabet_size is {size}")
+    if backend == "python" or numba is None:
+        child, output = tree.child, tree.output
+        red = _red_blue_python(child, output, size)
+        rows = [child[node * size:(node + 1) * size] for node in red]
+    else:
+        child = _int32_array(tree.child)
+        output = np.frombuffer(tree.output, dtype=np.int8).copy()
+        del tree
+        red = _red_blue_compiled(child, output, size).tolist()
+        rows = [child[node * size:(node + 1) * size].tolist() for node in red]
 
     index = {node: i for i, node in enumerate(red)}
     delta = torch.empty(len(red), size, dtype=torch.long)
     outputs = torch.empty(len(red), dtype=torch.long)
-    for i, node in enumerate(red):
-        row = child[node * size:(node + 1) * size]
+    for i, (node, row) in enumerate(zip(red, rows)):
         delta[i] = torch.tensor([index[c] if c >= 0 else i for c in row])
-        outputs[i] = max(output[node], int(Output.NEUTRAL))
+        outputs[i] = max(int(output[node]), int(Output.NEUTRAL))
     names = tuple(alphabet) if alphabet is not None else None
     dfa = DFA(delta, outputs == int(Output.ACCEPT), outputs == int(Output.DEAD), names)
     return dfa.minimize()
