@@ -36,8 +36,11 @@ methods() {  # methods PART ENV ALGO SEEDS: the methods of the comparison
     multirun "$part/automaton" env="$env" algo="$algo" seed="$seeds" distill=true,false
     multirun "$part/baselines" env="$env" algo="$algo" seed="$seeds" distill=false baseline=qas,crm
     multirun "$part/true_dfa" env="$env" algo="$algo" seed="$seeds" distill=true dfa_source=ground_truth
-    # The state-level transfer modes: the planned teacher in the student-abstracted surrogate,
-    # alone and with CRM.
+}
+
+transfers() {  # transfers PART ENV ALGO SEEDS: the state-level transfer modes, into PART's folder
+    local part=$1 env=$2 algo=$3 seeds=$4
+    # The planned teacher in the student-abstracted surrogate, alone and with CRM.
     multirun "$part/transfer" env="$env" algo="$algo" seed="$seeds" distill=true transfer=lifted,advice \
         teacher_method=planning env.surrogate_source=student_abstracted
     multirun "$part/crm_transfer" env="$env" algo="$algo" seed="$seeds" distill=true baseline=crm \
@@ -75,11 +78,19 @@ part() {
                 env.teacher_lr=0.5 ;;
         report)
             python experiments/report.py "$SWEEPS" --out "$DOCS/results/tables.md" --figures "$DOCS/img/results" ;;
+        dq_transfer) transfers dq_qlearning dungeon_quest qlearning "$TEN" ;;
+        ow_transfer) transfers ow_qlearning officeworld qlearning "$TEN" ;;
+        bc_transfer) transfers bc_qlearning blind_craftsman qlearning "$FIVE" ;;
+        bb_transfer) transfers bb_qlearning building_bridge qlearning "$FIVE" ;;
+        dq_dqn_transfer) transfers dq_dqn dungeon_quest dqn "$TEN" ;;
+        ow_dqn_transfer) transfers ow_dqn officeworld dqn "$TEN" ;;
+        continuous_td3_transfer) transfers continuous_td3 dungeon_quest_continuous td3 "$FIVE" ;;
         *) echo "unknown part '$1'; the parts: $PARTS report" >&2; exit 2 ;;
     esac
 }
 
-PARTS="dq_qlearning ow_qlearning bc_qlearning bb_qlearning ablations dq_dqn ow_dqn bc_dqn bb_dqn continuous_td3 continuous_ddpg"
+PARTS="dq_qlearning ow_qlearning bc_qlearning bb_qlearning ablations dq_dqn ow_dqn bc_dqn bb_dqn continuous_td3 continuous_ddpg
+dq_transfer ow_transfer bc_transfer bb_transfer dq_dqn_transfer ow_dqn_transfer continuous_td3_transfer"
 case ${1:-} in
     all) for p in $PARTS report; do part "$p"; done ;;
     list) echo "$PARTS report" ;;
