@@ -166,9 +166,13 @@ def test_a_bad_potential_is_refused(potential, message):
 
 
 def test_positions_outside_the_potential_are_refused():
-    env, _, _ = advised_env(potential=torch.zeros(10, 8))  # φ_s gives 25 cells, the table has 10
-    with pytest.raises(ValueError, match=r"abstract states must lie in \[0, 10\)"):
-        env.rollout(5)
+    advice = PotentialAdvice(torch.zeros(10, 8), 0.99, GridCoarsening((10, 10), 2))  # φ_s: 25 cells, Φ: 10
+    steps = TensorDict({"position": torch.tensor([0, 99]), "automaton_state": torch.zeros(2, dtype=torch.long),
+                        "next": {"position": torch.tensor([1, 98]), "automaton_state": torch.zeros(2, dtype=torch.long),
+                                 "reward": torch.zeros(2, 1)}}, [2])
+    message = r"abstract states must lie in \[0, 10\) \(the potential.s rows\), got \[0, 24\]"
+    with pytest.raises(ValueError, match=message):
+        advice.forward(steps)
 
 
 # ---------------------------------------------------------------- advice under CRM
