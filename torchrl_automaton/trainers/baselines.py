@@ -76,13 +76,18 @@ def find_automaton_transform(env: EnvBase) -> AutomatonTransform | None:
         >>> find_automaton_transform(make_agent_env(base, TrainConfig(), base.task_dfa())).num_states
         8
     """
+    return next((t for t in reversed(_transform_chain(env)) if isinstance(t, AutomatonTransform)), None)
+
+
+def _transform_chain(env: EnvBase) -> list[Transform]:
+    """Every transform of a ``TransformedEnv`` chain (nested envs, ``Compose`` flattened), in the
+    order a step runs them."""
+    chain = []
     while isinstance(env, TransformedEnv):
         transforms = list(env.transform) if isinstance(env.transform, Compose) else [env.transform]
-        for t in reversed(transforms):
-            if isinstance(t, AutomatonTransform):
-                return t
+        chain = transforms + chain
         env = env.base_env
-    return None
+    return chain
 
 
 def counterfactual_transitions(batch: TensorDictBase, automaton: AutomatonTransform,
@@ -196,13 +201,10 @@ def reward_transforms_after(env: EnvBase, automaton: AutomatonTransform) -> list
         >>> reward_transforms_after(env, automaton) == [advice]
         True
     """
-    chain = []
-    while isinstance(env, TransformedEnv):
-        transforms = list(env.transform) if isinstance(env.transform, Compose) else [env.transform]
-        chain = transforms + chain
-        env = env.base_env
-    if not any(t is automaton for t in chain):
+    chain = _transform_chain(env)
+    position = next((i for i, t in enumerate(chain) if t is automaton), None)
+    if position is None:
         raise ValueError("automaton is not one of env's transforms")
-    after = chain[next(i for i, t in enumerate(chain) if t is automaton) + 1:]
+    after = chain[position + 1:]
     reward = automaton.tensor_keys.reward
     return [t for t in after if reward in t.out_keys]
