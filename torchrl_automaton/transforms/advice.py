@@ -116,19 +116,21 @@ class PotentialAdvice(Transform):
 
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
         keys = self.tensor_keys
-        for source, key in ((tensordict, keys.position), (tensordict, keys.automaton_state),
-                            (next_tensordict, keys.position), (next_tensordict, keys.automaton_state),
-                            (next_tensordict, keys.reward)):
-            if key not in source.keys(True, True):
-                raise ValueError(f"PotentialAdvice needs {key!r} before and after the step; put it after the "
-                                 "AutomatonTransform")
-        omega, omega_next = tensordict.get(keys.automaton_state), next_tensordict.get(keys.automaton_state)
-        before = self.values(tensordict.get(keys.position), omega)
-        after = self.values(next_tensordict.get(keys.position), omega_next)
+        # One lookup per entry: listing the nested keys on every step would cost more than the advice.
+        entries = [source.get(key, None) for source, key in (
+            (tensordict, keys.position), (tensordict, keys.automaton_state), (next_tensordict, keys.position),
+            (next_tensordict, keys.automaton_state), (next_tensordict, keys.reward))]
+        missing = [key for key, value in zip((keys.position, keys.automaton_state, keys.position,
+                                              keys.automaton_state, keys.reward), entries) if value is None]
+        if missing:
+            raise ValueError(f"PotentialAdvice needs {missing[0]!r} before and after the step; put it after the "
+                             "AutomatonTransform")
+        position, omega, position_next, omega_next, reward = entries
+        before = self.values(position, omega)
+        after = self.values(position_next, omega_next)
         terminated = next_tensordict.get(keys.terminated, None)
         if terminated is not None:
             after = torch.where(terminated.reshape(omega.shape), torch.zeros_like(after), after)
-        reward = next_tensordict.get(keys.reward)
         advice = (self.gamma * after - before).to(reward.dtype)
         next_tensordict.set(keys.reward, reward + advice.reshape(*advice.shape, *([1] * (reward.ndim - advice.ndim))))
         return next_tensordict
