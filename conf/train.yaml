@@ -18,7 +18,7 @@ distill_rho: 0.99         # transfer=paper: β = ρ^η, the teacher's weight dec
 distill_rho_per: sample   # transfer=paper: ρ decays β per sampled replay entry (the reference's) | visit (per env frame: ρ^(1/samples per frame) per sample)
 distill_init: true        # transfer=paper: start from the teacher: qlearning table from Q_avg, ddpg/td3 critic+actor prior, dqn Q prior (student_abstracted only)
 dfa_source: learned       # learned (RPNI) | ground_truth (ablation)
-teacher_method: qlearning # qlearning (the paper's: teacher.* below) | planning (value iteration in surrogate ⊗ DFA)
+teacher_method: planning  # planning (value iteration in surrogate ⊗ DFA: at the surrogate's optimum) | qlearning (the paper's: teacher.* below)
 teacher_gap_warning: 0.01 # warn when the teacher's exact success is this far below the surrogate's optimum
 dataset:
   episodes: 2000          # student-env episodes for RPNI (and the surrogate when abstracted)

@@ -78,12 +78,12 @@ def train_schema():
     return OmegaConf.structured(module.Config)
 
 
-@functools.lru_cache(maxsize=None)  # one file read per env, not per run
-def env_teacher_lr(env: str) -> float:
-    """The teacher α an env's config sets (``EnvConfig.teacher_lr``'s default where it sets none)."""
-    default = train_schema().env.teacher_lr
+@functools.lru_cache(maxsize=None)  # one file read per env and key, not per run
+def env_setting(env: str, key: str) -> float:
+    """The value an env's config sets for ``key`` (``EnvConfig``'s default where it sets none)."""
+    default = getattr(train_schema().env, key)
     path = ENV_CONF / f"{env}.yaml"
-    return float(OmegaConf.load(path).get("teacher_lr", default)) if path.exists() else default
+    return float(OmegaConf.load(path).get(key, default)) if path.exists() else default
 
 
 def method_name(config: dict) -> str:
@@ -105,7 +105,7 @@ def method_name(config: dict) -> str:
         variants.append("planned teacher")
     teacher_lr = config.get("teacher", {}).get("lr")
     if (config["distill"] and not planned and teacher_lr is not None
-            and teacher_lr != env_teacher_lr(config["env"]["name"])):
+            and teacher_lr != env_setting(config["env"]["name"], "teacher_lr")):
         variants.append(f"teacher α={teacher_lr}")
     if config["distill"] and config.get("distill_rho", defaults.distill_rho) != defaults.distill_rho:
         variants.append(f"ρ={config['distill_rho']}")
@@ -124,6 +124,10 @@ def method_name(config: dict) -> str:
         variants.append(f"ε₀={config['transfer_epsilon']}")
     if not config["env"].get("shaping", defaults.env.shaping):
         variants.append("no shaping")
+    # runs made before shaping_scale existed had k = 1; name a k other than the env's default
+    elif (scale := config["env"].get("shaping_scale", defaults.env.shaping_scale)) != env_setting(
+            config["env"].get("name", ""), "shaping_scale"):
+        variants.append(f"shaping ×{scale:g}")
     return name + (f" ({', '.join(variants)})" if variants else "")
 
 

@@ -1,7 +1,7 @@
 """The whole pipeline (DESIGN.md, "The pipeline"), from the command line.
 
     python experiments/train.py                                  # OfficeWorld, DQN student, distillation
-    python experiments/train.py env=dungeon_quest transfer=lifted teacher_method=planning   # or transfer=advice
+    python experiments/train.py env=dungeon_quest transfer=lifted       # or transfer=advice
     python experiments/train.py env=dungeon_quest algo=qlearning distill=false seed=3
     python experiments/train.py baseline=qas distill=false       # or crm / no_automaton
     python experiments/train.py dfa_source=ground_truth          # ablation: the env's true DFA
@@ -13,8 +13,8 @@ Stages, each writing its artifact into the Hydra run directory
 1. collect labelled episodes in the student env → ``dataset/``, ``dataset_summary.json``;
 2. traces → RPNI → ``dfa.json``, ``dfa.dot``, ``dfa.png`` (compared with the true task DFA);
 3. the surrogate teacher MDP from transition counts → ``surrogate_model.pt``;
-4. a tabular teacher in surrogate ⊗ DFA, planned by value iteration (``teacher_method=planning``)
-   or learned by Q-learning (``teacher_method=qlearning``, the paper's and the default) →
+4. a tabular teacher in surrogate ⊗ DFA, planned by value iteration (``teacher_method=planning``,
+   the default) or learned by Q-learning (``teacher_method=qlearning``, the paper's) →
    ``teacher.pt``, ``teacher_metrics.csv`` (and a learned teacher's ``teacher_curves.png``); its
    experience → ``automaton_q.pt`` and ``automaton_q.txt``;
 5. the student in env ⊗ DFA, with the teacher's knowledge when ``distill=true`` by the
@@ -124,6 +124,7 @@ class EnvConfig:
     time_limit: int | None = None          # the student env's; null: the env's default
     step_cost: float = 0.01                # product-reward cost per non-terminal step
     shaping: bool = True                   # product reward: potential shaping from the DFA
+    shaping_scale: float = 1.0             # k of k·(γΦ(ω') − Φ(ω)) (conf/env: 0.9 on the grids)
     random_start: bool = False             # training rows start anywhere (evaluation: the map's start)
     surrogate_source: str = "teacher_env"  # teacher_env | student_abstracted
     factor: int = 2                        # φ_s of student_abstracted (grid coarsening)
@@ -221,12 +222,16 @@ def check(cfg: Config, env_group: str | None = None, overrides: Sequence[str] = 
     for name, value, low, high in (("distill_rho", cfg.distill_rho, 0.0, 1.0),
                                    ("teacher_gap_warning", cfg.teacher_gap_warning, 0.0, 1.0),
                                    ("env.step_cost", cfg.env.step_cost, -math.inf, math.inf),
+                                   ("env.shaping_scale", cfg.env.shaping_scale, 0.0, math.inf),
                                    ("env.teacher_lr", cfg.env.teacher_lr, 0.0, math.inf),
                                    ("dataset.explorer_fraction", cfg.dataset.explorer_fraction, 0.0, 1.0),
                                    ("dataset.epsilon", cfg.dataset.epsilon, 0.0, 1.0),
                                    ("surrogate.alpha", cfg.surrogate.alpha, 0.0, math.inf)):
         if not (math.isfinite(value) and low <= value <= high):
             raise ValueError(f"{name} must be a finite number in [{low}, {high}], got {value}")
+    if cfg.env.shaping_scale <= 0:
+        raise ValueError(f"env.shaping_scale must be > 0 (the factor of the shaping potential), got "
+                         f"{cfg.env.shaping_scale}")
     if cfg.teacher.algo != "qlearning":
         raise ValueError(f"teacher.algo must be 'qlearning' (the teacher is a table over the surrogate's states), "
                          f"got {cfg.teacher.algo!r}")
@@ -584,7 +589,8 @@ def run_stages(cfg: Config, out: Path) -> dict:
 
             def teacher_env(batch_size: int, seed: int):
                 env = SurrogateEnv(model, time_limit=teacher_time_limit, batch_size=[batch_size], seed=seed)
-                return make_agent_env(env, teacher_cfg, dfa, step_cost=cfg.env.step_cost, shaping=cfg.env.shaping)
+                return make_agent_env(env, teacher_cfg, dfa, step_cost=cfg.env.step_cost, shaping=cfg.env.shaping,
+                                      shaping_scale=cfg.env.shaping_scale)
 
             if cfg.teacher_method == "planning":
                 # The surrogate is a known MDP: solve it, then roll the solution out ε-greedily
@@ -668,8 +674,8 @@ def run_stages(cfg: Config, out: Path) -> dict:
             if cfg.student_reward == "env":  # the paper's student: the env's own reward, ω in the state
                 return make_agent_env(base, student_cfg, dfa, product_reward=False)
             return make_agent_env(base, student_cfg, dfa, advice=None if advice is None else advice.clone(),
-                                  step_cost=cfg.env.step_cost,
-                                  shaping=cfg.env.shaping)
+                                  step_cost=cfg.env.step_cost, shaping=cfg.env.shaping,
+                                  shaping_scale=cfg.env.shaping_scale)
 
         loss_cls, loss_kwargs = None, None
         if paper:

@@ -4,7 +4,11 @@ with a message that names the option, and nothing the schema does not know is st
 from __future__ import annotations
 
 import pytest
+from test_transforms import loiter_rewards
 from train_helpers import TINY, compose, run
+
+from torchrl_automaton.envs import make_env
+from torchrl_automaton.transforms import AutomatonTransform
 
 
 @pytest.mark.parametrize("overrides, message", [
@@ -12,6 +16,8 @@ from train_helpers import TINY, compose, run
     (("distill_rho=-1",), "distill_rho"),
     (("distill_rho=nan",), "distill_rho"),
     (("env.step_cost=nan",), "env.step_cost must be a finite number"),
+    (("env.shaping_scale=0",), "env.shaping_scale must be > 0"),
+    (("env.shaping_scale=-0.5",), "env.shaping_scale"),
     (("algo.q_init=nan",), "algo: TrainConfig.q_init must be finite"),
     (("algo.q_init=inf",), "algo: TrainConfig.q_init must be finite"),
     (("teacher.lr=inf",), "teacher: TrainConfig.lr must be finite"),
@@ -112,3 +118,17 @@ def test_a_per_visit_rho_is_converted_to_the_estimators_per_sample_rho():
     assert module.sample_rho(0.9, "visit", tabular) == pytest.approx(0.9)  # one update per frame
     with pytest.raises(ValueError, match="distill_rho_per must be one of"):
         module.check(compose(*TINY, "distill_rho_per=step")[1])
+
+
+@pytest.mark.parametrize("env", ["dungeon_quest", "officeworld", "blind_craftsman", "building_bridge"])
+@pytest.mark.parametrize("algo", ["qlearning", "dqn"])
+def test_the_grid_configs_product_reward_has_no_wandering_equilibrium(env, algo):
+    # every non-terminal step that stays in ω costs, and less than entering a dead state would
+    # over the rest of an episode (docs/training.md, "The wandering equilibrium")
+    _, cfg = compose(f"env={env}", f"algo={algo}")
+    gamma = cfg.algo.gamma
+    automaton = AutomatonTransform(make_env(env).task_dfa(), product_reward=True, gamma=gamma,
+                                   step_cost=cfg.env.step_cost, shaping=cfg.env.shaping,
+                                   shaping_scale=cfg.env.shaping_scale)
+    loiter = loiter_rewards(automaton).double()
+    assert loiter.numel() > 0 and (loiter < -1e-6).all() and (loiter / (1 - gamma) > -1).all()

@@ -59,14 +59,16 @@ def test_whole_pipeline_writes_every_artifact_and_is_reproducible(tiny_run, tmp_
     assert 0.0 <= summary["teacher"]["success_exact"] <= summary["teacher"]["success_optimal"] <= 1.0
     student = torch.load(out / "student.pt", weights_only=True)
     assert student["config"]["baseline"] == "distill" and student["config"]["algo"] == "qlearning"
-    assert summary["config"]["transfer"] == "paper" and summary["config"]["teacher_method"] == "qlearning"
-    for name, last in (("teacher_metrics.csv", 2048), ("student_metrics.csv", 2048)):
+    assert summary["config"]["transfer"] == "paper" and summary["config"]["teacher_method"] == "planning"
+    # the planned teacher (the default) has one greedy evaluation, the student a curve
+    for name, last in (("teacher_metrics.csv", 0), ("student_metrics.csv", 2048)):
         rows = read_csv(out / name)
         assert rows[0]["frames"] == 0 and rows[-1]["frames"] == last
         assert {"success_rate", "reward_per_episode", "steps_per_episode", "reward_per_step"} <= set(rows[0])
+    assert summary["teacher"]["success_exact"] == summary["teacher"]["success_optimal"]
     assert summary["student"]["frames"] == 2048
     assert summary["student"]["success_rate"] == read_csv(out / "student_metrics.csv")[-1]["success_rate"]
-    for figure in ("dfa.png", "curves.png", "teacher_curves.png"):
+    for figure in ("dfa.png", "curves.png"):
         assert (out / figure).read_bytes()[:4] == b"\x89PNG", figure
     assert set(json.loads((out / "timings.json").read_text())) == {"collect", "rpni", "surrogate", "teacher",
                                                                   "student"}

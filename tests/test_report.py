@@ -88,7 +88,7 @@ def fake_run(root: Path, env: str, method: dict, seed: int, success: list[float]
         writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
-    summary = {"config": {"env": {"name": env}, "algo": {"algo": "qlearning"}, "seed": seed, "dfa_source": "learned",
+    summary = {"config": {"env": {"name": env, "shaping_scale": 0.9}, "algo": {"algo": "qlearning"}, "seed": seed, "dfa_source": "learned",
                           **method},
                "dataset": {"steps": 5000}, "dfa": {"states": 8, "equivalent_to_truth": seed != 2},
                "student": {"frames_to_90": first, "success_auc": 0.5, **rows[-1]}}
@@ -146,11 +146,20 @@ def test_method_names_spell_out_ablations():
     lifted = {**base, "algo": {"algo": "dqn"}, "env": {"surrogate_source": "student_abstracted"}}
     assert report.method_name({**lifted, "distill_init": False}) == "distill (no prior)"
     # a teacher α other than the one the env's config sets (conf/env/dungeon_quest.yaml: 0.1)
-    dungeon = {**base, "env": {"name": "dungeon_quest", "shaping": True}}
+    dungeon = {**base, "env": {"name": "dungeon_quest", "shaping": True, "shaping_scale": 0.9}}
     assert report.method_name({**dungeon, "teacher": {"lr": 0.5}}) == "distill (teacher α=0.5)"
     assert report.method_name({**dungeon, "teacher": {"lr": 0.1}}) == "distill"
     assert report.method_name({**dungeon, "distill": False, "teacher": {"lr": 0.5}}) == "no_distill"
-    assert report.method_name({**base, "env": {"name": "officeworld"}, "teacher": {"lr": 0.5}}) == "distill"
+    assert report.method_name({**base, "env": {"name": "officeworld", "shaping_scale": 0.9},
+                               "teacher": {"lr": 0.5}}) == "distill"
+    # a shaping scale other than the env's (conf/env: 0.9 on the grids, 1 on the plane); runs made
+    # before shaping_scale existed had 1
+    assert report.method_name({**dungeon, "env": {"name": "dungeon_quest"}}) == "distill (shaping ×1)"
+    assert report.method_name({**dungeon, "env": {"name": "dungeon_quest", "shaping_scale": 0.5}}) == \
+        "distill (shaping ×0.5)"
+    assert report.method_name({**base, "env": {"name": "dungeon_quest_continuous"}}) == "distill"
+    assert report.method_name({**dungeon, "env": {"name": "dungeon_quest", "shaping": False}}) == \
+        "distill (no shaping)"
     # which teacher: runs without teacher_method had the Q-learning teacher; a planned one's α means nothing
     assert report.method_name({**base, "teacher_method": "planning"}) == "distill (planned teacher)"
     assert report.method_name({**dungeon, "teacher_method": "planning", "teacher": {"lr": 0.5}}) == \

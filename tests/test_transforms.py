@@ -358,6 +358,43 @@ def test_gamma_one_shaping_is_telescoping():
     torch.testing.assert_close(rollout["next", "reward"].sum(), phi[1] - phi[0])
 
 
+def test_shaping_scale_multiplies_the_shaping_term_only():
+    dfa, gamma, cost = quest_dfa(), 0.9, 0.01
+    phi = potential(dfa)
+    env = TransformedEnv(EchoEnv(4, (2,)), AutomatonTransform(dfa, product_reward=True, gamma=gamma, step_cost=cost,
+                                                              shaping_scale=0.5))
+    reward = scripted_rollout(env, torch.tensor([[0, 1, 2], [3, 2, 0]]))["next", "reward"].squeeze(-1)
+    def shaped(w, w2):
+        return 0.5 * (gamma * phi[w2] - phi[w]) - cost
+    torch.testing.assert_close(reward, torch.tensor([[shaped(0, 0), shaped(0, 1), 1.0], [shaped(0, 4), -1.0, shaped(0, 0)]]))
+    for bad in (0.0, -1.0):
+        with pytest.raises(ValueError, match="shaping_scale must be > 0"):
+            AutomatonTransform(dfa, product_reward=True, shaping_scale=bad)
+
+
+def loiter_rewards(automaton: AutomatonTransform) -> torch.Tensor:
+    """The product reward of every non-terminal step that stays in its ω (δ(ω, σ) = ω)."""
+    q, s = automaton.num_states, automaton.num_symbols
+    stays = automaton.next_state_table.view(q, s) == torch.arange(q).unsqueeze(1)
+    return automaton.reward_table.view(q, s)[stays & ~automaton.terminal_table.view(q, s)]
+
+
+@FAST
+@given(dfa=dfas(), gamma=st.floats(0.5, 0.999), scale=st.floats(0.05, 0.95))
+def test_below_scale_one_loitering_always_costs_and_less_than_dying(dfa, gamma, scale):
+    # step cost 1 − γ (the configs'): with k < 1 no self-loop is free, and loitering forever
+    # (its reward / (1 − γ)) is still better than the dead reward −1
+    automaton = AutomatonTransform(dfa, product_reward=True, gamma=gamma, step_cost=1 - gamma, shaping_scale=scale)
+    loiter = loiter_rewards(automaton).double()
+    assert (loiter < -1e-6).all() and (loiter / (1 - gamma) > -1 - 1e-5).all()
+
+
+def test_at_scale_one_loitering_far_from_acceptance_is_free():
+    # the wandering equilibrium that shaping_scale < 1 removes: Φ(ω0) = −1, so γΦ − Φ = 1 − γ = the cost
+    automaton = AutomatonTransform(quest_dfa(), product_reward=True, gamma=0.99, step_cost=0.01)
+    assert float(loiter_rewards(automaton).max()) == pytest.approx(0.0, abs=1e-7)
+
+
 # ------------------------------------------------------------------ offline relabelling
 def strip(rollout: TensorDict, keep_start: bool = False) -> TensorDict:
     """What a dataset would store without the transform's outputs (the env reward restored)."""

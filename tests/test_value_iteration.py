@@ -8,7 +8,7 @@ import pytest
 import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from train_helpers import TINY, compose
+from train_helpers import TINY, compose, read_csv
 
 from torchrl_automaton.automata import DFA
 from torchrl_automaton.data import collect_dataset
@@ -111,15 +111,18 @@ def test_value_iteration_refuses_bad_inputs():
 
 
 def test_the_pipelines_planned_teacher_is_at_its_optimum_and_a_learned_one_far_below_is_warned(tmp_path):
-    module, cfg = compose(*TINY, "stop_after=teacher", "teacher_method=planning")
+    module, cfg = compose(*TINY, "stop_after=teacher")
+    assert cfg.teacher_method == "planning"  # the default
     summary = module.run_pipeline(cfg, tmp_path / "planned")
     assert summary["teacher"]["success_exact"] >= summary["teacher"]["success_optimal"] - 0.01
     teacher = TeacherFile.load(tmp_path / "planned" / "teacher.pt")
     assert teacher.config["method"] == "planning" and int(teacher.automaton_q.counts.sum()) >= 2048
     assert [row["frames"] for row in teacher.metrics] == [0]  # planned, not learned: one greedy evaluation
     assert not (tmp_path / "planned" / "teacher_curves.png").exists()  # one evaluation makes no curve
-    module, cfg = compose(*TINY, "stop_after=teacher")
-    assert cfg.teacher_method == "qlearning"  # the default, the paper's learned teacher
+    module, cfg = compose(*TINY, "stop_after=teacher", "teacher_method=qlearning")  # the paper's learned teacher
     with pytest.warns(UserWarning, match="below the surrogate's optimum"):
         summary = module.run_pipeline(cfg, tmp_path / "learned")
     assert summary["teacher"]["success_optimal"] - summary["teacher"]["success_exact"] > 0.01
+    rows = read_csv(tmp_path / "learned" / "teacher_metrics.csv")
+    assert [row["frames"] for row in rows] == [0, 512, 1024, 1536, 2048]  # a learned teacher's curve
+    assert (tmp_path / "learned" / "teacher_curves.png").read_bytes()[:4] == b"\x89PNG"

@@ -3,6 +3,7 @@ name: blind_craftsman
 time_limit: null          # the student env's episode length; null: the env's default
 step_cost: 0.01           # product reward per non-terminal step (see docs/training.md)
 shaping: true             # product reward: potential shaping γΦ(ω') − Φ(ω) from the DFA
+shaping_scale: 0.9        # k of k·(γΦ(ω') − Φ(ω)): below 1, loitering in ω always costs at step_cost = 1 − γ (docs/training.md)
 random_start: false       # training rows start anywhere (evaluation always from the map's start)
 # where the surrogate teacher's data comes from: student_abstracted (student data through φ_s)
 # or teacher_env (the small teacher map)

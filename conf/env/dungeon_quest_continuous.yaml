@@ -3,6 +3,7 @@ name: dungeon_quest_continuous
 time_limit: null          # the student env's episode length; null: the env's default
 step_cost: 0.05           # = 1 − γ of td3/ddpg: loitering never pays under shaping (docs/training.md)
 shaping: true             # product reward: potential shaping γΦ(ω') − Φ(ω) from the DFA
+shaping_scale: 1.0        # k of k·(γΦ(ω') − Φ(ω)); the grids' 0.9 is not measured for TD3/DDPG here
 random_start: true       # training rows start anywhere (evaluation always from the map's start)
 # where the surrogate teacher's data comes from: student_abstracted (student data through φ_s)
 # or teacher_env (the small teacher map)

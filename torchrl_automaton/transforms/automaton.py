@@ -79,7 +79,15 @@ class AutomatonTransform(Transform):
     Product reward (``product_reward=True``, paper Eq. 4). For a step ω →σ→ ω':
 
     * ``accept_reward`` (+1) if ω' is accepting, ``dead_reward`` (−1) if ω' is dead;
-    * otherwise ``gamma·Φ(ω') − Φ(ω)`` (with ``shaping``, see :func:`potential`) ``− step_cost``.
+    * otherwise ``k·(gamma·Φ(ω') − Φ(ω))`` (with ``shaping``, see :func:`potential`; ``k`` is
+      ``shaping_scale``) ``− step_cost``.
+
+    A step that stays in ω earns ``k·(1 − gamma)·|Φ(ω)| − step_cost``. At ``k = 1`` and
+    ``step_cost = 1 − gamma`` that is exactly 0 in the states farthest from acceptance (``Φ = −1``):
+    loitering there is free, a flat value is a Bellman fixed point, and a learner can settle on
+    wandering. With ``step_cost = 1 − gamma`` and ``0 < k < 1`` every step that stays in ω costs
+    between ``(1 − k)(1 − gamma)`` and ``1 − gamma``: loitering always costs, and loitering
+    forever (value above ``−1``) stays better than entering a dead state (``dead_reward = −1``).
 
     The environment's own reward is moved to ``"env_reward"`` (an observation entry, so that
     evaluation can read the true task reward) and ``"reward"`` holds the product reward.
@@ -103,6 +111,7 @@ class AutomatonTransform(Transform):
         product_reward: replace the reward by the product reward (the env's goes to ``env_reward``).
         accept_reward, dead_reward: reward for entering an accepting / a dead state.
         shaping: add potential-based shaping on non-terminal steps.
+        shaping_scale: ``k``, the factor of the shaping term (a potential ``k·Φ``), > 0.
         gamma: discount of the shaping term ``gamma·Φ(ω') − Φ(ω)``; use the agent's γ.
         step_cost: subtracted on every non-terminal step.
         terminate: accepting and dead states end the episode.
@@ -166,6 +175,7 @@ class AutomatonTransform(Transform):
         accept_reward: float = 1.0,
         dead_reward: float = -1.0,
         shaping: bool = True,
+        shaping_scale: float = 1.0,
         gamma: float = 0.99,
         step_cost: float = 0.0,
         terminate: bool = True,
@@ -180,13 +190,15 @@ class AutomatonTransform(Transform):
         if not isinstance(dfa, DFA):
             raise TypeError(f"dfa must be a torchrl_automaton DFA, got {type(dfa).__name__}")
         for name, value in (("accept_reward", accept_reward), ("dead_reward", dead_reward),
-                            ("gamma", gamma), ("step_cost", step_cost)):
+                            ("gamma", gamma), ("step_cost", step_cost), ("shaping_scale", shaping_scale)):
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise TypeError(f"{name} must be a real number, got {type(value).__name__}")
             if not math.isfinite(value):
                 raise ValueError(f"{name} must be finite, got {value}")
         if not 0.0 <= gamma <= 1.0:
             raise ValueError(f"gamma must lie in [0, 1], got {gamma}")
+        if shaping_scale <= 0:
+            raise ValueError(f"shaping_scale must be > 0, got {shaping_scale}")
         super().__init__()
         self.dfa = dfa
         self.onehot = bool(onehot)
@@ -194,6 +206,7 @@ class AutomatonTransform(Transform):
         self.accept_reward = float(accept_reward)
         self.dead_reward = float(dead_reward)
         self.shaping = bool(shaping)
+        self.shaping_scale = float(shaping_scale)
         self.gamma = float(gamma)
         self.step_cost = float(step_cost)
         self.terminate = bool(terminate)
@@ -206,7 +219,8 @@ class AutomatonTransform(Transform):
         num_states, num_symbols = dfa.num_states, dfa.alphabet_size
         successor = dfa.delta
         phi = potential(dfa)
-        otherwise = -self.step_cost + (self.gamma * phi[successor] - phi.unsqueeze(1) if self.shaping else 0.0)
+        shaped = self.shaping_scale * (self.gamma * phi[successor] - phi.unsqueeze(1))
+        otherwise = -self.step_cost + (shaped if self.shaping else 0.0)
         reward = torch.where(dfa.accepting[successor], self.accept_reward,
                              torch.where(dfa.dead[successor], self.dead_reward, otherwise))
         terminal = (dfa.accepting | dfa.dead)[successor] & self.terminate
@@ -535,6 +549,7 @@ class AutomatonTransform(Transform):
         options = [f"states={self.num_states}", f"alphabet={self.dfa.alphabet}"]
         if self.product_reward:
             options.append(f"product_reward(accept={self.accept_reward}, dead={self.dead_reward}, "
-                           f"shaping={self.shaping}, gamma={self.gamma}, step_cost={self.step_cost})")
+                           f"shaping={self.shaping}, shaping_scale={self.shaping_scale}, gamma={self.gamma}, "
+                           f"step_cost={self.step_cost})")
         options.append(f"terminate={self.terminate}")
         return f"{type(self).__name__}({', '.join(options)})"
