@@ -320,7 +320,10 @@ def test_resume_after_sigkill_counts_every_frame_once(tmp_path):
     assert json.loads((tmp_path / "summary.json").read_text())["student"]["frames"] == 16_000
 
 
-@pytest.mark.parametrize("launcher", ["basic", "joblib", "submitit_local"])
+# basic in the default run; the two launchers of the results sweep and SLURM's local stand-in
+# take ~30 s each (pytest -m slow)
+@pytest.mark.parametrize("launcher", ["basic", pytest.param("joblib", marks=pytest.mark.slow),
+                                      pytest.param("submitit_local", marks=pytest.mark.slow)])
 def test_multirun_sweeps(launcher, tmp_path):
     extra = [] if launcher == "basic" else [f"hydra/launcher={launcher}"]
     if launcher == "joblib":
@@ -337,6 +340,7 @@ def test_multirun_sweeps(launcher, tmp_path):
         assert "| dungeon_quest | qlearning | no_distill (true DFA) | 2 |" in table
 
 
+@pytest.mark.slow  # five runs and a relaunch: ~2 minutes
 def test_results_sweep_part_then_report_then_resume(tmp_path):
     # experiments/sweep.sh: one part (5 methods, one seed, tiny budgets), the report, and a
     # second launch that finds every run done.
@@ -348,7 +352,7 @@ def test_results_sweep_part_then_report_then_resume(tmp_path):
     assert first.returncode == 0, first.stderr[-3000:]
     with open(tmp_path / "docs" / "results" / "runs.csv", newline="") as f:
         methods = sorted(row["method"] for row in csv.DictReader(f))
-    assert methods == ["crm", "distill", "distill (true DFA)", "no_distill", "qas"]
+    assert methods == ["crm", "distill (planned teacher)", "distill (true DFA, planned teacher)", "no_distill", "qas"]
     assert (tmp_path / "docs" / "img" / "results" / "dungeon_quest_qlearning.png").is_file()
     summaries = sorted((tmp_path / "sweeps").rglob("summary.json"))
     before = [p.stat().st_mtime_ns for p in summaries]
