@@ -26,7 +26,6 @@ from __future__ import annotations
 import argparse
 import csv
 import functools
-import importlib.util
 import io
 import json
 import sys
@@ -37,6 +36,7 @@ import numpy as np
 from omegaconf import OmegaConf
 
 from torchrl_automaton._atomic import write_atomic
+from torchrl_automaton.pipeline.config import Config
 from torchrl_automaton.surrogate import source_role
 from torchrl_automaton.trainers.curves import ROWS, plot_bands
 
@@ -69,13 +69,8 @@ ENV_CONF = Path(__file__).resolve().parents[1] / "conf" / "env"
 
 @functools.lru_cache(maxsize=None)
 def train_schema():
-    """``train.py``'s structured config defaults, so a default is stated once (its ``Config``)."""
-    module = sys.modules.get("train_script")
-    if module is None:
-        spec = importlib.util.spec_from_file_location("train_script", Path(__file__).with_name("train.py"))
-        module = sys.modules["train_script"] = importlib.util.module_from_spec(spec)  # dataclasses look it up
-        spec.loader.exec_module(module)
-    return OmegaConf.structured(module.Config)
+    """The pipeline's structured config defaults, so a default is stated once (``Config``)."""
+    return OmegaConf.structured(Config)
 
 
 @functools.lru_cache(maxsize=None)  # one file read per env and key, not per run

@@ -44,25 +44,22 @@ import csv
 import dataclasses
 import io
 import json
-import math
 import subprocess
 import time
 import warnings
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import hydra
 import torch
-from hydra.core.config_store import ConfigStore
 from hydra.core.hydra_config import HydraConfig
-from omegaconf import MISSING, OmegaConf
+from omegaconf import OmegaConf
 
 from torchrl_automaton._atomic import torch_save_atomic, write_atomic
 from torchrl_automaton.automata import DFA, rpni
 from torchrl_automaton.data import BehaviourConfig, OfflineDataset, collect_dataset
-from torchrl_automaton.envs import ENV_NAMES, ContinuousEnv, make_env
+from torchrl_automaton.envs import make_env
 from torchrl_automaton.objectives import (
     AutomatonQ,
     DistillationDDPGLoss,
@@ -78,279 +75,26 @@ from torchrl_automaton.objectives import (
     value_iteration,
 )
 from torchrl_automaton.pipeline import RunDirectory, RunRecord, differences, digest, provenance
+from torchrl_automaton.pipeline.config import STAGES, Config, check, run_identity, same_run, sample_rho
 from torchrl_automaton.pipeline.restart import exits_kept, resume_on_restart
-from torchrl_automaton.surrogate import SOURCES as SURROGATE_SOURCES
 from torchrl_automaton.surrogate import SurrogateEnv, build_surrogate, source_role, success_probability
 from torchrl_automaton.trainers import (
-    ALGOS,
     TeacherFile,
-    TrainConfig,
     build_agent,
     evaluate,
     find_automaton_transform,
     make_agent_env,
     train,
 )
-from torchrl_automaton.trainers.config import MAX_SEED
 from torchrl_automaton.trainers.curves import plot_runs
 from torchrl_automaton.transforms import PotentialAdvice
 
-BASELINES = ("automaton", "crm", "no_automaton", "qas")
-TEACHER_METHODS = ("planning", "qlearning")
-# paper: §4.3's Q_avg blend + init; lifted: the teacher's table through φ_s as the start;
-# advice: potential-based advice Φ = V_T(φ_s(s), ω) in the reward (docs/distillation.md)
-TRANSFERS = ("paper", "lifted", "advice")
-STUDENT_REWARDS = ("product", "env")
 # The planned teacher's experience runs this many surrogate episodes side by side: 20k frames in
 # 79 batched steps (16 rows took 3 s of TorchRL step overhead), ~2 episodes per row at the
 # surrogates' time limits.
 PLANNED_EXPERIENCE_ROWS = 256
-DFA_SOURCES = ("learned", "ground_truth")
-STAGES = ("collect", "rpni", "surrogate", "teacher", "student")
-LOGGERS = ("csv", "tensorboard", "none")
 DISTILLATION_LOSSES = {"qlearning": DistillationDQNLoss, "dqn": DistillationDQNLoss,
                        "ddpg": DistillationDDPGLoss, "td3": DistillationTD3Loss}
-
-# `eps_frames: ${fraction:${.total_frames},0.5}` in the algo configs.
-OmegaConf.register_new_resolver("fraction", lambda total, share: int(total * share), replace=True)
-# The run directory names the transfer mode only where there is a teacher.
-OmegaConf.register_new_resolver("transfer_tag", lambda distill, transfer: f"-{transfer}" if distill else "",
-                                replace=True)
-
-
-@dataclass
-class EnvConfig:
-    name: str = MISSING
-    time_limit: int | None = None          # the student env's; null: the env's default
-    step_cost: float = 0.01                # product-reward cost per non-terminal step
-    shaping: bool = True                   # product reward: potential shaping from the DFA
-    shaping_scale: float = 1.0             # k of k·(γΦ(ω') − Φ(ω)) (conf/env: 0.9 on the grids)
-    random_start: bool = False             # training rows start anywhere (evaluation: the map's start)
-    surrogate_source: str = "teacher_env"  # teacher_env | student_abstracted
-    factor: int = 2                        # φ_s of student_abstracted (grid coarsening)
-    grid_shape: list[int] = field(default_factory=lambda: [5, 5])  # φ_s of a continuous env
-    teacher_frames: int = 20_000
-    teacher_lr: float = 0.5                # the tabular teacher's α; smaller in a stochastic surrogate
-    frames: dict[str, int] = field(default_factory=dict)  # student frames per algo
-
-
-@dataclass
-class DatasetConfig:
-    episodes: int = 2000
-    batch_size: int = 1024
-    explorer_fraction: float = 0.75
-    epsilon: float = 0.3
-
-
-@dataclass
-class SurrogateConfig:
-    episodes: int = 2000
-    alpha: float = 0.0
-    support: str = "observed"
-
-
-@dataclass
-class Config:
-    env: EnvConfig = field(default_factory=EnvConfig)
-    algo: TrainConfig = field(default_factory=TrainConfig)
-    teacher: TrainConfig = field(default_factory=TrainConfig)
-    seed: int = 0
-    baseline: str = "automaton"
-    distill: bool = True
-    distill_rho: float = 0.99
-    distill_rho_per: str = "sample"
-    distill_init: bool = True
-    dfa_source: str = "learned"
-    # The methods of runs made before these fields existed: skip_done matches a stored config
-    # without them only at these defaults (conf/train.yaml sets today's).
-    transfer: str = "paper"
-    student_reward: str = "product"
-    transfer_epsilon: float | None = None
-    teacher_method: str = "qlearning"
-    teacher_gap_warning: float = 0.01
-    dataset: DatasetConfig = field(default_factory=DatasetConfig)
-    collapse_repeats: bool = False
-    surrogate: SurrogateConfig = field(default_factory=SurrogateConfig)
-    dataset_path: str | None = None
-    dfa_path: str | None = None
-    teacher_path: str | None = None
-    stop_after: str | None = None
-    logger: str = "csv"
-    checkpoint_every: int = 50_000
-    resume: bool = False
-    skip_done: bool = False
-    progress: bool = True
-
-
-ConfigStore.instance().store(name="train_schema", node=Config)
-
-
-def check(cfg: Config, env_group: str | None = None, overrides: Sequence[str] = ()) -> None:
-    """Validate the whole composed config before any stage runs; refuse combinations that would
-    silently run something else than asked. ``env_group`` is the ``env=`` choice and
-    ``overrides`` the command line's (Hydra's task overrides), where main knows them."""
-    unknown = unknown_keys(cfg, Config)
-    if unknown:
-        raise ValueError(f"unknown config keys {unknown}: not in the schema (a typo, or a '+key' that nothing reads)")
-    for name, value, choices in (("baseline", cfg.baseline, BASELINES), ("dfa_source", cfg.dfa_source, DFA_SOURCES),
-                                 ("logger", cfg.logger, LOGGERS), ("env.name", cfg.env.name, ENV_NAMES),
-                                 ("teacher_method", cfg.teacher_method, TEACHER_METHODS),
-                                 ("transfer", cfg.transfer, TRANSFERS),
-                                 ("student_reward", cfg.student_reward, STUDENT_REWARDS),
-                                 ("distill_rho_per", cfg.distill_rho_per, ("sample", "visit")),
-                                 ("env.surrogate_source", cfg.env.surrogate_source, SURROGATE_SOURCES),
-                                 ("surrogate.support", cfg.surrogate.support, ("all", "observed"))):
-        if value not in choices:
-            raise ValueError(f"{name} must be one of {list(choices)}, got {value!r}")
-    if env_group is not None and env_group != cfg.env.name:
-        raise ValueError(f"env.name={cfg.env.name!r} does not match env={env_group!r}: the env group sets the "
-                         f"domain's settings; choose the domain with env={cfg.env.name} instead")
-    for name, value, low in (("seed", cfg.seed, 0), ("checkpoint_every", cfg.checkpoint_every, 0),
-                             ("dataset.episodes", cfg.dataset.episodes, 1),
-                             ("dataset.batch_size", cfg.dataset.batch_size, 1),
-                             ("surrogate.episodes", cfg.surrogate.episodes, 1), ("env.factor", cfg.env.factor, 1),
-                             ("env.teacher_frames", cfg.env.teacher_frames, 1),
-                             *((f"env.frames.{k}", v, 1) for k, v in cfg.env.frames.items()),
-                             *((f"env.grid_shape[{i}]", v, 1) for i, v in enumerate(cfg.env.grid_shape)),
-                             *((("env.time_limit", cfg.env.time_limit, 1),) if cfg.env.time_limit is not None else ())):
-        if isinstance(value, bool) or not isinstance(value, int) or value < low:
-            raise ValueError(f"{name} must be an int >= {low}, got {value!r}")
-    if cfg.seed > MAX_SEED:
-        raise ValueError(f"seed must be at most {MAX_SEED}, got {cfg.seed}")
-    if len(cfg.env.grid_shape) != 2:
-        raise ValueError(f"env.grid_shape must be two cell counts [rows, columns], got {list(cfg.env.grid_shape)}")
-    for name, value, low, high in (("distill_rho", cfg.distill_rho, 0.0, 1.0),
-                                   ("teacher_gap_warning", cfg.teacher_gap_warning, 0.0, 1.0),
-                                   ("env.step_cost", cfg.env.step_cost, -math.inf, math.inf),
-                                   ("env.shaping_scale", cfg.env.shaping_scale, 0.0, math.inf),
-                                   ("env.teacher_lr", cfg.env.teacher_lr, 0.0, math.inf),
-                                   ("dataset.explorer_fraction", cfg.dataset.explorer_fraction, 0.0, 1.0),
-                                   ("dataset.epsilon", cfg.dataset.epsilon, 0.0, 1.0),
-                                   ("surrogate.alpha", cfg.surrogate.alpha, 0.0, math.inf)):
-        if not (math.isfinite(value) and low <= value <= high):
-            raise ValueError(f"{name} must be a finite number in [{low}, {high}], got {value}")
-    if cfg.env.shaping_scale <= 0:
-        raise ValueError(f"env.shaping_scale must be > 0 (the factor of the shaping potential), got "
-                         f"{cfg.env.shaping_scale}")
-    if cfg.teacher.algo != "qlearning":
-        raise ValueError(f"teacher.algo must be 'qlearning' (the teacher is a table over the surrogate's states), "
-                         f"got {cfg.teacher.algo!r}")
-    continuous = isinstance(make_env(cfg.env.name), ContinuousEnv)
-    for key in override_keys(overrides):
-        if key == "env.grid_shape" and not continuous:
-            raise ValueError(f"env.grid_shape discretizes a continuous env; {cfg.env.name!r} is a grid (its "
-                             "abstraction is env.factor)")
-        if key == "env.factor" and continuous:
-            raise ValueError(f"env.factor coarsens a grid; {cfg.env.name!r} is continuous (its abstraction is "
-                             "env.grid_shape)")
-    if cfg.stop_after is not None and cfg.stop_after not in STAGES[:-1]:
-        raise ValueError(f"stop_after must be one of {list(STAGES[:-1])} or null, got {cfg.stop_after!r}")
-    if cfg.distill and cfg.baseline not in ("automaton", "crm"):
-        raise ValueError(f"distill=true transfers into an automaton student; baseline={cfg.baseline!r} needs "
-                         "distill=false")
-    if cfg.distill and cfg.baseline == "crm" and cfg.transfer == "paper":
-        raise ValueError("transfer=paper blends Q_avg into the automaton student's targets; with baseline=crm use "
-                         "transfer=lifted or transfer=advice (or distill=false)")
-    if cfg.transfer_epsilon is not None and not (math.isfinite(cfg.transfer_epsilon)
-                                                 and 0.0 <= cfg.transfer_epsilon <= 1.0):
-        raise ValueError(f"transfer_epsilon must be null or a number in [0, 1], got {cfg.transfer_epsilon}")
-    if cfg.distill and cfg.transfer != "paper":
-        paper_only = [k for k in override_keys(overrides) if k in ("distill_rho", "distill_rho_per", "distill_init")]
-        if paper_only:
-            raise ValueError(f"{paper_only} configure transfer=paper (the Q_avg blend and its init); "
-                             f"transfer={cfg.transfer!r} does not read them")
-        if source_role(cfg.env.surrogate_source) != "student":
-            raise ValueError(f"transfer={cfg.transfer!r} maps student states to the teacher's through φ_s: it needs "
-                             "env.surrogate_source=student_abstracted, got "
-                             f"{cfg.env.surrogate_source!r} (or use transfer=paper)")
-    if cfg.student_reward == "env":
-        if cfg.baseline not in ("automaton",):
-            raise ValueError(f"student_reward=env is the automaton student's setting (the env's reward, ω in the "
-                             f"state); baseline={cfg.baseline!r} defines its own reward")
-        if cfg.distill and cfg.transfer != "paper":
-            raise ValueError(f"student_reward=env is the paper's student setting; use it with transfer=paper, not "
-                             f"transfer={cfg.transfer!r}")
-    if cfg.baseline in ("no_automaton", "qas") and cfg.dfa_source != "learned":
-        raise ValueError(f"baseline={cfg.baseline!r} uses no automaton; dfa_source does not apply")
-    if (cfg.distill and cfg.transfer == "paper" and cfg.distill_init and cfg.algo.algo in ("ddpg", "td3")
-            and source_role(cfg.env.surrogate_source) != "student"):
-        raise ValueError(f"distill_init=true for a {cfg.algo.algo} student fits its critic to the teacher's values "
-                         "through φ_s of student states: it needs env.surrogate_source=student_abstracted, got "
-                         f"{cfg.env.surrogate_source!r} (or set distill_init=false)")
-    for name in ("algo", "teacher"):
-        try:
-            OmegaConf.to_object(cfg[name]).validate()
-        except (TypeError, ValueError) as err:
-            raise type(err)(f"{name}: {err}") from err
-    if cfg.algo.algo not in cfg.env.frames:
-        raise ValueError(f"env {cfg.env.name!r} has no student frame budget for algo={cfg.algo.algo!r} "
-                         f"(env.frames has {sorted(cfg.env.frames)})")
-    for name in ("algo", "teacher"):
-        total, batch = cfg[name].total_frames, cfg[name].frames_per_batch
-        if total % batch:
-            warnings.warn(f"{name}.total_frames={total} is not a multiple of {name}.frames_per_batch={batch}: the "
-                          f"collector runs {-(-total // batch) * batch} frames", stacklevel=2)
-
-
-def sample_rho(rho: float, per: str, cfg: TrainConfig) -> float:
-    """The estimator's ρ (β decays per *sampled* replay entry) for a ``distill_rho`` stated per
-    ``per`` ∈ {``"sample"``, ``"visit"``}. With replay every env frame is sampled
-    ``utd · batch_size / frames_per_batch`` times on average (8 for the DQN config), so a
-    per-visit decay ρ needs ``ρ ** (1 / that)`` per sample; without replay each frame is trained
-    on ``utd`` times (once for the tabular config: the two are the same)."""
-    samples_per_visit = cfg.utd * cfg.batch_size / cfg.frames_per_batch if cfg.replay else float(cfg.utd)
-    return rho if per == "sample" else rho ** (1.0 / samples_per_visit)
-
-
-def unknown_keys(node: Any, schema: type, prefix: str = "") -> list[str]:
-    """The dotted keys of ``node`` that the dataclass ``schema`` (and its nested ones) lacks;
-    ``env.frames`` may only name algorithms."""
-    known = {f.name: f for f in dataclasses.fields(schema)}
-    out = []
-    for key in node:
-        name = f"{prefix}{key}"
-        if key not in known:
-            out.append(name)
-            continue
-        child = OmegaConf.get_type(node, key) if OmegaConf.is_config(node[key]) else None
-        if child is not None and dataclasses.is_dataclass(child):
-            out += unknown_keys(node[key], child, f"{name}.")
-        elif name == "env.frames":
-            out += [f"env.frames.{algo}" for algo in node[key] if algo not in ALGOS]
-    return out
-
-
-def override_keys(overrides: Sequence[str]) -> list[str]:
-    """The keys that command-line overrides set (``+key=v``, ``key=v``, ``~key``)."""
-    return [o.split("=", 1)[0].lstrip("+~") for o in overrides]
-
-
-def same_run(stored: Any, current: Any, default: Any) -> bool:
-    """Whether a finished run's stored config is this one. A key the stored config lacks is a
-    field added since; it matches when this run leaves it at its default (which keeps the old
-    behaviour), so a sweep restarted on newer code does not redo finished runs."""
-    if not isinstance(current, dict):
-        return stored == current
-    if not isinstance(stored, dict) or set(stored) - set(current):
-        return False
-    default = default if isinstance(default, dict) else {}
-    return all(same_run(stored[k], v, default.get(k)) if k in stored else (k in default and v == default[k])
-               for k, v in current.items())
-
-
-def run_identity(config: Any) -> Any:
-    """``config`` without ``env.frames``, for ``same_run``: it holds every algo's budget, and this
-    run's own is already resolved into ``algo.total_frames``; another algo's budget changes
-    nothing here (a DQN budget raised once made a sweep redo finished tabular runs). Without
-    distillation there is no surrogate and no teacher, so their settings (and the transfer's)
-    change nothing either."""
-    if not isinstance(config, dict) or not isinstance(config.get("env"), dict):
-        return config
-    teacherless = config.get("distill") is False
-    skip = {"teacher_method", "transfer", "transfer_epsilon", "teacher", "surrogate"} if teacherless else set()
-    skip_env = {"frames"} | ({"surrogate_source", "teacher_frames", "teacher_lr"} if teacherless else set())
-    return {**{k: v for k, v in config.items() if k not in skip},
-            "env": {k: v for k, v in config["env"].items() if k not in skip_env}}
 
 
 def code_version(root: Path = Path(__file__).resolve().parent.parent) -> dict[str, Any]:

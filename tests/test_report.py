@@ -88,8 +88,8 @@ def fake_run(root: Path, env: str, method: dict, seed: int, success: list[float]
         writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
-    summary = {"config": {"env": {"name": env, "shaping_scale": 0.9}, "algo": {"algo": "qlearning"}, "seed": seed, "dfa_source": "learned",
-                          **method},
+    summary = {"config": {"env": {"name": env, "shaping_scale": 0.9}, "algo": {"algo": "qlearning"}, "seed": seed,
+                          "dfa_source": "learned", **method},
                "dataset": {"steps": 5000}, "dfa": {"states": 8, "equivalent_to_truth": seed != 2},
                "student": {"frames_to_90": first, "success_auc": 0.5, **rows[-1]}}
     if commit is not None:

@@ -366,7 +366,8 @@ def test_shaping_scale_multiplies_the_shaping_term_only():
     reward = scripted_rollout(env, torch.tensor([[0, 1, 2], [3, 2, 0]]))["next", "reward"].squeeze(-1)
     def shaped(w, w2):
         return 0.5 * (gamma * phi[w2] - phi[w]) - cost
-    torch.testing.assert_close(reward, torch.tensor([[shaped(0, 0), shaped(0, 1), 1.0], [shaped(0, 4), -1.0, shaped(0, 0)]]))
+    expected = [[shaped(0, 0), shaped(0, 1), 1.0], [shaped(0, 4), -1.0, shaped(0, 0)]]  # row 1 restarts after dying
+    torch.testing.assert_close(reward, torch.tensor(expected))
     for bad in (0.0, -1.0):
         with pytest.raises(ValueError, match="shaping_scale must be > 0"):
             AutomatonTransform(dfa, product_reward=True, shaping_scale=bad)

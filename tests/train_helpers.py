@@ -31,14 +31,15 @@ def read_csv(path: Path) -> list[dict[str, float]]:
 
 
 def compose(*overrides):
-    """The run's config as Hydra composes it for the command line (schema registered by train.py)."""
+    """The run's config as Hydra composes it for the command line, and the script's module (its
+    ``run_pipeline``; the schema is ``torchrl_automaton.pipeline.config``'s, registered on import)."""
     from hydra import compose as hydra_compose
     from hydra import initialize_config_dir
 
     module = sys.modules.get("train_script")
     if module is None:
         spec = importlib.util.spec_from_file_location("train_script", SCRIPT)
-        module = sys.modules["train_script"] = importlib.util.module_from_spec(spec)  # dataclasses look it up
+        module = sys.modules["train_script"] = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(module)
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
         return module, hydra_compose("train", overrides=list(overrides))
