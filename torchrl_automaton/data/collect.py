@@ -19,16 +19,18 @@ import math
 import os
 import sys
 import time
+from collections.abc import Callable
 
 import torch
-from tensordict import TensorDict
+from tensordict import TensorDict, TensorDictBase
 from torchrl.envs import EnvBase
 
 from torchrl_automaton.automata import EpisodeEnd
 from torchrl_automaton.data.dataset import OfflineDataset, env_signature
+from torchrl_automaton.data.novelty import NoveltyExplorer
 from torchrl_automaton.data.policies import BehaviourConfig, UniformPolicy, subgoal_explorer
 
-__all__ = ["DEFAULT_NUM_EPISODES", "collect", "collect_dataset"]
+__all__ = ["DEFAULT_NUM_EPISODES", "EXPLORERS", "collect", "collect_dataset"]
 
 #: default dataset size: RPNI recovers the true Dungeon Quest DFA from it for 99 of 100
 #: seeds (see docs/surrogate.md), and collecting it takes well under a second on 2 cores
@@ -39,11 +41,34 @@ def _explorer_count(fraction: float, num_episodes: int) -> int:
     return math.floor(fraction * num_episodes + 0.5)
 
 
+EXPLORERS = ("auto", "subgoal", "novelty")
+
+
+def _explorer(env: EnvBase, kind: str, epsilon: float, signature: dict):
+    """``auto``: the built-in domains' subgoal explorer, and for any other env with a discrete
+    ``position`` and discrete actions the count-based :class:`NoveltyExplorer`."""
+    from torchrl_automaton.envs.continuous import ContinuousEnv
+    from torchrl_automaton.envs.grid import GridEnv
+
+    built_in = isinstance(getattr(env, "base_env", env), (GridEnv, ContinuousEnv))
+    if kind == "subgoal" or (kind == "auto" and built_in):
+        return subgoal_explorer(env, epsilon)
+    positions, action = signature["position"]["n"], signature["action"]
+    if positions is None or action["kind"] != "discrete":
+        raise ValueError(f"{type(env).__name__} has no explorer: the novelty explorer needs a discrete 'position' "
+                         f"(a Categorical spec) and discrete actions, got position {signature['position']} and "
+                         f"action {action}; collect with BehaviourConfig(explorer_fraction=0.0) (uniform random) or "
+                         "give a policy")
+    return NoveltyExplorer(positions, len(signature["alphabet"]), action["n"], epsilon)
+
+
 def collect(
     env: EnvBase,
     num_episodes: int,
     behaviour: BehaviourConfig | None = None,
     *,
+    policy: Callable[[TensorDictBase], TensorDictBase] | None = None,
+    explorer: str = "auto",
     seed: int = 0,
     observation: bool = False,
     env_name: str | None = None,
@@ -54,10 +79,18 @@ def collect(
 
     Args:
         env: a batched env writing ``position``, ``label``, ``success`` and the done flags
-            (every env of :mod:`torchrl_automaton.envs`, possibly transformed). Its episodes
-            must end (time limit). The explorer needs a ``GridEnv`` or ``ContinuousEnv`` base.
+            (every env of :mod:`torchrl_automaton.envs`, possibly transformed, or a user's env
+            with these keys). Its episodes must end (time limit).
         num_episodes: episodes to record (≥ 1).
-        behaviour: the policy mix (default :class:`BehaviourConfig`).
+        behaviour: the mix of explorer and uniform random episodes (default
+            :class:`BehaviourConfig`). The explorer is the built-in domains' subgoal explorer,
+            or for any other env the count-based :class:`~torchrl_automaton.data.NoveltyExplorer`
+            (it needs a discrete ``position`` and discrete actions).
+        policy: instead of ``behaviour``, a policy that drives every episode: called on the
+            env's TensorDict, it writes ``"action"`` (a TorchRL policy module, for instance).
+            Its own randomness is its own; ``seed`` still seeds the env.
+        explorer: ``"auto"`` (above), ``"subgoal"`` or ``"novelty"`` (to compare them on a
+            built-in domain).
         seed: seeds the behaviour policy and the env (``env.set_seed``); the same seed, env and
             batch size give the identical dataset.
         observation: also store ``observation`` and ``("next", "observation")``.
@@ -79,6 +112,14 @@ def collect(
         raise ValueError(f"num_episodes must be >= 1, got {num_episodes}")
     if isinstance(seed, bool) or not isinstance(seed, int):
         raise TypeError(f"seed must be an int, got {type(seed).__name__}")
+    if explorer not in EXPLORERS:
+        raise ValueError(f"explorer must be one of {list(EXPLORERS)}, got {explorer!r}")
+    if policy is not None and behaviour is not None:
+        raise ValueError("give a behaviour (explorer/uniform mix) or a policy, not both: the policy drives every "
+                         "episode")
+    if policy is not None and not callable(policy):
+        raise TypeError(f"policy must be callable on a TensorDict, got {type(policy).__name__}")
+    behaviour = BehaviourConfig(explorer_fraction=0.0) if policy is not None else behaviour
     behaviour = BehaviourConfig() if behaviour is None else behaviour
     if not isinstance(behaviour, BehaviourConfig):
         raise TypeError(f"behaviour must be a BehaviourConfig, got {type(behaviour).__name__}")
@@ -97,7 +138,7 @@ def collect(
     n_explorer = _explorer_count(behaviour.explorer_fraction, num_episodes)
     is_explorer = torch.zeros(num_episodes, dtype=torch.bool)
     is_explorer[torch.randperm(num_episodes, generator=gen)[:n_explorer]] = True
-    explorer = subgoal_explorer(env, behaviour.epsilon) if n_explorer else None
+    explorer = _explorer(env, explorer, behaviour.epsilon, signature) if n_explorer else None
     limit = signature["time_limit"]
 
     episode = torch.arange(rows)
@@ -116,7 +157,7 @@ def collect(
     while bool((episode >= 0).any()):
         position = td.get("position")
         pos_cpu = position.cpu()
-        action = uniform(rows, gen)
+        action = policy(td).get("action").cpu() if policy is not None else uniform(rows, gen)
         if explorer is not None and bool(row_explorer.any()):
             guided = explorer(pos_cpu, gen)
             if uniform.kind == "onehot":
@@ -126,6 +167,9 @@ def collect(
         td.set("action", action.to(device))
         td, td_next = env.step_and_maybe_reset(td)
         nxt = td.get("next")
+        if isinstance(explorer, NoveltyExplorer):
+            explorer.observe(pos_cpu, uniform.index(action), nxt.get("label").cpu().reshape(rows),
+                             nxt.get("position").cpu())
         record["episode"].append(episode.clone())
         record["position"].append(pos_cpu)
         record["action"].append(uniform.index(action).long() if discrete else action)
@@ -181,7 +225,7 @@ def collect(
         "role": role,
         "seed": seed,
         "batch_size": rows,
-        "behaviour": behaviour.to_dict(),
+        "behaviour": {"policy": type(policy).__name__} if policy is not None else behaviour.to_dict(),
     }
     dataset = OfflineDataset(
         TensorDict(steps, batch_size=[num_steps]),
@@ -195,37 +239,60 @@ def collect(
 
 
 def collect_dataset(
-    env_name: str,
+    env: str | EnvBase,
     role: str = "student",
     num_episodes: int = DEFAULT_NUM_EPISODES,
     *,
-    batch_size: int = 1024,
+    batch_size: int | None = None,
     behaviour: BehaviourConfig | None = None,
+    policy: Callable[[TensorDictBase], TensorDictBase] | None = None,
+    explorer: str = "auto",
     seed: int = 0,
     observation: bool = False,
     path: str | os.PathLike | None = None,
     verbose: bool = False,
     **env_kwargs,
 ) -> OfflineDataset:
-    """Build ``make_env(env_name, role)`` at ``min(batch_size, num_episodes)`` rows, :func:`collect`,
-    and optionally save to ``path``.
+    """:func:`collect` from ``env``, and optionally save to ``path``.
+
+    ``env`` is a registered name, built as ``make_env(env, role)`` at ``min(batch_size,
+    num_episodes)`` rows (``batch_size`` default 1024, ``env_kwargs`` passed on), or a batched
+    env of your own (then its batch size is used, and ``batch_size`` and ``env_kwargs`` are
+    refused; ``role`` is recorded in the metadata). ``behaviour``, ``policy`` and ``explorer``
+    choose the actions, as in :func:`collect`.
 
     Example:
         >>> from torchrl_automaton.data import collect_dataset
         >>> data = collect_dataset("blind_craftsman", "teacher", num_episodes=32, batch_size=32)
         >>> data.meta["env"], data.meta["role"], data.meta["time_limit"]
         ('blind_craftsman', 'teacher', 100)
+        >>> from torchrl_automaton.envs import make_env
+        >>> mine = make_env("dungeon_quest", batch_size=[8])
+        >>> def along_the_row(td):  # any callable that writes "action"
+        ...     return td.set("action", td["position"] % 4)
+        >>> collect_dataset(mine, num_episodes=8, policy=along_the_row).meta["behaviour"]
+        {'policy': 'function'}
     """
-    from torchrl_automaton.envs import make_env
-
-    if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
-        raise ValueError(f"batch_size must be a positive int, got {batch_size!r}")
     if isinstance(num_episodes, bool) or not isinstance(num_episodes, int):
         raise TypeError(f"num_episodes must be an int, got {type(num_episodes).__name__}")
-    env = make_env(env_name, role=role, batch_size=[max(1, min(batch_size, num_episodes))], seed=seed,
-                   **env_kwargs)
-    dataset = collect(env, num_episodes, behaviour, seed=seed, observation=observation, env_name=env_name,
-                      role=role, verbose=verbose)
+    if isinstance(env, EnvBase):
+        if batch_size is not None or env_kwargs:
+            raise ValueError("collect_dataset got an env: batch_size and env options apply to a named env only (the "
+                             f"env's own batch size is {tuple(env.batch_size)})")
+        env_name = None
+    elif isinstance(env, str):
+        from torchrl_automaton.envs import make_env
+
+        batch_size = 1024 if batch_size is None else batch_size
+        if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
+            raise ValueError(f"batch_size must be a positive int, got {batch_size!r}")
+        env_name = env
+        env = make_env(env_name, role=role, batch_size=[max(1, min(batch_size, num_episodes))], seed=seed,
+                       **env_kwargs)
+    else:
+        raise TypeError(f"env must be an env name or a TorchRL EnvBase, got {type(env).__name__}")
+    dataset = collect(env, num_episodes, behaviour, policy=policy, explorer=explorer, seed=seed,
+                      observation=observation, env_name=env_name, role=role, verbose=verbose)
     if env_kwargs:
         dataset.meta["env_kwargs"] = dict(env_kwargs)
     if path is not None:
