@@ -47,7 +47,7 @@ def main() -> None:
                 data = collect_dataset(env, num_episodes=args.episodes, behaviour=behaviour, explorer=explorer,
                                        seed=seed)
                 traces = data.traces()
-                dfa = rpni(traces, alphabet=data.alphabet)
+                dfa = rpni(traces, alphabet_size=len(data.alphabet), alphabet=data.alphabet)
                 recovered += dfa.equivalent(truth) is None
                 successes.append(int((data.episodes["end"] == int(EpisodeEnd.SUCCESS)).sum()))
                 distinct.append(len({tuple(sequence) for sequence, _ in traces}))
