@@ -93,7 +93,7 @@ def test_without_epsilon_every_action_is_tried_before_one_is_repeated(num_action
     taken = []
     for _ in range(num_actions):
         action = explorer(torch.tensor([0]), gen)
-        explorer.observe(torch.tensor([0]), action, torch.tensor([0]), torch.tensor([0]), torch.tensor([False]))
+        explorer.observe(torch.tensor([0]), action, torch.tensor([0]), torch.tensor([0]))
         taken.append(int(action))
     assert sorted(taken) == list(range(num_actions))
 
@@ -104,32 +104,16 @@ def test_the_least_visited_successor_wins_and_an_event_starts_a_new_context():
     gen = torch.Generator().manual_seed(0)
     explorer.begin(torch.ones(1, dtype=torch.bool), gen)
     for position, action, after in ((1, 0, 0), (0, 1, 0), (1, 1, 2)):
-        explorer.observe(torch.tensor([position]), torch.tensor([action]), torch.tensor([0]), torch.tensor([after]),
-                         torch.tensor([False]))
+        explorer.observe(torch.tensor([position]), torch.tensor([action]), torch.tensor([0]), torch.tensor([after]))
     assert explorer.visits[0].tolist() == [2, 0, 1] and explorer.successor[1].tolist() == [0, 2]
     assert [int(explorer(torch.tensor([1]), gen)) for _ in range(5)] == [1] * 5
     # symbol 2 happens on the way into 2: the context becomes 2, where 0 is the less visited
-    no = torch.tensor([False])
-    explorer.observe(torch.tensor([1]), torch.tensor([1]), torch.tensor([2]), torch.tensor([2]), no)
-    explorer.observe(torch.tensor([2]), torch.tensor([0]), torch.tensor([0]), torch.tensor([2]), no)  # "none" keeps it
+    explorer.observe(torch.tensor([1]), torch.tensor([1]), torch.tensor([2]), torch.tensor([2]))
+    explorer.observe(torch.tensor([2]), torch.tensor([0]), torch.tensor([0]), torch.tensor([2]))  # "none" keeps it
     assert explorer.context.tolist() == [2] and explorer.visits[2].tolist() == [0, 0, 2]
     assert int(explorer(torch.tensor([1]), gen)) == 0
     explorer.begin(torch.tensor([True]), gen)
     assert explorer.context.tolist() == [0]
-
-
-@settings(max_examples=20, deadline=None)
-@given(st.integers(2, 5), st.integers(0, 10**6), st.floats(0.0, 1.0))
-def test_an_action_that_failed_is_not_taken_again_while_another_is_left(num_actions, seed, epsilon):
-    explorer = NoveltyExplorer(num_positions=2, num_symbols=2, num_actions=num_actions, epsilon=epsilon)
-    gen = torch.Generator().manual_seed(seed)
-    explorer.begin(torch.ones(1, dtype=torch.bool), gen)
-    here, fatal = torch.tensor([0]), torch.tensor([num_actions - 1])
-    explorer.observe(here, fatal, torch.tensor([0]), torch.tensor([1]), torch.tensor([True]))
-    assert all(int(explorer(here, gen)) != num_actions - 1 for _ in range(30))
-    for action in range(num_actions - 1):  # once every action failed, none is avoided (ties at random)
-        explorer.observe(here, torch.tensor([action]), torch.tensor([0]), torch.tensor([1]), torch.tensor([True]))
-    assert {int(explorer(here, gen)) for _ in range(200)} == set(range(num_actions))
 
 
 def test_a_users_policy_drives_every_episode():

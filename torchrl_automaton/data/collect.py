@@ -168,10 +168,8 @@ def collect(
         td, td_next = env.step_and_maybe_reset(td)
         nxt = td.get("next")
         if isinstance(explorer, NoveltyExplorer):
-            success = nxt.get("success", torch.zeros(rows, dtype=torch.bool))  # its absence is refused at a done
-            failed = nxt.get("terminated").reshape(rows, -1).any(-1) & ~success.reshape(rows, -1).any(-1)
             explorer.observe(pos_cpu, uniform.index(action), nxt.get("label").cpu().reshape(rows),
-                             nxt.get("position").cpu(), failed.cpu())
+                             nxt.get("position").cpu())
         record["episode"].append(episode.clone())
         record["position"].append(pos_cpu)
         record["action"].append(uniform.index(action).long() if discrete else action)

@@ -7,13 +7,10 @@ such kernel to read, only the protocol's keys. This explorer needs just ``positi
 nonzero label of the episode so far (0 before any event), and remembers where each action last
 led from each position. At each step it takes an action it has never taken from here, or else
 the one whose remembered successor has the fewest visits in the current context (ties at
-random), with an ε-random action now and then. An action that once ended an episode in failure
-(terminated without success: a dead state of the task) from a position in a context is not
-taken there again while another action is left, not even at random, so that episodes live long
-enough to reach the later events. The counts are shared by every row and every episode of a
-collection run, so later episodes go where earlier ones did not, and the context makes it
-explore the map again after each event: the label sequences RPNI needs (which events happen in
-which order) come from exploring what follows each event.
+random), with an ε-random action now and then. The counts are shared by every row and every
+episode of a collection run, so later episodes go where earlier ones did not, and the context
+makes it explore the map again after each event: the label sequences RPNI needs (which events
+happen in which order) come from exploring what follows each event.
 
 Example:
     >>> import torch
@@ -22,8 +19,7 @@ Example:
     >>> gen = torch.Generator().manual_seed(0)
     >>> explorer.begin(torch.ones(1, dtype=torch.bool), gen)
     >>> first = explorer(torch.tensor([1]), gen)
-    >>> explorer.observe(torch.tensor([1]), first, torch.tensor([0]), torch.tensor([2 * int(first)]),
-    ...                  failed=torch.tensor([False]))
+    >>> explorer.observe(torch.tensor([1]), first, torch.tensor([0]), torch.tensor([1 + 2 * int(first) - 1]))
     >>> second = explorer(torch.tensor([1]), gen)
     >>> sorted([int(first), int(second)])  # from position 1, the untried action next
     [0, 1]
@@ -61,7 +57,6 @@ class NoveltyExplorer:
         self.num_positions, self.num_actions = num_positions, num_actions
         self.visits = torch.zeros(num_symbols, num_positions, dtype=torch.long)
         self.successor = torch.full((num_positions, num_actions), -1, dtype=torch.long)  # -1: never taken
-        self.fatal = torch.zeros(num_symbols, num_positions, num_actions, dtype=torch.bool)
         self.context = torch.zeros(0, dtype=torch.long)
 
     def begin(self, rows: torch.Tensor, generator: torch.Generator) -> None:
@@ -80,25 +75,19 @@ class NoveltyExplorer:
         self._check(position)
         successor = self.successor[position]                                      # [R, A]
         visits = self.visits[self.context.unsqueeze(1), successor.clamp_min(0)]   # [R, A]
-        fatal = self.fatal[self.context, position]                                # [R, A]
-        fatal = fatal & ~fatal.all(-1, keepdim=True)  # where every action is fatal, none is avoided
         score = torch.where(successor < 0, -1, visits).double()
         # uniform noise below 1 breaks ties among the best actions and nothing else
-        noise = torch.rand(score.shape, generator=generator, dtype=torch.float64)
-        best = torch.where(fatal, torch.inf, score + noise).argmin(-1)
-        random = torch.where(fatal, torch.inf, torch.rand(score.shape, generator=generator)).argmin(-1)
+        best = (score + torch.rand(score.shape, generator=generator, dtype=torch.float64)).argmin(-1)
+        random = torch.randint(self.num_actions, best.shape, generator=generator)
         explore = torch.rand(best.shape, generator=generator) < self.epsilon
         return torch.where(explore, random, best)
 
     def observe(self, position: torch.Tensor, action: torch.Tensor, label: torch.Tensor,
-                next_position: torch.Tensor, failed: torch.Tensor) -> None:
+                next_position: torch.Tensor) -> None:
         """Record each row's step: from ``position`` the ``action`` (indices) led to
-        ``next_position`` and emitted ``label``; ``failed`` (bool) where it ended the episode
-        without success."""
+        ``next_position`` and emitted ``label``."""
         self._check(next_position)
-        action = action.long()
-        self.successor[position, action] = next_position
-        self.fatal[self.context[failed], position[failed], action[failed]] = True
+        self.successor[position, action.long()] = next_position
         self.context = torch.where(label != 0, label.long(), self.context)
         flat = self.context * self.num_positions + next_position
         self.visits.view(-1).index_add_(0, flat, torch.ones_like(flat))
