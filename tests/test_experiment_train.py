@@ -169,21 +169,26 @@ def test_td3_student_starts_from_the_teachers_critic_prior(tmp_path):
     assert summary["student"]["frames"] == 1024
 
 
-def test_dqn_student_starts_from_the_lifted_table_only_when_the_surrogate_abstracts_its_states(tmp_path):
-    tiny_dqn = ("algo=dqn", "dataset.episodes=1500", "surrogate.episodes=300", "env.teacher_frames=2048",
-                "env.frames.dqn=1024", "algo.init_random_frames=512", "progress=false")
-    run("env=dungeon_quest", *tiny_dqn, f"hydra.run.dir={tmp_path / 'dq'}")
+TINY_DQN = ("algo=dqn", "dataset.episodes=1500", "surrogate.episodes=300", "env.teacher_frames=2048",
+            "env.frames.dqn=1024", "algo.init_random_frames=512", "progress=false")
+
+
+def test_dqn_student_starts_from_the_lifted_table_only_when_asked(tmp_path):
+    run("env=dungeon_quest", *TINY_DQN, f"hydra.run.dir={tmp_path / 'dq'}")
     summary = json.loads((tmp_path / "dq" / "summary.json").read_text())
     assert summary["q_prior"]["states"] == summary["dataset"]["steps"]
     assert 0.0 <= summary["q_prior"]["mse"] < 0.05
-    run("env=dungeon_quest", *tiny_dqn, "distill_init=false", f"hydra.run.dir={tmp_path / 'dq_noinit'}")
+    run("env=dungeon_quest", *TINY_DQN, "distill_init=false", f"hydra.run.dir={tmp_path / 'dq_noinit'}")
     assert "q_prior" not in json.loads((tmp_path / "dq_noinit" / "summary.json").read_text())
+
+
+@pytest.mark.slow  # two more DQN pipelines: ~1 minute
+def test_a_dqn_student_has_no_prior_without_phi_s_and_none_with_advice(tmp_path):
     # OfficeWorld's surrogate is its teacher map, another map: no φ_s from the student's states to lift through
-    run("env=officeworld", *tiny_dqn, f"hydra.run.dir={tmp_path / 'ow'}")
+    run("env=officeworld", *TINY_DQN, f"hydra.run.dir={tmp_path / 'ow'}")
     assert "q_prior" not in json.loads((tmp_path / "ow" / "summary.json").read_text())
     # the advice student starts from its initialisation and gets the teacher's values as a potential
-    run("env=dungeon_quest", *tiny_dqn, "transfer=advice", "teacher_method=planning",
-        f"hydra.run.dir={tmp_path / 'dq_advice'}")
+    run("env=dungeon_quest", *TINY_DQN, "transfer=advice", f"hydra.run.dir={tmp_path / 'dq_advice'}")
     advised = json.loads((tmp_path / "dq_advice" / "summary.json").read_text())
     assert "q_prior" not in advised and advised["advice"]["potential_max"] > advised["advice"]["potential_min"]
 
