@@ -28,15 +28,16 @@ import math
 from typing import Sequence
 
 import torch
-from tensordict import TensorDict, TensorDictBase
-from torchrl.data import Binary, Bounded, Categorical, Composite, Unbounded
+from tensordict import TensorDictBase
+from torchrl.data import Bounded
 from torchrl.envs import EnvBase
 
 from torchrl_automaton.automata import DFA
 from torchrl_automaton.envs import dungeon_quest
 from torchrl_automaton.envs._roles import check_role
-from torchrl_automaton.envs.grid import GridLayout, GridStep, _batch_size, _refuse_partial_step
+from torchrl_automaton.envs.grid import GridLayout, GridStep, TaskTableEnv
 from torchrl_automaton.envs.task import TaskTable
+from torchrl_automaton.labelled_env import check_time_limit
 
 __all__ = ["ContinuousDynamics", "ContinuousEnv", "make", "TIME_LIMIT"]
 
@@ -62,12 +63,8 @@ class ContinuousDynamics:
 
     def __init__(self, start: Sequence[float], centers: Sequence[Sequence[float]], symbols: Sequence[int],
                  task: TaskTable, time_limit: int, device: torch.device | str = "cpu"):
-        if isinstance(time_limit, bool) or not isinstance(time_limit, int):
-            raise TypeError(f"time_limit must be an int, got {type(time_limit).__name__}")
-        if time_limit < 1:
-            raise ValueError(f"time_limit must be >= 1, got {time_limit}")
         self.device = torch.device(device)
-        self.task, self.time_limit = task, time_limit
+        self.task, self.time_limit = task, check_time_limit(time_limit)
         self.start = torch.tensor(start, dtype=torch.float32, device=self.device)
         self.centers = torch.tensor(centers, dtype=torch.float32, device=self.device).reshape(-1, 2)
         self.symbols = torch.tensor(symbols, dtype=torch.long, device=self.device)
@@ -129,7 +126,7 @@ def _cell_center(rowcol: tuple[int, int]) -> tuple[float, float]:
     return (col + 0.5, EXTENT - 0.5 - row)
 
 
-class ContinuousEnv(EnvBase):
+class ContinuousEnv(TaskTableEnv):
     """Batched continuous Dungeon Quest (see the module docstring for geometry and keys).
 
     Build it with ``make_env("dungeon_quest_continuous")``.
@@ -159,39 +156,20 @@ class ContinuousEnv(EnvBase):
         random_start: bool = False,
         name: str = "dungeon_quest_continuous",
     ) -> None:
-        batch_size = _batch_size(batch_size)
         super().__init__(device=device, batch_size=batch_size)
         if dynamics.device != self.device:
             raise ValueError(f"dynamics live on {dynamics.device}, the env on {self.device}")
         self.dynamics, self._dfa, self.name = dynamics, dfa, name
         self.random_start = bool(random_start)
-        self._rng = torch.Generator(device=self.device)
-        self._make_specs()
-        self.set_seed(seed if seed is not None else int(torch.empty((), dtype=torch.int64).random_()))
-
-    @property
-    def alphabet(self) -> tuple[str, ...]:
-        """Event names; index 0 is ``"none"``."""
-        return self.dynamics.task.alphabet
-
-    @property
-    def time_limit(self) -> int:
-        """Steps after which an episode is truncated."""
-        return self.dynamics.time_limit
+        B, dev = self.batch_size, self.device
+        self._init_task_env(observation=Bounded(0.0, 1.0, shape=(*B, 2), dtype=torch.float32, device=dev),
+                            position=Bounded(0.0, EXTENT, shape=(*B, 2), dtype=torch.float32, device=dev),
+                            action=Bounded(-1.0, 1.0, shape=(*B, 2), dtype=torch.float32, device=dev), seed=seed)
 
     @property
     def extent(self) -> float:
         """Side of the square plane."""
         return EXTENT
-
-    @property
-    def task_flag_names(self) -> tuple[str, ...]:
-        """What each column of ``task_flags`` means."""
-        return self.dynamics.task.flag_names
-
-    def task_dfa(self) -> DFA:
-        """The ground-truth task automaton (the grid Dungeon Quest's)."""
-        return DFA(self._dfa.delta.clone(), self._dfa.accepting.clone(), self._dfa.dead.clone(), self._dfa.alphabet)
 
     def discretize(self, position: torch.Tensor, grid_shape: tuple[int, int] = (10, 10)) -> torch.Tensor:
         """Flat cell index ``[...]`` of float positions ``[..., 2]`` on an ``H × W`` grid laid
@@ -236,48 +214,7 @@ class ContinuousEnv(EnvBase):
         return render_continuous(self.dynamics, self.alphabet, agent=tuple(agent.tolist()), mode=mode)
 
     # ------------------------------------------------------------------ EnvBase
-    def _make_specs(self) -> None:
-        B, dyn, dev = self.batch_size, self.dynamics, self.device
-        n_flags = dyn.task_flags.shape[1]
-        self.observation_spec = Composite(
-            observation=Bounded(0.0, 1.0, shape=(*B, 2), dtype=torch.float32, device=dev),
-            position=Bounded(0.0, EXTENT, shape=(*B, 2), dtype=torch.float32, device=dev),
-            label=Categorical(len(self.alphabet), shape=B, dtype=torch.long, device=dev),
-            success=Categorical(2, shape=(*B, 1), dtype=torch.bool, device=dev),
-            task_flags=Binary(n=n_flags, shape=(*B, n_flags), dtype=torch.bool, device=dev),
-            task_state=Categorical(dyn.task.num_states, shape=B, dtype=torch.long, device=dev),
-            elapsed_steps=Bounded(0, self.time_limit, shape=B, dtype=torch.long, device=dev),
-            shape=B,
-            device=dev,
-        )
-        self.state_spec = Composite(
-            position=self.observation_spec["position"].clone(),
-            task_state=self.observation_spec["task_state"].clone(),
-            elapsed_steps=self.observation_spec["elapsed_steps"].clone(),
-            shape=B,
-            device=dev,
-        )
-        self.action_spec = Bounded(-1.0, 1.0, shape=(*B, 2), dtype=torch.float32, device=dev)
-        self.reward_spec = Unbounded(shape=(*B, 1), dtype=torch.float32, device=dev)
-        self.done_spec = Composite(
-            done=Categorical(2, shape=(*B, 1), dtype=torch.bool, device=dev),
-            terminated=Categorical(2, shape=(*B, 1), dtype=torch.bool, device=dev),
-            truncated=Categorical(2, shape=(*B, 1), dtype=torch.bool, device=dev),
-            shape=B,
-            device=dev,
-        )
-        zeros = torch.zeros(B, dtype=torch.long, device=dev)
-        falses = torch.zeros((*B, 1), dtype=torch.bool, device=dev)
-        self._reset_template = {
-            "label": zeros, "success": falses, "task_flags": dyn.task_flags[0].expand(*B, n_flags).clone(),
-            "task_state": zeros, "elapsed_steps": zeros, "done": falses, "terminated": falses, "truncated": falses,
-        }
-
-    def _set_seed(self, seed: int | None) -> None:
-        if seed is not None:
-            self._rng.manual_seed(int(seed))
-
-    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+    def _start(self) -> dict[str, torch.Tensor]:
         B, dyn = self.batch_size, self.dynamics
         if self.random_start:
             position = torch.empty((*B, 2), device=self.device)
@@ -288,13 +225,10 @@ class ContinuousEnv(EnvBase):
                 todo = dyn.inside(position).any(-1)
         else:
             position = dyn.start.expand(*B, 2).clone()
-        source = {k: v.clone() for k, v in self._reset_template.items()}
-        source["position"] = position
-        source["observation"] = dyn.observe(position)
-        return TensorDict._new_unsafe(source, batch_size=B, device=self.device)
+        return {"position": position, "observation": dyn.observe(position)}
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        _refuse_partial_step(tensordict, self.name)
+        self._check_full_step(tensordict)
         action = tensordict.get("action")
         if not action.is_floating_point():
             raise TypeError(f"{self.name}: action must be a float tensor, got dtype {action.dtype}")
@@ -304,24 +238,8 @@ class ContinuousEnv(EnvBase):
         lo, hi = lo.item(), hi.item()
         if not (-1.0 <= lo and hi <= 1.0):  # also catches NaN
             raise ValueError(f"{self.name}: action components must lie in [-1, 1], got range [{lo}, {hi}]")
-        out = self.dynamics.transition(
-            tensordict.get("position"), tensordict.get("task_state"), tensordict.get("elapsed_steps"), action
-        )
-        terminated, truncated, success = (x.unsqueeze(-1) for x in (out.terminated, out.truncated, out.success))
-        source = {
-            "observation": self.dynamics.observe(out.position),
-            "position": out.position,
-            "label": out.label,
-            "success": success,
-            "task_flags": self.dynamics.flags_of(out.task_state),
-            "task_state": out.task_state,
-            "elapsed_steps": out.elapsed,
-            "reward": success.to(torch.float32),
-            "done": terminated | truncated,
-            "terminated": terminated,
-            "truncated": truncated,
-        }
-        return TensorDict._new_unsafe(source, batch_size=self.batch_size, device=self.device)
+        return self._task_output(self.dynamics.transition(
+            tensordict.get("position"), tensordict.get("task_state"), tensordict.get("elapsed_steps"), action))
 
 
 def plan_through_discs(start: torch.Tensor, discs: list[torch.Tensor], avoid: torch.Tensor | None,

@@ -28,14 +28,14 @@ from dataclasses import dataclass, field
 from typing import Mapping, Sequence
 
 import torch
-from tensordict import TensorDict, TensorDictBase
-from torchrl.data import Binary, Bounded, Categorical, Composite, OneHot, Unbounded
-from torchrl.envs import EnvBase
+from tensordict import TensorDictBase
+from torchrl.data import Binary, Bounded, Categorical, OneHot, TensorSpec
 
 from torchrl_automaton.automata import DFA
 from torchrl_automaton.envs.task import TaskTable
+from torchrl_automaton.labelled_env import LabelledEnvBase, check_time_limit
 
-__all__ = ["ACTIONS", "GridLayout", "GridDynamics", "GridEnv"]
+__all__ = ["ACTIONS", "GridLayout", "GridDynamics", "GridEnv", "TaskTableEnv"]
 
 #: Action names in index order; the deltas are (row, col).
 ACTIONS: tuple[str, ...] = ("up", "down", "left", "right")
@@ -307,18 +307,57 @@ class GridStep:
     truncated: torch.Tensor
 
 
-def _batch_size(batch_size) -> torch.Size:
-    if isinstance(batch_size, bool) or not isinstance(batch_size, (int, Sequence, torch.Size)):
-        raise TypeError(f"batch_size must be an int or a sequence of ints, got {type(batch_size).__name__}")
-    dims = [batch_size] if isinstance(batch_size, int) else list(batch_size)
-    if any(isinstance(d, bool) or not isinstance(d, int) for d in dims):
-        raise TypeError(f"batch_size must be an int or a sequence of ints, got {batch_size!r}")
-    if any(d < 1 for d in dims):
-        raise ValueError(f"batch_size entries must be >= 1, got {batch_size!r}")
-    return torch.Size(dims)
+class TaskTableEnv(LabelledEnvBase):
+    """What :class:`GridEnv` and the continuous env share: a ``dynamics`` object whose task
+    table gives ``success``, ``task_flags`` and ``task_state``, and the ground-truth DFA.
+
+    A subclass sets ``self.dynamics`` (with ``task``, ``time_limit``, ``task_flags``,
+    ``observe`` and ``flags_of``) and ``self._dfa`` before :meth:`_init_task_env`.
+    """
+
+    @property
+    def alphabet(self) -> tuple[str, ...]:
+        """Event names; index 0 is ``"none"``."""
+        return self.dynamics.task.alphabet
+
+    @property
+    def time_limit(self) -> int:
+        """Steps after which an episode is truncated."""
+        return self.dynamics.time_limit
+
+    @property
+    def task_flag_names(self) -> tuple[str, ...]:
+        """What each column of ``task_flags`` means."""
+        return self.dynamics.task.flag_names
+
+    def task_dfa(self) -> DFA:
+        """The ground-truth task automaton over :attr:`alphabet` (written by hand per domain)."""
+        return DFA(self._dfa.delta.clone(), self._dfa.accepting.clone(), self._dfa.dead.clone(), self._dfa.alphabet)
+
+    def _init_task_env(self, *, observation: TensorSpec, position: TensorSpec, action: TensorSpec,
+                       seed: int | None) -> None:
+        B, dyn, dev = self.batch_size, self.dynamics, self.device
+        n_flags = dyn.task_flags.shape[1]
+        self._init_labelled(
+            observation=observation, position=position, action=action, success=True,
+            entries={"task_flags": Binary(n=n_flags, shape=(*B, n_flags), dtype=torch.bool, device=dev),
+                     "task_state": Categorical(dyn.task.num_states, shape=B, dtype=torch.long, device=dev)},
+            state=("task_state",),
+            reset={"task_flags": dyn.task_flags[0].expand(*B, n_flags).clone(),
+                   "task_state": torch.zeros(B, dtype=torch.long, device=dev)},
+            seed=seed)
+
+    def _task_output(self, out: GridStep) -> TensorDictBase:
+        """The step's output of a transition: reward 1 on success, which terminates."""
+        terminated, truncated, success = (x.unsqueeze(-1) for x in (out.terminated, out.truncated, out.success))
+        return self._output(
+            observation=self.dynamics.observe(out.position), position=out.position, label=out.label,
+            success=success, task_flags=self.dynamics.flags_of(out.task_state), task_state=out.task_state,
+            elapsed_steps=out.elapsed, reward=success.to(torch.float32), done=terminated | truncated,
+            terminated=terminated, truncated=truncated)
 
 
-class GridEnv(EnvBase):
+class GridEnv(TaskTableEnv):
     """Batched grid world with a non-Markovian task reward (see the module docstring).
 
     All state lives in the TensorDict: ``position`` (flat cell), ``task_state`` (row of the
@@ -361,34 +400,25 @@ class GridEnv(EnvBase):
         random_start: bool = False,
         name: str = "grid",
     ) -> None:
-        batch_size = _batch_size(batch_size)
-        if isinstance(time_limit, bool) or not isinstance(time_limit, int):
-            raise TypeError(f"time_limit must be an int, got {type(time_limit).__name__}")
-        if time_limit < 1:
-            raise ValueError(f"time_limit must be >= 1, got {time_limit}")
+        super().__init__(device=device, batch_size=batch_size)
+        check_time_limit(time_limit)
         if tuple(dfa.alphabet) != tuple(task.alphabet):
             raise ValueError(f"the DFA alphabet {dfa.alphabet} differs from the task's {task.alphabet}")
-        super().__init__(device=device, batch_size=batch_size)
         self.name = name
         self.dynamics = GridDynamics(layout, task, time_limit, self.device)
         self._dfa = dfa
         self.action_one_hot = bool(action_one_hot)
         self.random_start = bool(random_start)
-        self._rng = torch.Generator(device=self.device)
-        self._make_specs()
-        self.set_seed(seed if seed is not None else int(torch.empty((), dtype=torch.int64).random_()))
+        B, dev = self.batch_size, self.device
+        H, W = self.grid_shape
+        self._init_task_env(
+            observation=Bounded(0.0, 1.0, shape=(*B, H + W), dtype=torch.float32, device=dev),
+            position=Categorical(self.dynamics.num_cells, shape=B, dtype=torch.long, device=dev),
+            action=(OneHot(4, shape=(*B, 4), dtype=torch.long, device=dev) if self.action_one_hot
+                    else Categorical(4, shape=B, dtype=torch.long, device=dev)),
+            seed=seed)
 
     # ------------------------------------------------------------------ public geometry / task
-    @property
-    def alphabet(self) -> tuple[str, ...]:
-        """Event names; index 0 is ``"none"``."""
-        return self.dynamics.task.alphabet
-
-    @property
-    def time_limit(self) -> int:
-        """Steps after which an episode is truncated."""
-        return self.dynamics.time_limit
-
     @property
     def layout(self) -> GridLayout:
         return self.dynamics.layout
@@ -407,11 +437,6 @@ class GridEnv(EnvBase):
     def free_cells(self) -> torch.Tensor:
         """Bool ``[num_cells]``: ``False`` on blocked cells."""
         return self.dynamics.free.clone()
-
-    @property
-    def task_flag_names(self) -> tuple[str, ...]:
-        """What each column of ``task_flags`` means."""
-        return self.dynamics.task.flag_names
 
     def cell_to_rowcol(self, position: torch.Tensor) -> torch.Tensor:
         """Long ``[..., 2]`` (row, col) of flat cells ``[...]``; row 0 is the map's top line."""
@@ -435,10 +460,6 @@ class GridEnv(EnvBase):
         """Long ``[num_cells, 4]``: the label emitted by each (cell, action) move."""
         return self.dynamics.move_label.clone()
 
-    def task_dfa(self) -> DFA:
-        """The ground-truth task automaton over :attr:`alphabet` (written by hand per domain)."""
-        return DFA(self._dfa.delta.clone(), self._dfa.accepting.clone(), self._dfa.dead.clone(), self._dfa.alphabet)
-
     def optimal_episode_length(self) -> int:
         """Fewest steps of a successful episode from the start (BFS over cell × task state)."""
         return _bfs_optimal(self.dynamics, int(self.dynamics.start))
@@ -461,125 +482,32 @@ class GridEnv(EnvBase):
         return render_grid(self.layout, agent=agent if agent is not None else self.layout.start, mode=mode)
 
     # ------------------------------------------------------------------ EnvBase
-    def _make_specs(self) -> None:
-        B, dyn = self.batch_size, self.dynamics
-        H, W = self.grid_shape
-        n_flags = dyn.task_flags.shape[1]
-        dev = self.device
-        self.observation_spec = Composite(
-            observation=Bounded(0.0, 1.0, shape=(*B, H + W), dtype=torch.float32, device=dev),
-            position=Categorical(dyn.num_cells, shape=B, dtype=torch.long, device=dev),
-            label=Categorical(len(self.alphabet), shape=B, dtype=torch.long, device=dev),
-            success=Categorical(2, shape=(*B, 1), dtype=torch.bool, device=dev),
-            task_flags=Binary(n=n_flags, shape=(*B, n_flags), dtype=torch.bool, device=dev),
-            task_state=Categorical(dyn.task.num_states, shape=B, dtype=torch.long, device=dev),
-            elapsed_steps=Bounded(0, self.time_limit, shape=B, dtype=torch.long, device=dev),
-            shape=B,
-            device=dev,
-        )
-        self.state_spec = Composite(
-            position=self.observation_spec["position"].clone(),
-            task_state=self.observation_spec["task_state"].clone(),
-            elapsed_steps=self.observation_spec["elapsed_steps"].clone(),
-            shape=B,
-            device=dev,
-        )
-        if self.action_one_hot:
-            self.action_spec = OneHot(4, shape=(*B, 4), dtype=torch.long, device=dev)
-        else:
-            self.action_spec = Categorical(4, shape=B, dtype=torch.long, device=dev)
-        self.reward_spec = Unbounded(shape=(*B, 1), dtype=torch.float32, device=dev)
-        self.done_spec = Composite(
-            done=Categorical(2, shape=(*B, 1), dtype=torch.bool, device=dev),
-            terminated=Categorical(2, shape=(*B, 1), dtype=torch.bool, device=dev),
-            truncated=Categorical(2, shape=(*B, 1), dtype=torch.bool, device=dev),
-            shape=B,
-            device=dev,
-        )
-        # constant parts of a reset, built once: a reset is then one clone
-        zeros = torch.zeros(B, dtype=torch.long, device=dev)
-        falses = torch.zeros((*B, 1), dtype=torch.bool, device=dev)
-        self._reset_template = {
-            "label": zeros,
-            "success": falses,
-            "task_flags": dyn.task_flags[0].expand(*B, n_flags).clone(),
-            "task_state": zeros,
-            "elapsed_steps": zeros,
-            "done": falses,
-            "terminated": falses,
-            "truncated": falses,
-        }
-
-    def _set_seed(self, seed: int | None) -> None:
-        if seed is not None:
-            self._rng.manual_seed(int(seed))
-
-    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+    def _start(self) -> dict[str, torch.Tensor]:
         dyn, B = self.dynamics, self.batch_size
         if self.random_start:
             pick = torch.randint(len(dyn.start_cells), B, generator=self._rng, device=self.device)
             position = dyn.start_cells[pick]
         else:
             position = dyn.start.expand(B).clone()
-        mask = None if tensordict is None else tensordict.get("_reset", None)
-        if mask is not None and not bool(mask.all()):
-            # partial reset: torchrl only reads these values (torch.where), no copy needed
-            source = dict(self._reset_template)
-        else:
-            source = {k: v.clone() for k, v in self._reset_template.items()}
-        source["position"] = position
-        source["observation"] = dyn.observe(position)
-        return TensorDict._new_unsafe(source, batch_size=B, device=self.device)
+        return {"position": position, "observation": dyn.observe(position)}
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        _refuse_partial_step(tensordict, self.name)
+        self._check_full_step(tensordict)
         action = self._action_index(tensordict.get("action"))
-        dyn = self.dynamics
-        out = dyn.transition(
+        out = self.dynamics.transition(
             tensordict.get("position"), tensordict.get("task_state"), tensordict.get("elapsed_steps"), action
         )
-        terminated = out.terminated.unsqueeze(-1)
-        truncated = out.truncated.unsqueeze(-1)
-        success = out.success.unsqueeze(-1)
-        source = {
-            "observation": dyn.observe(out.position),
-            "position": out.position,
-            "label": out.label,
-            "success": success,
-            "task_flags": dyn.flags_of(out.task_state),
-            "task_state": out.task_state,
-            "elapsed_steps": out.elapsed,
-            "reward": success.to(torch.float32),
-            "done": terminated | truncated,
-            "terminated": terminated,
-            "truncated": truncated,
-        }
-        return TensorDict._new_unsafe(source, batch_size=self.batch_size, device=self.device)
+        return self._task_output(out)
 
     def _action_index(self, action: torch.Tensor) -> torch.Tensor:
-        if action.is_floating_point() or action.dtype == torch.bool:
-            if not (self.action_one_hot and action.dtype == torch.bool):
-                raise TypeError(f"{self.name}: action must be an integer tensor, got dtype {action.dtype}")
-        if self.action_one_hot:
-            if action.shape != (*self.batch_size, 4):
-                raise ValueError(f"{self.name}: one-hot action must have shape {(*self.batch_size, 4)}, "
-                                 f"got {tuple(action.shape)}")
-            return action.long().argmax(-1)
-        if action.shape != self.batch_size:
-            raise ValueError(f"{self.name}: action must have shape {tuple(self.batch_size)} (one index per env), "
+        if not self.action_one_hot:
+            return self._index_action(action, 4, " (up, down, left, right)")
+        if action.is_floating_point():
+            raise TypeError(f"{self.name}: action must be an integer tensor, got dtype {action.dtype}")
+        if action.shape != (*self.batch_size, 4):
+            raise ValueError(f"{self.name}: one-hot action must have shape {(*self.batch_size, 4)}, "
                              f"got {tuple(action.shape)}")
-        lo, hi = torch.aminmax(action)
-        if lo.item() < 0 or hi.item() > 3:
-            raise ValueError(f"{self.name}: action indices must lie in [0, 3] (up, down, left, right), "
-                             f"got range [{int(lo)}, {int(hi)}]")
-        return action
-
-
-def _refuse_partial_step(tensordict: TensorDictBase, name: str) -> None:
-    # torchrl's "_step" mask asks to advance only some rows; stepping them all would be wrong
-    mask = tensordict.get("_step", None)
-    if mask is not None and not bool(mask.all()):
-        raise ValueError(f"{name}: partial steps ('_step' mask) are not supported; step every row")
+        return action.long().argmax(-1)
 
 
 def _bfs_optimal(dyn: GridDynamics, start: int, plan: bool = False):

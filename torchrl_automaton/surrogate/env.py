@@ -13,10 +13,10 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import torch
-from tensordict import TensorDict, TensorDictBase
-from torchrl.data import Bounded, Categorical, Composite, Unbounded
-from torchrl.envs import EnvBase
+from tensordict import TensorDictBase
+from torchrl.data import Bounded, Categorical
 
+from torchrl_automaton.labelled_env import LabelledEnvBase, check_time_limit
 from torchrl_automaton.surrogate.transition_model import TransitionModel
 
 __all__ = ["SurrogateEnv", "cumulative_table"]
@@ -56,7 +56,7 @@ def _observation_table(num_states: int, grid_shape: tuple[int, int] | None) -> t
                      -1).float()
 
 
-class SurrogateEnv(EnvBase):
+class SurrogateEnv(LabelledEnvBase):
     """The learned surrogate teacher MDP (paper §4.2), batched and vectorised.
 
     Keys (as in the grid envs): ``position`` long ``[*B]`` (abstract state), ``observation``
@@ -107,27 +107,22 @@ class SurrogateEnv(EnvBase):
     ) -> None:
         if not isinstance(model, TransitionModel):
             raise TypeError(f"model must be a TransitionModel, got {type(model).__name__}")
-        if isinstance(time_limit, bool) or not isinstance(time_limit, int):
-            raise TypeError(f"time_limit must be an int, got {type(time_limit).__name__}")
-        if time_limit < 1:
-            raise ValueError(f"time_limit must be >= 1, got {time_limit}")
-        if isinstance(batch_size, bool) or not isinstance(batch_size, (int, Sequence, torch.Size)):
-            raise TypeError(f"batch_size must be an int or a sequence of ints, got {type(batch_size).__name__}")
-        dims = [batch_size] if isinstance(batch_size, int) else list(batch_size)
-        if any(isinstance(d, bool) or not isinstance(d, int) or d < 1 for d in dims):
-            raise ValueError(f"batch_size entries must be ints >= 1, got {batch_size!r}")
-        super().__init__(device=device, batch_size=torch.Size(dims))
-        self.model, self.name, self._time_limit = model, name, time_limit
+        super().__init__(device=device, batch_size=batch_size)
+        self.model, self.name, self._time_limit = model, name, check_time_limit(time_limit)
         S, A, sigma = model.num_states, model.num_actions, len(model.alphabet)
         self._sizes = (S, A, sigma)
-        dev = self.device
+        B, dev = self.batch_size, self.device
         self._cdf = cumulative_table(model.probabilities().reshape(S * A, S)).to(dev)
         self._label_cdf = cumulative_table(model.label_probabilities().reshape(S * A * S, sigma)).to(dev)
         self._start_cdf = cumulative_table(model.start_distribution()).to(dev)
         self._obs_table = _observation_table(S, model.grid_shape).to(dev)
-        self._rng = torch.Generator(device=dev)
-        self._make_specs()
-        self.set_seed(seed if seed is not None else int(torch.empty((), dtype=torch.int64).random_()))
+        self._falses = torch.zeros((*B, 1), dtype=torch.bool, device=dev)
+        self._zero_reward = torch.zeros((*B, 1), dtype=torch.float32, device=dev)
+        self._numel = B.numel()
+        self._init_labelled(
+            observation=Bounded(0.0, 1.0, shape=(*B, self._obs_table.shape[1]), dtype=torch.float32, device=dev),
+            position=Categorical(S, shape=B, dtype=torch.long, device=dev),
+            action=Categorical(A, shape=B, dtype=torch.long, device=dev), success=False, seed=seed)
 
     @property
     def alphabet(self) -> tuple[str, ...]:
@@ -159,73 +154,17 @@ class SurrogateEnv(EnvBase):
         return self._obs_table.index_select(0, position.reshape(-1)).view(*position.shape, -1)
 
     # ------------------------------------------------------------------ EnvBase
-    def _make_specs(self) -> None:
-        B, dev = self.batch_size, self.device
-        S, A, sigma = self._sizes
-        self.observation_spec = Composite(
-            observation=Bounded(0.0, 1.0, shape=(*B, self._obs_table.shape[1]), dtype=torch.float32, device=dev),
-            position=Categorical(S, shape=B, dtype=torch.long, device=dev),
-            label=Categorical(sigma, shape=B, dtype=torch.long, device=dev),
-            elapsed_steps=Bounded(0, self.time_limit, shape=B, dtype=torch.long, device=dev),
-            shape=B,
-            device=dev,
-        )
-        self.state_spec = Composite(
-            position=self.observation_spec["position"].clone(),
-            elapsed_steps=self.observation_spec["elapsed_steps"].clone(),
-            shape=B,
-            device=dev,
-        )
-        self.action_spec = Categorical(A, shape=B, dtype=torch.long, device=dev)
-        self.reward_spec = Unbounded(shape=(*B, 1), dtype=torch.float32, device=dev)
-        self.done_spec = Composite(
-            done=Categorical(2, shape=(*B, 1), dtype=torch.bool, device=dev),
-            terminated=Categorical(2, shape=(*B, 1), dtype=torch.bool, device=dev),
-            truncated=Categorical(2, shape=(*B, 1), dtype=torch.bool, device=dev),
-            shape=B,
-            device=dev,
-        )
-        zeros = torch.zeros(B, dtype=torch.long, device=dev)
-        falses = torch.zeros((*B, 1), dtype=torch.bool, device=dev)
-        self._reset_template = {"label": zeros, "elapsed_steps": zeros, "done": falses, "terminated": falses,
-                                "truncated": falses}
-        self._falses = falses
-        self._zero_reward = torch.zeros((*B, 1), dtype=torch.float32, device=dev)
-        self._numel = B.numel()
-
-    def _set_seed(self, seed: int | None) -> None:
-        if seed is not None:
-            self._rng.manual_seed(int(seed))
-
-    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+    def _start(self) -> dict[str, torch.Tensor]:
         B = self.batch_size
         u = torch.rand(B, generator=self._rng, device=self.device)
         position = torch.searchsorted(self._start_cdf, u.reshape(-1), right=True).view(B)
-        mask = None if tensordict is None else tensordict.get("_reset", None)
-        if mask is not None and not bool(mask.all()):
-            # partial reset: torchrl only reads these values (torch.where), no copy needed
-            source = dict(self._reset_template)
-        else:
-            source = {k: v.clone() for k, v in self._reset_template.items()}
-        source["position"] = position
-        source["observation"] = self.observe(position)
-        return TensorDict._new_unsafe(source, batch_size=B, device=self.device)
+        return {"position": position, "observation": self.observe(position)}
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        stepped = tensordict.get("_step", None)
-        if stepped is not None and not bool(stepped.all()):
-            raise ValueError(f"{self.name}: partial steps ('_step' mask) are not supported; step every row")
+        self._check_full_step(tensordict)
         S, A, _ = self._sizes
         position = tensordict.get("position")
-        action = tensordict.get("action")
-        if action.is_floating_point() or action.dtype == torch.bool:
-            raise TypeError(f"{self.name}: action must be an integer index tensor, got dtype {action.dtype}")
-        if action.shape != self.batch_size:
-            raise ValueError(f"{self.name}: action must have shape {tuple(self.batch_size)} (one index per env), "
-                             f"got {tuple(action.shape)}")
-        lo, hi = torch.aminmax(action)
-        if lo.item() < 0 or hi.item() >= A:
-            raise ValueError(f"{self.name}: action indices must lie in [0, {A - 1}], got [{int(lo)}, {int(hi)}]")
+        action = self._index_action(tensordict.get("action"), A)
         n = self._numel
         flat = (position.reshape(-1) * A + action.reshape(-1))
         u = torch.rand((n, 2), generator=self._rng, device=self.device)
@@ -234,14 +173,6 @@ class SurrogateEnv(EnvBase):
         elapsed = tensordict.get("elapsed_steps") + 1
         truncated = (elapsed >= self._time_limit).unsqueeze(-1)
         nxt = nxt.view(self.batch_size)
-        source = {
-            "observation": self.observe(nxt),
-            "position": nxt,
-            "label": label.view(self.batch_size),
-            "elapsed_steps": elapsed,
-            "reward": self._zero_reward.clone(),
-            "done": truncated,
-            "terminated": self._falses.clone(),
-            "truncated": truncated.clone(),
-        }
-        return TensorDict._new_unsafe(source, batch_size=self.batch_size, device=self.device)
+        return self._output(observation=self.observe(nxt), position=nxt, label=label.view(self.batch_size),
+                            elapsed_steps=elapsed, reward=self._zero_reward.clone(), done=truncated,
+                            terminated=self._falses.clone(), truncated=truncated.clone())
