@@ -60,6 +60,7 @@ from torchrl_automaton._atomic import torch_save_atomic, write_atomic
 from torchrl_automaton.automata import DFA, rpni
 from torchrl_automaton.data import BehaviourConfig, OfflineDataset, collect_dataset
 from torchrl_automaton.envs import make_env
+from torchrl_automaton.labelled_env import ground_truth_dfa
 from torchrl_automaton.objectives import (
     AutomatonQ,
     DistillationDDPGLoss,
@@ -93,6 +94,8 @@ from torchrl_automaton.transforms import PotentialAdvice
 # 79 batched steps (16 rows took 3 s of TorchRL step overhead), ~2 episodes per row at the
 # surrogates' time limits.
 PLANNED_EXPERIENCE_ROWS = 256
+# summary["dfa"]["equivalent_to_truth"] in words; None: the env has no ground-truth DFA
+VERDICTS = {True: "equivalent to the true one", False: "different from the true one", None: "no true one to compare"}
 DISTILLATION_LOSSES = {"qlearning": DistillationDQNLoss, "dqn": DistillationDQNLoss,
                        "ddpg": DistillationDDPGLoss, "td3": DistillationTD3Loss}
 
@@ -231,7 +234,7 @@ def run_stages(cfg: Config, out: Path) -> dict:
     summary["code"] = code_version()
     env_kwargs = {} if cfg.env.time_limit is None else {"time_limit": cfg.env.time_limit}
     reference = make_env(cfg.env.name, **env_kwargs)  # one row: the true DFA, dataset checks, observations
-    truth = reference.task_dfa()
+    truth = ground_truth_dfa(reference)  # None: a user env without task_dfa()
     # Every artifact the run was given is read and checked before the first stage.
     given_dataset = OfflineDataset.load(cfg.dataset_path, env=reference) if cfg.dataset_path is not None else None
     given_dfa = load_dfa(cfg.dfa_path, reference) if cfg.dfa_path is not None else None
@@ -283,13 +286,17 @@ def run_stages(cfg: Config, out: Path) -> dict:
         wrote("dfa.json")
         (out / "dfa.dot").write_text(learned.to_dot())
         learned.draw(out / "dfa.png")
-        counterexample = learned.equivalent(truth)
-        summary["dfa"] = {"states": learned.num_states, "true_states": truth.num_states,
-                          "equivalent_to_truth": counterexample is None, "counterexample": counterexample}
+        counterexample = None if truth is None else learned.equivalent(truth)
+        summary["dfa"] = {"states": learned.num_states, "true_states": None if truth is None else truth.num_states,
+                          "equivalent_to_truth": None if truth is None else counterexample is None,
+                          "counterexample": counterexample}
         seconds["rpni"] = time.perf_counter() - start
-        verdict = "equivalent to the ground truth" if counterexample is None else \
-            f"differs from the ground truth on {[learned.alphabet[a] for a in counterexample]}"
-        print(f"[rpni] {learned.num_states} states ({truth.num_states} in the true task DFA), {verdict}")
+        if truth is None:
+            print(f"[rpni] {learned.num_states} states (the env has no ground-truth DFA to compare with)")
+        else:
+            verdict = "equivalent to the ground truth" if counterexample is None else \
+                f"differs from the ground truth on {[learned.alphabet[a] for a in counterexample]}"
+            print(f"[rpni] {learned.num_states} states ({truth.num_states} in the true task DFA), {verdict}")
         if cfg.dfa_source == "learned":
             dfa = learned
     reused_teacher = given_teacher if given_teacher is not None else (
@@ -482,7 +489,7 @@ def report_paragraph(cfg: Config, summary: dict, seconds: dict[str, float], out:
         parts.append(f"{summary['dataset']['episodes']:,} offline episodes ({summary['dataset']['steps']:,} frames)")
     if "dfa" in summary:
         parts.append(f"a {summary['dfa']['states']}-state DFA "
-                     f"({'equivalent to' if summary['dfa']['equivalent_to_truth'] else 'different from'} the true one)")
+                     f"({VERDICTS[summary['dfa']['equivalent_to_truth']]})")
     if "teacher" in summary:
         parts.append(f"a teacher at {summary['teacher']['success_rate']:.0%} success in the surrogate")
     if "student" in summary:

@@ -20,7 +20,8 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, OneHot, TensorSpec, Unbounded
 from torchrl.envs import EnvBase
 
-__all__ = ["LabelledEnv", "LabelledEnvBase", "check_batch_size", "check_env_protocol", "check_time_limit"]
+__all__ = ["LabelledEnv", "LabelledEnvBase", "check_batch_size", "check_env_protocol", "check_time_limit",
+           "ground_truth_dfa"]
 
 
 @runtime_checkable
@@ -32,7 +33,8 @@ class LabelledEnv(Protocol):
     * ``alphabet``: tuple of event names, index 0 = ``"none"``;
     * ``time_limit``: the step after which an episode is truncated (int);
     * optionally ``task_dfa()`` (the ground-truth task automaton, for ``dfa_source=ground_truth``
-      and the learned DFA's comparison) and ``optimal_episode_length()``;
+      and the learned DFA's comparison; an env may also return ``None`` from it, see
+      :func:`ground_truth_dfa`) and ``optimal_episode_length()``;
     * observation keys ``observation`` (float ``[*B, d]``), ``label`` (long ``[*B]``, a
       ``Categorical(len(alphabet))``), ``success`` (bool ``[*B, 1]``) and, for tabular agents
       and the surrogate's φ_s, ``position`` (long ``[*B]``, a discrete state index, or float
@@ -97,8 +99,6 @@ def check_env_protocol(env: EnvBase, *, success: bool = True) -> EnvBase:
     if alphabet[0] != "none":
         raise ValueError(f"env.alphabet[0] must be 'none' (label 0 = nothing happened), got {alphabet[0]!r}")
     check_time_limit(getattr(env, "time_limit", None), "env.time_limit")
-    if len(env.batch_size) != 1:
-        raise ValueError(f"a labelled env has a 1-d batch size [N], got {tuple(env.batch_size)}")
     B, spec = env.batch_size, env.observation_spec
     missing = [k for k in ("observation", "label") + (("success",) if success else ()) if k not in spec.keys()]
     if missing:
@@ -113,10 +113,24 @@ def check_env_protocol(env: EnvBase, *, success: bool = True) -> EnvBase:
     if "position" in spec.keys():
         position = spec["position"]
         discrete = isinstance(position, Categorical) and not isinstance(position, OneHot) and position.shape == B
-        if not discrete and not (position.dtype.is_floating_point and len(position.shape) == 2):
+        if not discrete and not (position.dtype.is_floating_point and len(position.shape) == len(B) + 1):
             raise ValueError(f"'position' must be a Categorical index of shape {tuple(B)} or a float [*B, d] "
                              f"point, got {position}")
     return env
+
+
+def ground_truth_dfa(env: EnvBase):
+    """``env.task_dfa()``, or ``None`` where the env has no such method or it returns ``None``.
+
+    Example:
+        >>> from torchrl.envs import GymEnv
+        >>> from torchrl_automaton.envs import make_env
+        >>> from torchrl_automaton.labelled_env import ground_truth_dfa
+        >>> ground_truth_dfa(make_env("officeworld")).num_states, ground_truth_dfa(GymEnv("CliffWalking-v1"))
+        (5, None)
+    """
+    task_dfa = getattr(env, "task_dfa", None)
+    return task_dfa() if callable(task_dfa) else None
 
 
 def check_batch_size(batch_size) -> torch.Size:

@@ -90,9 +90,10 @@ def env_signature(env: EnvBase) -> dict[str, Any]:
         action = {"kind": "box", "shape": list(act_spec.shape[batch_dims:])}
     else:
         raise TypeError(f"unsupported action spec {type(act_spec).__name__}")
-    base = getattr(env, "base_env", env)
-    grid = getattr(base, "grid_shape", None)
-    limit = getattr(base, "time_limit", None)
+    # the env's own attributes (a TransformedEnv forwards them to its base env), so that an env
+    # of the protocol that is itself a TransformedEnv (the gymnasium wrapper) is read right
+    grid = getattr(env, "grid_shape", None)
+    limit = getattr(env, "time_limit", None)
     return {
         "alphabet": list(alphabet),
         "position": {"shape": list(pos_spec.shape[batch_dims:]), "dtype": _dtype_name(pos_spec.dtype), "n": n_cells},

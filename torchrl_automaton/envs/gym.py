@@ -1,4 +1,6 @@
-"""Gymnasium registration: every benchmark env as a single-agent ``gymnasium.Env``.
+"""Gymnasium both ways: every benchmark env as a ``gymnasium.Env``, and any gymnasium env as a
+labelled env (:func:`gym_labelled_env`: TorchRL's ``GymEnv`` + ``LabelingTransform`` + user
+functions for ``position`` and ``success``).
 
 Ids are ``torchrl_automaton/<Name>-v0`` and ``torchrl_automaton/<Name>Teacher-v0`` with
 ``<Name>`` in :data:`~torchrl_automaton.envs.registry.GYM_NAMES`; they are registered when
@@ -14,18 +16,27 @@ so the registrations have no extra ``TimeLimit`` wrapper.
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import gymnasium
 import numpy as np
 import torch
 from gymnasium import spaces
-from tensordict import TensorDict
+from tensordict import TensorDict, TensorDictBase
+from tensordict.utils import NestedKey, unravel_key
+from torchrl.data import Bounded, Categorical, Composite
+from torchrl.envs import Compose, DTypeCastTransform, GymEnv, SerialEnv, TransformedEnv
+from torchrl.envs.transforms import Transform
 
+from torchrl_automaton.automata import DFA
 from torchrl_automaton.envs.continuous import EXTENT, ContinuousEnv
 from torchrl_automaton.envs.registry import ENV_NAMES, GYM_NAMES, make_env
+from torchrl_automaton.labelled_env import check_batch_size, check_env_protocol, check_time_limit
+from torchrl_automaton.transforms import LabelingTransform
 
-__all__ = ["AutomatonGymEnv", "gym_id", "register_gym_envs"]
+__all__ = ["AutomatonGymEnv", "LabelledGymEnv", "gym_id", "gym_labelled_env", "register_gym_envs"]
 
 NAMESPACE = "torchrl_automaton"
 
@@ -178,3 +189,188 @@ def register_gym_envs() -> list[str]:
                 )
             ids.append(env_id)
     return ids
+
+
+class _EntryTransform(Transform):
+    """Write ``out_key`` = ``fn(*in_keys entries)`` on every step (and on a reset unless
+    ``reset_value`` is given), checked against ``spec``'s dtype and shape."""
+
+    def __init__(self, fn: Callable[..., torch.Tensor], in_keys: Sequence[NestedKey], out_key: str,
+                 spec: Callable[[torch.Size, Any], Any], reset_value: bool | None = None) -> None:
+        if not callable(fn):
+            raise TypeError(f"the {out_key} function must be callable, got {type(fn).__name__}")
+        super().__init__(in_keys=[unravel_key(k) for k in in_keys], out_keys=[out_key])
+        self.fn, self.out_key, self.spec, self.reset_value = fn, out_key, spec, reset_value
+
+    def _compute(self, tensordict: TensorDictBase, where: str) -> torch.Tensor:
+        missing = [k for k in self.in_keys if tensordict.get(k, None) is None]
+        if missing:
+            raise ValueError(f"the {self.out_key} function reads {missing}, which the {where} lacks "
+                             f"(entries: {sorted(map(str, tensordict.keys(True, True)))})")
+        value = torch.as_tensor(self.fn(*(tensordict.get(k) for k in self.in_keys)), device=tensordict.device)
+        spec = self.spec(tensordict.batch_size, tensordict.device)
+        if value.dtype != spec.dtype and not (spec.dtype == torch.long and not value.is_floating_point()
+                                              and value.dtype != torch.bool):
+            raise ValueError(f"the {self.out_key} function must return {spec.dtype} values, got {value.dtype}")
+        if value.numel() != spec.shape.numel():
+            raise ValueError(f"the {self.out_key} function must return shape {tuple(spec.shape)}, got "
+                             f"{tuple(value.shape)}")
+        value = value.reshape(spec.shape).to(spec.dtype)
+        if not spec.is_in(value):
+            raise ValueError(f"the {self.out_key} function returned values outside {spec}")
+        return value
+
+    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        if self.reset_value is None:
+            value = self._compute(tensordict_reset, "reset output")
+        else:
+            spec = self.spec(tensordict_reset.batch_size, tensordict_reset.device)
+            value = torch.full(spec.shape, self.reset_value, dtype=spec.dtype, device=tensordict_reset.device)
+        tensordict_reset.set(self.out_key, value)
+        return tensordict_reset
+
+    def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
+        next_tensordict.set(self.out_key, self._compute(next_tensordict, "step output"))
+        return next_tensordict
+
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        observation_spec[self.out_key] = self.spec(observation_spec.shape, observation_spec.device)
+        return observation_spec
+
+
+class _OneHotObservation(Transform):
+    """A ``Discrete`` observation space's index ``observation`` (long ``[*B]``) as float one-hot ``[*B, n]``."""
+
+    def __init__(self, n: int) -> None:
+        super().__init__(in_keys=["observation"], out_keys=["observation"])
+        self.n = n
+
+    def _apply_transform(self, observation: torch.Tensor) -> torch.Tensor:
+        return torch.nn.functional.one_hot(observation.long(), self.n).to(torch.float32)
+
+    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        return self._call(tensordict_reset)
+
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        shape = (*observation_spec.shape, self.n)
+        observation_spec["observation"] = Bounded(0.0, 1.0, shape=shape, dtype=torch.float32,
+                                                  device=observation_spec.device)
+        return observation_spec
+
+
+class LabelledGymEnv(TransformedEnv):
+    """A gymnasium env as a labelled env (build it with :func:`gym_labelled_env`): a
+    ``TransformedEnv`` with the protocol's ``alphabet``, ``time_limit`` and, when given,
+    ``task_dfa()``."""
+
+    def __init__(self, env, transform, *, alphabet: tuple[str, ...], time_limit: int, dfa: DFA | None) -> None:
+        super().__init__(env, transform)
+        self._labelled = (alphabet, time_limit, dfa)
+
+    @property
+    def alphabet(self) -> tuple[str, ...]:
+        """Event names; index 0 is ``"none"``."""
+        return self._labelled[0]
+
+    @property
+    def time_limit(self) -> int:
+        """Steps after which the gymnasium env truncates an episode."""
+        return self._labelled[1]
+
+    def task_dfa(self) -> DFA | None:
+        """The ground-truth task automaton given to :func:`gym_labelled_env`, or ``None``."""
+        dfa = self._labelled[2]
+        return None if dfa is None else DFA(dfa.delta.clone(), dfa.accepting.clone(), dfa.dead.clone(), dfa.alphabet)
+
+
+def gym_labelled_env(
+    env_id: str,
+    *,
+    alphabet: Sequence[str],
+    label: Callable[..., torch.Tensor],
+    success: Callable[..., torch.Tensor],
+    position: Callable[..., torch.Tensor] | None = None,
+    num_positions: int | None = None,
+    label_keys: Sequence[NestedKey] = ("observation",),
+    success_keys: Sequence[NestedKey] = ("reward",),
+    position_keys: Sequence[NestedKey] = ("observation",),
+    events: bool = True,
+    time_limit: int | None = None,
+    task_dfa: DFA | None = None,
+    batch_size: int | Sequence[int] = 1,
+    seed: int | None = None,
+    **gym_kwargs: Any,
+) -> LabelledGymEnv:
+    """Turn gymnasium env ``env_id`` into a labelled env (the env protocol, ``docs/envs.md``).
+
+    ``batch_size`` copies of ``GymEnv(env_id, **gym_kwargs)`` run side by side (a ``SerialEnv``),
+    with index actions for a ``Discrete`` action space (``Categorical``, as the tabular agents
+    need) and a float ``observation`` (one-hot ``[N, n]`` for a ``Discrete`` observation space).
+    Three user functions add the protocol's keys, each reading the entries its
+    ``*_keys`` name (the step's output; tensors with the batch shape ``[N]``):
+
+    * ``label(*label_keys) -> long [N]``: the symbol index in ``alphabet``, through
+      :class:`~torchrl_automaton.transforms.LabelingTransform` (``events=True``: ``label``
+      describes the region the agent is in, and the symbol is emitted on entering it);
+    * ``success(*success_keys) -> bool [N]``: ground-truth task completion on this step
+      (``False`` at a reset); by default it reads the gym env's own ``reward``;
+    * ``position(*position_keys) -> long [N]`` in ``[0, num_positions)``, optional: the discrete
+      state that tabular agents and the surrogate's φ_s use.
+
+    ``time_limit`` defaults to the gymnasium registration's ``max_episode_steps``.
+
+    Example:
+        >>> import torch
+        >>> from torchrl.envs.utils import check_env_specs
+        >>> from torchrl_automaton.envs import check_env_protocol, gym_labelled_env
+        >>> symbols = torch.zeros(16, dtype=torch.long)
+        >>> symbols[15], symbols[[5, 7, 11, 12]] = 1, 2      # the goal; the holes
+        >>> env = gym_labelled_env("FrozenLake-v1", alphabet=("none", "goal", "hole"), is_slippery=False,
+        ...                        label=lambda obs: symbols[obs.argmax(-1)], success=lambda reward: reward > 0,
+        ...                        position=lambda obs: obs.argmax(-1), num_positions=16, batch_size=2, seed=0)
+        >>> check_env_specs(env)
+        >>> env.time_limit, check_env_protocol(env).batch_size
+        (100, torch.Size([2]))
+        >>> down, right = torch.tensor([1, 1]), torch.tensor([2, 2])
+        >>> out = env.rollout(6, actions=[down, down, right, down, right, right])
+        >>> out["next", "position"][0].tolist(), out["next", "label"][0].tolist(), bool(out["next", "success"][0, -1])
+        ([4, 8, 9, 13, 14, 15], [0, 0, 0, 0, 0, 1], True)
+    """
+    if not isinstance(env_id, str):
+        raise TypeError(f"env_id must be a gymnasium id (str), got {type(env_id).__name__}")
+    batch = check_batch_size(batch_size)
+    if len(batch) != 1:
+        raise ValueError(f"batch_size must be one number of gym envs side by side (N or [N]), got {batch_size!r}")
+    if (position is None) != (num_positions is None):
+        raise ValueError("position and num_positions go together: the position function's values lie in "
+                         "[0, num_positions)")
+    if num_positions is not None and (isinstance(num_positions, bool) or not isinstance(num_positions, int)
+                                      or num_positions < 1):
+        raise ValueError(f"num_positions must be a positive int, got {num_positions!r}")
+    if time_limit is None:
+        time_limit = gymnasium.spec(env_id).max_episode_steps
+        if time_limit is None:
+            raise ValueError(f"{env_id!r} registers no max_episode_steps; pass time_limit")
+    check_time_limit(time_limit)
+    alphabet = tuple(alphabet)
+    if task_dfa is not None and tuple(task_dfa.alphabet) != alphabet:
+        raise ValueError(f"task_dfa's alphabet {task_dfa.alphabet} differs from alphabet {alphabet}")
+    base = SerialEnv(batch[0], functools.partial(GymEnv, env_id, categorical_action_encoding=True, **gym_kwargs))
+    # started now: an unstarted SerialEnv recurses on a lookup of an attribute it lacks (grid_shape, ...)
+    base.start()
+    transforms = []
+    observation = base.observation_spec.get("observation", None)
+    if isinstance(observation, Categorical) and observation.shape == batch:
+        transforms.append(_OneHotObservation(int(observation.space.n)))
+    elif observation is not None and not observation.dtype.is_floating_point:
+        transforms.append(DTypeCastTransform(observation.dtype, torch.float32, in_keys=["observation"]))
+    transforms.append(LabelingTransform(label, alphabet, list(label_keys), events=events))
+    transforms.append(_EntryTransform(success, success_keys, "success", lambda shape, device: Categorical(
+        2, shape=(*shape, 1), dtype=torch.bool, device=device), reset_value=False))
+    if position is not None:
+        transforms.append(_EntryTransform(position, position_keys, "position", lambda shape, device: Categorical(
+            num_positions, shape=shape, dtype=torch.long, device=device)))
+    env = LabelledGymEnv(base, Compose(*transforms), alphabet=alphabet, time_limit=time_limit, dfa=task_dfa)
+    if seed is not None:
+        env.set_seed(seed)
+    return check_env_protocol(env)

@@ -32,15 +32,17 @@ from typing import Any
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, OmegaConf
 
-from torchrl_automaton.envs import ENV_NAMES, ContinuousEnv, make_env
+from torchrl_automaton.envs import ContinuousEnv, load_factory, make_env, register_env, registered_envs
+from torchrl_automaton.envs.registry import env_factory, env_roles
+from torchrl_automaton.labelled_env import ground_truth_dfa
 from torchrl_automaton.surrogate import SOURCES as SURROGATE_SOURCES
 from torchrl_automaton.surrogate import source_role
 from torchrl_automaton.trainers import ALGOS, TrainConfig
 from torchrl_automaton.trainers.config import MAX_SEED
 
 __all__ = ["BASELINES", "DFA_SOURCES", "LOGGERS", "STAGES", "STUDENT_REWARDS", "TEACHER_METHODS", "TRANSFERS",
-           "Config", "DatasetConfig", "EnvConfig", "SurrogateConfig", "check", "override_keys", "run_identity",
-           "same_run", "sample_rho", "unknown_keys"]
+           "Config", "DatasetConfig", "EnvConfig", "SurrogateConfig", "check", "override_keys", "register_factory",
+           "run_identity", "same_run", "sample_rho", "unknown_keys"]
 
 BASELINES = ("automaton", "crm", "no_automaton", "qas")
 TEACHER_METHODS = ("planning", "qlearning")
@@ -62,6 +64,7 @@ OmegaConf.register_new_resolver("transfer_tag", lambda distill, transfer: f"-{tr
 @dataclass
 class EnvConfig:
     name: str = MISSING
+    factory: str | None = None             # a user env: "package.module:function", registered as `name`
     time_limit: int | None = None          # the student env's; null: the env's default
     step_cost: float = 0.01                # product-reward cost per non-terminal step
     shaping: bool = True                   # product reward: potential shaping from the DFA
@@ -133,8 +136,10 @@ def check(cfg: Config, env_group: str | None = None, overrides: Sequence[str] = 
     unknown = unknown_keys(cfg, Config)
     if unknown:
         raise ValueError(f"unknown config keys {unknown}: not in the schema (a typo, or a '+key' that nothing reads)")
+    if cfg.env.factory is not None:
+        register_factory(cfg.env.name, cfg.env.factory)
     for name, value, choices in (("baseline", cfg.baseline, BASELINES), ("dfa_source", cfg.dfa_source, DFA_SOURCES),
-                                 ("logger", cfg.logger, LOGGERS), ("env.name", cfg.env.name, ENV_NAMES),
+                                 ("logger", cfg.logger, LOGGERS), ("env.name", cfg.env.name, registered_envs()),
                                  ("teacher_method", cfg.teacher_method, TEACHER_METHODS),
                                  ("transfer", cfg.transfer, TRANSFERS),
                                  ("student_reward", cfg.student_reward, STUDENT_REWARDS),
@@ -176,7 +181,16 @@ def check(cfg: Config, env_group: str | None = None, overrides: Sequence[str] = 
     if cfg.teacher.algo != "qlearning":
         raise ValueError(f"teacher.algo must be 'qlearning' (the teacher is a table over the surrogate's states), "
                          f"got {cfg.teacher.algo!r}")
-    continuous = isinstance(make_env(cfg.env.name), ContinuousEnv)
+    reference = make_env(cfg.env.name)
+    continuous = isinstance(reference, ContinuousEnv)
+    teacher_map = "teacher" in env_roles(cfg.env.name)
+    if cfg.distill and source_role(cfg.env.surrogate_source) == "teacher" and not teacher_map:
+        raise ValueError(f"env.surrogate_source=teacher_env collects in the env's teacher map, but env "
+                         f"{cfg.env.name!r} has none (its factory builds only the student); use "
+                         "env.surrogate_source=student_abstracted")
+    if cfg.dfa_source == "ground_truth" and ground_truth_dfa(reference) is None:
+        raise ValueError(f"dfa_source=ground_truth needs the env's task_dfa(); env {cfg.env.name!r} has none "
+                         "(use dfa_source=learned)")
     for key in override_keys(overrides):
         if key == "env.grid_shape" and not continuous:
             raise ValueError(f"env.grid_shape discretizes a continuous env; {cfg.env.name!r} is a grid (its "
@@ -231,6 +245,34 @@ def check(cfg: Config, env_group: str | None = None, overrides: Sequence[str] = 
         if total % batch:
             warnings.warn(f"{name}.total_frames={total} is not a multiple of {name}.frames_per_batch={batch}: the "
                           f"collector runs {-(-total // batch) * batch} frames", stacklevel=2)
+
+
+def register_factory(name: str, path: str) -> None:
+    """Register the factory that the env yaml's ``factory:`` names (a student-only env) as ``name``.
+
+    A module that registers its env itself (``register_env(name, factory, roles=...)`` when
+    imported, e.g. to declare a teacher map) keeps its registration if it is of the same factory.
+
+    Example:
+        >>> from torchrl_automaton.pipeline.config import register_factory
+        >>> register_factory("officeworld", "torchrl_automaton.envs.officeworld:make")  # the same: nothing to do
+        >>> register_factory("my_env", "my_package.nowhere:make_env")  # doctest: +ELLIPSIS
+        Traceback (most recent call last):
+        ...
+        ValueError: env.factory='my_package.nowhere:make_env': cannot import 'my_package.nowhere' ...
+    """
+    if not isinstance(path, str):
+        raise TypeError(f"env.factory must be a dotted path 'package.module:function', got {type(path).__name__}")
+    try:
+        factory = load_factory(path)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"env.factory={path!r}: {err}") from err
+    if name in registered_envs():
+        if env_factory(name) is not factory:
+            raise ValueError(f"env.name={name!r} is already registered to another factory than env.factory={path!r}; "
+                             "give the user env another name")
+        return
+    register_env(name, factory)
 
 
 def sample_rho(rho: float, per: str, cfg: TrainConfig) -> float:

@@ -61,6 +61,11 @@ def default_abstractions(
 ) -> tuple[Abstraction, Abstraction]:
     """``(φ_s, φ_a)`` for an env and source (see the module docstring).
 
+    An env of another kind (a user's, registered with ``register_env``) gives its own with an
+    ``abstractions()`` method returning ``(φ_s, φ_a)``; without one, a discrete ``position``
+    and discrete actions are used as they are (``Identity``), and anything else raises
+    ``ValueError``.
+
     Example:
         >>> from torchrl_automaton.surrogate import default_abstractions
         >>> default_abstractions("dungeon_quest")
@@ -69,7 +74,9 @@ def default_abstractions(
         >>> phi_s.grid_shape, phi_a.size
         ((5, 5), 4)
     """
-    from torchrl_automaton.envs import make_env
+    from torchrl.data import Categorical, OneHot
+
+    from torchrl_automaton.envs import ContinuousEnv, make_env
     from torchrl_automaton.envs.grid import GridEnv
 
     env = make_env(env_name, role=source_role(source), batch_size=[1])
@@ -77,8 +84,21 @@ def default_abstractions(
         if source == "teacher_env":
             return Identity(env.num_cells, env.grid_shape), Identity(4)
         return GridCoarsening(env.grid_shape, factor), Identity(4)
-    extent = float(env.extent)
-    return GridDiscretization(grid_shape, (0.0, 0.0), (extent, extent)), PrototypeActions.grid_directions()
+    if isinstance(env, ContinuousEnv):
+        extent = float(env.extent)
+        return GridDiscretization(grid_shape, (0.0, 0.0), (extent, extent)), PrototypeActions.grid_directions()
+    if callable(getattr(env, "abstractions", None)):
+        return env.abstractions()
+    position = env.observation_spec.get("position", None)
+    action = env.action_spec
+    discrete_position = isinstance(position, Categorical) and not isinstance(position, OneHot)
+    if not discrete_position or not isinstance(action, (Categorical, OneHot)):
+        raise ValueError(f"env {env_name!r} has no abstractions() method and its position ({type(position).__name__}) "
+                         f"or action spec ({type(action).__name__}) is not discrete: give the env an abstractions() "
+                         "returning (φ_s, φ_a)")
+    num_actions = int(action.shape[-1]) if isinstance(action, OneHot) else int(action.space.n)
+    grid = getattr(env, "grid_shape", None)
+    return Identity(int(position.space.n), grid), Identity(num_actions)
 
 
 def build_surrogate(

@@ -1,0 +1,165 @@
+"""A user's own environment through the env protocol: register_env, an env yaml's ``factory:``,
+the gymnasium wrapper, and ``train.py --config-dir`` on an env the package does not know."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+import uuid
+
+import pytest
+import torch
+from torchrl.envs.utils import check_env_specs
+from train_helpers import ROOT, SCRIPT
+
+from torchrl_automaton.data import collect_dataset
+from torchrl_automaton.envs import (
+    ENV_NAMES,
+    LabelledEnv,
+    check_env_protocol,
+    load_factory,
+    make_env,
+    register_env,
+    registered_envs,
+)
+from torchrl_automaton.pipeline.config import register_factory
+from torchrl_automaton.surrogate import build_surrogate
+
+# The user's package: FrozenLake (4x4, not slippery) through the gymnasium wrapper, its goal and
+# holes as events, the cell as position. Nothing in it is known to torchrl_automaton.
+USER_MODULE = '''
+import torch
+from torchrl_automaton.envs import gym_labelled_env
+
+SYMBOLS = torch.zeros(16, dtype=torch.long)
+SYMBOLS[15], SYMBOLS[[5, 7, 11, 12]] = 1, 2
+
+
+def make_frozen_lake(role, batch_size, seed):
+    return gym_labelled_env("FrozenLake-v1", alphabet=("none", "goal", "hole"), is_slippery=False,
+                            label=lambda obs: SYMBOLS[obs.argmax(-1)], success=lambda reward: reward > 0,
+                            position=lambda obs: obs.argmax(-1), num_positions=16, batch_size=batch_size, seed=seed)
+
+
+NOT_CALLABLE = 3
+'''
+
+ENV_YAML = '''
+name: {name}
+factory: {module}:make_frozen_lake
+surrogate_source: student_abstracted   # FrozenLake has no teacher map
+teacher_frames: 2048
+frames:
+  qlearning: 2048
+'''
+
+
+@pytest.fixture(scope="module")
+def user_package(tmp_path_factory):
+    """A package on sys.path (and on the subprocesses' PYTHONPATH) with a unique module name."""
+    root = tmp_path_factory.mktemp("user_pkg")
+    module = f"user_envs_{uuid.uuid4().hex[:8]}"
+    (root / f"{module}.py").write_text(textwrap.dedent(USER_MODULE))
+    sys.path.insert(0, str(root))
+    yield root, module
+    sys.path.remove(str(root))
+
+
+def _corridor(role, batch_size, seed, **kwargs):
+    return make_env("dungeon_quest", "teacher", batch_size=batch_size, seed=seed, **kwargs)
+
+
+def test_register_env_refuses_a_taken_name_a_non_callable_and_a_bad_name():
+    register_env("corridor_test", _corridor)
+    register_env("corridor_test", _corridor)  # the same registration again: nothing happens
+    with pytest.raises(ValueError, match="'corridor_test' is already registered"):
+        register_env("corridor_test", lambda role, batch_size, seed: None)
+    with pytest.raises(ValueError, match="'officeworld' is already registered"):
+        register_env("officeworld", _corridor)
+    with pytest.raises(TypeError, match="factory of env 'x' must be callable"):
+        register_env("x", "not a function")
+    with pytest.raises(TypeError, match="env name must be a non-empty str"):
+        register_env("", _corridor)
+    with pytest.raises(ValueError, match="roles must name 'student'"):
+        register_env("teacher_only", _corridor, roles=("teacher",))
+    assert "corridor_test" in registered_envs() and "x" not in registered_envs()
+    assert registered_envs()[:len(ENV_NAMES)] == ENV_NAMES
+
+
+def test_make_env_builds_a_registered_env_and_checks_what_its_factory_returns():
+    env = make_env("corridor_test", batch_size=[4], seed=0)
+    assert isinstance(env, LabelledEnv) and env.grid_shape == (5, 5)
+    with pytest.raises(ValueError, match="env 'corridor_test' has no teacher map"):
+        make_env("corridor_test", role="teacher")
+    register_env("returns_none", lambda role, batch_size, seed: None)
+    with pytest.raises(TypeError, match="returned a NoneType, not a torchrl EnvBase"):
+        make_env("returns_none")
+    register_env("minimal_signature", lambda role, batch_size, seed: _corridor(role, batch_size, seed))
+    with pytest.raises(TypeError, match=r"cannot take role and \['batch_size', 'seed', 'time_limit'\]"):
+        make_env("minimal_signature", time_limit=5)
+
+
+def test_bad_dotted_paths_name_env_factory(user_package):
+    _, module = user_package
+    with pytest.raises(ValueError, match=r"env.factory='no_such_package.mod:make': cannot import 'no_such_package"):
+        register_factory("bad_env", "no_such_package.mod:make")
+    with pytest.raises(ValueError, match=rf"env.factory='{module}:missing': module '{module}' has no 'missing'"):
+        register_factory("bad_env", f"{module}:missing")
+    with pytest.raises(ValueError, match=rf"env.factory='{module}:NOT_CALLABLE': .* names a int, not a callable"):
+        register_factory("bad_env", f"{module}:NOT_CALLABLE")
+    with pytest.raises(ValueError, match="is not a dotted path"):
+        load_factory("make_env")
+    with pytest.raises(ValueError, match="env.name='officeworld' is already registered to another factory"):
+        register_factory("officeworld", f"{module}:make_frozen_lake")
+    assert "bad_env" not in registered_envs()
+
+
+def test_a_yaml_factory_env_satisfies_the_protocol_and_feeds_collection_and_the_surrogate(user_package):
+    _, module = user_package
+    name = f"frozen_{module}"
+    register_factory(name, f"{module}:make_frozen_lake")
+    env = make_env(name, batch_size=[3], seed=0)
+    assert isinstance(env, LabelledEnv)
+    check_env_protocol(env)
+    check_env_specs(env)
+    assert env.alphabet == ("none", "goal", "hole") and env.time_limit == 100 and env.task_dfa() is None
+    # A registered name collects like a built-in one (the novelty explorer: a discrete position).
+    data = collect_dataset(name, num_episodes=60, batch_size=20, seed=0)
+    assert data.num_episodes == 60 and int(data.episodes["explorer"].sum()) == 45
+    assert set(data.steps["label"].unique().tolist()) <= {0, 1, 2}
+    assert torch.equal(data.steps["next", "position"][data.steps["label"] == 1].unique(), torch.tensor([15]))
+    surrogate = build_surrogate(name, dataset=data, batch_size=[2], seed=0)
+    assert surrogate.num_states == 16 and surrogate.time_limit == 100
+    with pytest.raises(ValueError, match="has no teacher map"):
+        build_surrogate(name, "teacher_env", num_episodes=10)
+
+
+def test_train_script_runs_a_user_env_from_a_config_dir(user_package, tmp_path):
+    root, module = user_package
+    conf = tmp_path / "my_conf"
+    (conf / "env").mkdir(parents=True)
+    (conf / "env" / "my_env.yaml").write_text(ENV_YAML.format(name="my_env", module=module))
+    out = tmp_path / "run"
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(root), str(ROOT), os.environ.get("PYTHONPATH", "")]))
+    result = subprocess.run(
+        [sys.executable, str(SCRIPT), "--config-dir", str(conf), "env=my_env", "algo=qlearning",
+         "dataset.episodes=200", "dataset.batch_size=32", "surrogate.episodes=50", "progress=false", "logger=none",
+         f"hydra.run.dir={out}"],
+        cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, f"{result.stdout[-3000:]}\n{result.stderr[-3000:]}"
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["config"]["env"]["name"] == "my_env"
+    assert summary["config"]["env"]["factory"] == f"{module}:make_frozen_lake"
+    assert summary["dfa"]["true_states"] is None and summary["dfa"]["equivalent_to_truth"] is None
+    assert summary["surrogate"]["states"] == 16
+    student = summary["student"]
+    assert student["frames"] >= 2048 and 0.0 <= student["success_rate"] <= 1.0
+    # The teacher_env surrogate needs a teacher map that this env does not have: refused before any stage.
+    refused = subprocess.run(
+        [sys.executable, str(SCRIPT), "--config-dir", str(conf), "env=my_env", "algo=qlearning",
+         "env.surrogate_source=teacher_env", f"hydra.run.dir={tmp_path / 'refused'}"],
+        cwd=ROOT, env=env, capture_output=True, text=True, timeout=120)
+    assert refused.returncode != 0 and "has none (its factory builds only the student)" in refused.stderr
