@@ -188,6 +188,13 @@ def check(cfg: Config, env_group: str | None = None, overrides: Sequence[str] = 
         raise ValueError(f"env.surrogate_source=teacher_env collects in the env's teacher map, but env "
                          f"{cfg.env.name!r} has none (its factory builds only the student); use "
                          "env.surrogate_source=student_abstracted")
+    network_prior = cfg.distill and cfg.algo.algo != "qlearning" and (cfg.transfer == "lifted" or (
+        cfg.transfer == "paper" and cfg.distill_init
+        and (cfg.algo.algo != "dqn" or source_role(cfg.env.surrogate_source) == "student")))
+    if network_prior and not hasattr(reference, "dynamics"):
+        raise ValueError(f"a {cfg.algo.algo} student's prior from the teacher observes dataset positions through the "
+                         f"built-in envs' observation tables; env {cfg.env.name!r} has none (use algo=qlearning, or "
+                         "distill_init=false with transfer=paper)")
     if cfg.dfa_source == "ground_truth" and ground_truth_dfa(reference) is None:
         raise ValueError(f"dfa_source=ground_truth needs the env's task_dfa(); env {cfg.env.name!r} has none "
                          "(use dfa_source=learned)")
@@ -326,11 +333,13 @@ def run_identity(config: Any) -> Any:
     run's own is already resolved into ``algo.total_frames``; another algo's budget changes
     nothing here (a DQN budget raised once made a sweep redo finished tabular runs). Without
     distillation there is no surrogate and no teacher, so their settings (and the transfer's)
-    change nothing either."""
+    change nothing either; nor does an unset ``env.factory`` (a built-in domain)."""
     if not isinstance(config, dict) or not isinstance(config.get("env"), dict):
         return config
     teacherless = config.get("distill") is False
     skip = {"teacher_method", "transfer", "transfer_epsilon", "teacher", "surrogate"} if teacherless else set()
     skip_env = {"frames"} | ({"surrogate_source", "teacher_frames", "teacher_lr"} if teacherless else set())
+    if config["env"].get("factory") is None:  # a built-in domain: the same run as before env.factory existed
+        skip_env.add("factory")
     return {**{k: v for k, v in config.items() if k not in skip},
             "env": {k: v for k, v in config["env"].items() if k not in skip_env}}
