@@ -25,8 +25,8 @@ from torchrl_automaton.envs import (
     register_env,
     registered_envs,
 )
-from torchrl_automaton.pipeline.config import register_factory
-from torchrl_automaton.surrogate import build_surrogate
+from torchrl_automaton.pipeline.config import check, register_factory
+from torchrl_automaton.surrogate import SurrogateEnv, build_surrogate
 
 # The user's package: FrozenLake (4x4, not slippery) through the gymnasium wrapper, its goal and
 # holes as events, the cell as position. Nothing in it is known to torchrl_automaton.
@@ -66,6 +66,35 @@ def user_package(tmp_path_factory):
     sys.path.insert(0, str(root))
     yield root, module
     sys.path.remove(str(root))
+
+
+@pytest.fixture
+def user_conf(user_package, tmp_path):
+    """A ``--config-dir`` with ``env/my_env.yaml`` naming the user package's factory."""
+    _, module = user_package
+    conf = tmp_path / "my_conf"
+    (conf / "env").mkdir(parents=True)
+    (conf / "env" / "my_env.yaml").write_text(ENV_YAML.format(name="my_env", module=module))
+    return conf
+
+
+def _compose(conf, *overrides):
+    from hydra import compose, initialize_config_dir
+
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+        return compose("train", overrides=[f"hydra.searchpath=[file://{conf}]", "env=my_env", *overrides])
+
+
+@pytest.mark.parametrize("name", ENV_NAMES)
+def test_every_domain_and_the_surrogate_satisfy_the_protocol(name):
+    for role in ("student", "teacher"):
+        env = make_env(name, role, batch_size=[2], seed=0)
+        assert isinstance(env, LabelledEnv) and check_env_protocol(env) is env
+    surrogate = build_surrogate(name, num_episodes=20, batch_size=[2], seed=0)
+    assert isinstance(surrogate, SurrogateEnv) and isinstance(surrogate, LabelledEnv)
+    check_env_protocol(surrogate, success=False)  # its episodes end by the DFA or the time limit only
+    with pytest.raises(ValueError, match="lacks \\['success'\\]"):
+        check_env_protocol(surrogate)
 
 
 def _corridor(role, batch_size, seed, **kwargs):
@@ -108,7 +137,7 @@ def test_bad_dotted_paths_name_env_factory(user_package):
         register_factory("bad_env", "no_such_package.mod:make")
     with pytest.raises(ValueError, match=rf"env.factory='{module}:missing': module '{module}' has no 'missing'"):
         register_factory("bad_env", f"{module}:missing")
-    with pytest.raises(ValueError, match=rf"env.factory='{module}:NOT_CALLABLE': .* names a int, not a callable"):
+    with pytest.raises(ValueError, match=rf"env.factory='{module}:NOT_CALLABLE': .* type int, not a callable"):
         register_factory("bad_env", f"{module}:NOT_CALLABLE")
     with pytest.raises(ValueError, match="is not a dotted path"):
         load_factory("make_env")
@@ -137,11 +166,22 @@ def test_a_yaml_factory_env_satisfies_the_protocol_and_feeds_collection_and_the_
         build_surrogate(name, "teacher_env", num_episodes=10)
 
 
-def test_train_script_runs_a_user_env_from_a_config_dir(user_package, tmp_path):
+def test_config_check_registers_the_yaml_factory_and_refuses_what_the_env_cannot_do(user_conf):
+    cfg = _compose(user_conf, "algo=qlearning")
+    check(cfg)
+    assert "my_env" in registered_envs()
+    for overrides, message in ((["env.surrogate_source=teacher_env"], "has none \\(its factory builds only"),
+                               (["dfa_source=ground_truth", "distill=false"], "needs the env's task_dfa\\(\\)"),
+                               (["algo=dqn", "+env.frames.dqn=1024"], "a dqn student's prior")):
+        with pytest.raises(ValueError, match=message):
+            check(_compose(user_conf, "algo=qlearning", *overrides))
+    with pytest.raises(ValueError, match="env.factory='nowhere_pkg:make': cannot import"):
+        check(_compose(user_conf, "algo=qlearning", "env.name=other_env", "env.factory=nowhere_pkg:make"))
+
+
+def test_train_script_runs_a_user_env_from_a_config_dir(user_package, user_conf, tmp_path):
     root, module = user_package
-    conf = tmp_path / "my_conf"
-    (conf / "env").mkdir(parents=True)
-    (conf / "env" / "my_env.yaml").write_text(ENV_YAML.format(name="my_env", module=module))
+    conf = user_conf
     out = tmp_path / "run"
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(root), str(ROOT), os.environ.get("PYTHONPATH", "")]))
     result = subprocess.run(

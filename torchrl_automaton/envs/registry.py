@@ -124,10 +124,10 @@ def load_factory(path: str) -> EnvFactory:
         >>> from torchrl_automaton.envs import load_factory
         >>> load_factory("torchrl_automaton.envs.officeworld:make").__name__
         'make'
-        >>> load_factory("torchrl_automaton.envs.officeworld:TIME_LIMITS")
+        >>> load_factory("torchrl_automaton.envs.grid:ACTIONS")
         Traceback (most recent call last):
         ...
-        ValueError: 'torchrl_automaton.envs.officeworld:TIME_LIMITS' names a dict, not a callable factory
+        ValueError: 'torchrl_automaton.envs.grid:ACTIONS' names an object of type tuple, not a callable factory
     """
     if not isinstance(path, str):
         raise TypeError(f"a factory path must be a str 'package.module:function', got {type(path).__name__}")
@@ -145,7 +145,7 @@ def load_factory(path: str) -> EnvFactory:
             raise ValueError(f"module {module_name!r} has no {attr!r} (the factory {path!r})")
         factory = getattr(factory, part)
     if not callable(factory):
-        raise ValueError(f"{path!r} names a {type(factory).__name__}, not a callable factory")
+        raise ValueError(f"{path!r} names an object of type {type(factory).__name__}, not a callable factory")
     return factory
 
 
