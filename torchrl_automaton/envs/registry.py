@@ -52,13 +52,12 @@ def register_env(name: str, factory: EnvFactory, *, roles: Sequence[str] = ("stu
     registers twice); another factory or other roles under a taken name raise ``ValueError``.
 
     Example:
-        >>> from torchrl_automaton.envs import make_env, register_env
-        >>> def make_small_dungeon(role, batch_size, seed, **kwargs):
-        ...     return make_env("dungeon_quest", "teacher", batch_size=batch_size, seed=seed, **kwargs)
-        >>> register_env("small_dungeon", make_small_dungeon)
-        >>> make_env("small_dungeon", batch_size=[2], seed=0).grid_shape
+        >>> from torchrl_automaton.envs import dungeon_quest, make_env, register_env
+        >>> register_env("my_dungeon", dungeon_quest.make, roles=("student", "teacher"))
+        >>> register_env("my_dungeon", dungeon_quest.make, roles=("student", "teacher"))  # again: nothing happens
+        >>> make_env("my_dungeon", "teacher", batch_size=[2], seed=0).grid_shape
         (5, 5)
-        >>> register_env("officeworld", make_small_dungeon)
+        >>> register_env("officeworld", dungeon_quest.make)
         Traceback (most recent call last):
         ...
         ValueError: env name 'officeworld' is already registered (to officeworld.make); choose another name
