@@ -118,8 +118,9 @@ def test_main_command_dqn_officeworld(tmp_path):
 
 def test_td3_distilled_continuous_dungeon_quest(tmp_path):
     # The committed recipe through the user's entry point (docs/training.md "TD3: the teacher's
-    # quality, then an actor prior"): learned DFA and surrogate, a tabular teacher at α = 0.1,
-    # the critic fitted to its lifted table and the actor greedy on it, conf/algo/td3.yaml.
+    # quality, then an actor prior"): learned DFA and surrogate, the planned tabular teacher (the
+    # default since 2026-12-20; seed 0 then reached 90% at 120k frames), the critic fitted to its
+    # lifted table and the actor greedy on it, conf/algo/td3.yaml.
     import json
     import subprocess
     import sys
