@@ -233,6 +233,9 @@ def run_stages(cfg: Config, out: Path) -> dict:
 
     summary["code"] = code_version()
     env_kwargs = {} if cfg.env.time_limit is None else {"time_limit": cfg.env.time_limit}
+    # the product reward's coefficients, the same for the teacher in the surrogate and the student
+    product_reward = {"step_cost": cfg.env.step_cost, "shaping": cfg.env.shaping,
+                      "shaping_scale": cfg.env.shaping_scale}
     reference = make_env(cfg.env.name, **env_kwargs)  # one row: the true DFA, dataset checks, observations
     truth = ground_truth_dfa(reference)  # None: a user env without task_dfa()
     # Every artifact the run was given is read and checked before the first stage.
@@ -340,8 +343,7 @@ def run_stages(cfg: Config, out: Path) -> dict:
 
             def teacher_env(batch_size: int, seed: int):
                 env = SurrogateEnv(model, time_limit=teacher_time_limit, batch_size=[batch_size], seed=seed)
-                return make_agent_env(env, teacher_cfg, dfa, step_cost=cfg.env.step_cost, shaping=cfg.env.shaping,
-                                      shaping_scale=cfg.env.shaping_scale)
+                return make_agent_env(env, teacher_cfg, dfa, **product_reward)
 
             if cfg.teacher_method == "planning":
                 # The surrogate is a known MDP: solve it, then roll the solution out ε-greedily
@@ -425,8 +427,7 @@ def run_stages(cfg: Config, out: Path) -> dict:
             if cfg.student_reward == "env":  # the paper's student: the env's own reward, ω in the state
                 return make_agent_env(base, student_cfg, dfa, product_reward=False)
             return make_agent_env(base, student_cfg, dfa, advice=None if advice is None else advice.clone(),
-                                  step_cost=cfg.env.step_cost, shaping=cfg.env.shaping,
-                                  shaping_scale=cfg.env.shaping_scale)
+                                  **product_reward)
 
         loss_cls, loss_kwargs = None, None
         if paper:

@@ -138,15 +138,15 @@ def collect(
     n_explorer = _explorer_count(behaviour.explorer_fraction, num_episodes)
     is_explorer = torch.zeros(num_episodes, dtype=torch.bool)
     is_explorer[torch.randperm(num_episodes, generator=gen)[:n_explorer]] = True
-    explorer = _explorer(env, explorer, behaviour.epsilon, signature) if n_explorer else None
+    guide = _explorer(env, explorer, behaviour.epsilon, signature) if n_explorer else None
     limit = signature["time_limit"]
 
     episode = torch.arange(rows)
     episode[episode >= num_episodes] = -1
     started = min(rows, num_episodes)
     row_explorer = is_explorer[episode.clamp_min(0)] & (episode >= 0)
-    if explorer is not None:
-        explorer.begin(torch.ones(rows, dtype=torch.bool), gen)
+    if guide is not None:
+        guide.begin(torch.ones(rows, dtype=torch.bool), gen)
     ends = torch.full((num_episodes,), -1, dtype=torch.long)
     age = torch.zeros(rows, dtype=torch.long)
     record: dict[str, list[torch.Tensor]] = {k: [] for k in ("episode", "position", "action", "label", "next_position")}
@@ -158,8 +158,8 @@ def collect(
         position = td.get("position")
         pos_cpu = position.cpu()
         action = policy(td).get("action").cpu() if policy is not None else uniform(rows, gen)
-        if explorer is not None and bool(row_explorer.any()):
-            guided = explorer(pos_cpu, gen)
+        if guide is not None and bool(row_explorer.any()):
+            guided = guide(pos_cpu, gen)
             if uniform.kind == "onehot":
                 guided = torch.nn.functional.one_hot(guided, uniform.n).to(action.dtype)
             mask = row_explorer.view(-1, *([1] * (action.ndim - 1)))
@@ -167,14 +167,15 @@ def collect(
         td.set("action", action.to(device))
         td, td_next = env.step_and_maybe_reset(td)
         nxt = td.get("next")
-        if isinstance(explorer, NoveltyExplorer):
-            explorer.observe(pos_cpu, uniform.index(action), nxt.get("label").cpu().reshape(rows),
-                             nxt.get("position").cpu())
+        label, next_position = nxt.get("label").cpu(), nxt.get("position").cpu()
+        index = uniform.index(action)
+        if isinstance(guide, NoveltyExplorer):
+            guide.observe(pos_cpu, index, label.reshape(rows), next_position)
         record["episode"].append(episode.clone())
         record["position"].append(pos_cpu)
-        record["action"].append(uniform.index(action).long() if discrete else action)
-        record["label"].append(nxt.get("label").cpu())
-        record["next_position"].append(nxt.get("position").cpu())
+        record["action"].append(index.long() if discrete else action)
+        record["label"].append(label)
+        record["next_position"].append(next_position)
         if observation:
             record["observation"].append(td.get("observation").cpu())
             record["next_observation"].append(nxt.get("observation").cpu())
@@ -200,8 +201,8 @@ def collect(
             started = min(num_episodes, started + int(done.sum()))
             row_explorer = torch.where(done, is_explorer[episode.clamp_min(0)] & (episode >= 0), row_explorer)
             age = torch.where(done, 0, age)
-            if explorer is not None:
-                explorer.begin(done, gen)
+            if guide is not None:
+                guide.begin(done, gen)
         td = td_next
 
     ids = torch.stack(record["episode"]).reshape(-1)
