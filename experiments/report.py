@@ -36,8 +36,8 @@ import numpy as np
 from omegaconf import OmegaConf
 
 from torchrl_automaton._atomic import write_atomic
+from torchrl_automaton.pipeline import source_role
 from torchrl_automaton.pipeline.config import Config
-from torchrl_automaton.surrogate import source_role
 from torchrl_automaton.trainers.curves import ROWS, plot_bands
 
 RESAMPLES = 2000

@@ -4,10 +4,12 @@ with a message that names the option, and nothing the schema does not know is st
 from __future__ import annotations
 
 import pytest
+from omegaconf import OmegaConf
 from test_transforms import loiter_rewards
 from train_helpers import TINY, compose, run
 
 from torchrl_automaton.envs import make_env
+from torchrl_automaton.pipeline.config import check, sample_rho
 from torchrl_automaton.transforms import AutomatonTransform
 
 
@@ -37,16 +39,16 @@ from torchrl_automaton.transforms import AutomatonTransform
     (("+env.frames.ppo=5",), r"unknown config keys \['env.frames.ppo'\]"),
 ])
 def test_bad_values_are_refused_naming_the_option(overrides, message):
-    module, cfg = compose(*TINY, *overrides)
+    cfg = compose(*TINY, *overrides)
     with pytest.raises(ValueError, match=message):
-        module.check(cfg)
+        check(cfg)
 
 
 def test_env_name_must_match_the_env_group():
-    module, cfg = compose("env=dungeon_quest", "env.name=officeworld")
+    cfg = compose("env=dungeon_quest", "env.name=officeworld")
     with pytest.raises(ValueError, match="env.name='officeworld' does not match env='dungeon_quest'"):
-        module.check(cfg, env_group="dungeon_quest")
-    module.check(*compose("env=officeworld")[1:], env_group="officeworld")
+        check(cfg, env_group="dungeon_quest")
+    check(compose("env=officeworld"), env_group="officeworld")
 
 
 @pytest.mark.parametrize("env, override, message", [
@@ -54,17 +56,17 @@ def test_env_name_must_match_the_env_group():
     ("dungeon_quest_continuous", "env.factor=3", "env.factor coarsens a grid"),
 ])
 def test_an_abstraction_option_the_env_ignores_is_refused(env, override, message):
-    module, cfg = compose(f"env={env}", override)
+    cfg = compose(f"env={env}", override)
     with pytest.raises(ValueError, match=message):
-        module.check(cfg, env_group=env, overrides=[override])
-    module.check(cfg, env_group=env)  # the same values left at the env's defaults pass
+        check(cfg, env_group=env, overrides=[override])
+    check(cfg, env_group=env)  # the same values left at the env's defaults pass
 
 
 def test_a_budget_the_collector_rounds_up_is_stated():
-    module, cfg = compose(*TINY, "env.frames.qlearning=2000")
+    cfg = compose(*TINY, "env.frames.qlearning=2000")
     with pytest.warns(UserWarning, match="algo.total_frames=2000 is not a multiple of algo.frames_per_batch=64: "
                                          "the collector runs 2048 frames"):
-        module.check(cfg)
+        check(cfg)
 
 
 def test_the_command_line_is_checked_before_any_stage(tmp_path):
@@ -87,37 +89,37 @@ def test_the_command_line_is_checked_before_any_stage(tmp_path):
     (("student_reward=env", "transfer=advice"), "use it with transfer=paper"),
 ])
 def test_bad_transfer_settings_are_refused(overrides, message):
-    module, cfg = compose(*TINY, *overrides)
+    cfg = compose(*TINY, *overrides)
     with pytest.raises(ValueError, match=message):
-        module.check(cfg, overrides=list(overrides))
+        check(cfg, overrides=list(overrides))
 
 
 @pytest.mark.parametrize("option", ["distill_rho=0.5", "distill_init=false"])
 def test_paper_options_are_refused_with_another_transfer(option):
-    module, cfg = compose(*TINY, "transfer=lifted", option)
+    cfg = compose(*TINY, "transfer=lifted", option)
     with pytest.raises(ValueError, match="configure transfer=paper"):
-        module.check(cfg, overrides=["transfer=lifted", option])
-    module.check(*compose(*TINY, "transfer=paper", option)[1:], overrides=["transfer=paper", option])
+        check(cfg, overrides=["transfer=lifted", option])
+    check(compose(*TINY, "transfer=paper", option), overrides=["transfer=paper", option])
 
 
 @pytest.mark.parametrize("overrides", [("transfer=lifted", "baseline=crm"), ("transfer=advice", "baseline=crm"),
                                        ("transfer=paper", "student_reward=env"), ("transfer_epsilon=0.3",)])
 def test_the_transfer_combinations_that_exist_pass(overrides):
-    module, cfg = compose(*TINY, *overrides)
-    module.check(cfg, overrides=list(overrides))
+    cfg = compose(*TINY, *overrides)
+    check(cfg, overrides=list(overrides))
 
 
 def test_a_per_visit_rho_is_converted_to_the_estimators_per_sample_rho():
-    module, cfg = compose("env=officeworld", "algo=dqn")
-    student = module.OmegaConf.to_object(cfg.algo)
+    cfg = compose("env=officeworld", "algo=dqn")
+    student = OmegaConf.to_object(cfg.algo)
     per_frame = student.utd * student.batch_size / student.frames_per_batch
     assert per_frame == 8  # the DQN config: 4 steps of 128 samples per 64 frames
-    assert module.sample_rho(0.99, "sample", student) == 0.99
-    assert module.sample_rho(0.99, "visit", student) ** 8 == pytest.approx(0.99)
-    tabular = module.OmegaConf.to_object(compose(*TINY)[1].algo)
-    assert module.sample_rho(0.9, "visit", tabular) == pytest.approx(0.9)  # one update per frame
+    assert sample_rho(0.99, "sample", student) == 0.99
+    assert sample_rho(0.99, "visit", student) ** 8 == pytest.approx(0.99)
+    tabular = OmegaConf.to_object(compose(*TINY).algo)
+    assert sample_rho(0.9, "visit", tabular) == pytest.approx(0.9)  # one update per frame
     with pytest.raises(ValueError, match="distill_rho_per must be one of"):
-        module.check(compose(*TINY, "distill_rho_per=step")[1])
+        check(compose(*TINY, "distill_rho_per=step"))
 
 
 @pytest.mark.parametrize("env", ["dungeon_quest", "officeworld", "blind_craftsman", "building_bridge"])
@@ -125,7 +127,7 @@ def test_a_per_visit_rho_is_converted_to_the_estimators_per_sample_rho():
 def test_the_grid_configs_product_reward_has_no_wandering_equilibrium(env, algo):
     # every non-terminal step that stays in ω costs, and less than entering a dead state would
     # over the rest of an episode (docs/training.md, "The wandering equilibrium")
-    _, cfg = compose(f"env={env}", f"algo={algo}")
+    cfg = compose(f"env={env}", f"algo={algo}")
     gamma = cfg.algo.gamma
     automaton = AutomatonTransform(make_env(env).task_dfa(), product_reward=True, gamma=gamma,
                                    step_cost=cfg.env.step_cost, shaping=cfg.env.shaping,

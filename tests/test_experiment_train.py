@@ -4,6 +4,7 @@ errors, kill-and-resume, and sweeps with the basic, joblib and submitit_local la
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import os
 import signal
@@ -19,7 +20,8 @@ from train_helpers import ROOT, SCRIPT, TINY, compose, error_text, read_csv, run
 from torchrl_automaton.automata import DFA
 from torchrl_automaton.data import OfflineDataset
 from torchrl_automaton.objectives import AutomatonQ
-from torchrl_automaton.pipeline import digest
+from torchrl_automaton.pipeline import code_version, curve_figures, digest, make_logger
+from torchrl_automaton.pipeline.config import Config, check, run_identity, same_run
 from torchrl_automaton.surrogate import TransitionModel, success_probability
 from torchrl_automaton.trainers import TeacherFile, load_checkpoint
 
@@ -36,7 +38,7 @@ def test_whole_pipeline_writes_every_artifact_and_is_reproducible(tiny_run, tmp_
     run(*TINY, f"hydra.run.dir={tmp_path / 'again'}")
     summary = json.loads((out / "summary.json").read_text())
     assert summary == json.loads((tmp_path / "again" / "summary.json").read_text())  # same seed ⇒ same file
-    assert summary["code"] == compose()[0].code_version()  # this checkout's commit
+    assert summary["code"] == code_version()  # this checkout's commit
 
     dataset = OfflineDataset.load(out / "dataset")
     assert dataset.num_episodes == 1500 == json.loads((out / "dataset_summary.json").read_text())["episodes"]
@@ -105,18 +107,16 @@ def test_skip_done_skips_only_a_finished_run_of_the_same_config(tiny_run, tmp_pa
 
 
 def test_same_run_accepts_fields_added_since_only_at_their_default():
-    module, _ = compose()
     default = {"algo": {"actor_penalty": 0.0, "lr": 1e-3}, "seed": 0}
     stored = {"algo": {"lr": 5e-4}, "seed": 3}
-    assert module.same_run(stored, {"algo": {"lr": 5e-4, "actor_penalty": 0.0}, "seed": 3}, default)
-    assert not module.same_run(stored, {"algo": {"lr": 5e-4, "actor_penalty": 0.1}, "seed": 3}, default)
-    assert not module.same_run(stored, {"algo": {"lr": 1e-3, "actor_penalty": 0.0}, "seed": 3}, default)
-    assert not module.same_run({**stored, "gone": 1}, {"algo": {"lr": 5e-4}, "seed": 3}, default)
-    assert not module.same_run(stored, {"algo": {"lr": 5e-4}, "seed": 3, "new": 1}, default)  # no default known
+    assert same_run(stored, {"algo": {"lr": 5e-4, "actor_penalty": 0.0}, "seed": 3}, default)
+    assert not same_run(stored, {"algo": {"lr": 5e-4, "actor_penalty": 0.1}, "seed": 3}, default)
+    assert not same_run(stored, {"algo": {"lr": 1e-3, "actor_penalty": 0.0}, "seed": 3}, default)
+    assert not same_run({**stored, "gone": 1}, {"algo": {"lr": 5e-4}, "seed": 3}, default)
+    assert not same_run(stored, {"algo": {"lr": 5e-4}, "seed": 3, "new": 1}, default)  # no default known
 
 
 def test_same_run_ignores_the_budgets_of_other_algos_but_not_its_own():
-    module, _ = compose()
     stored = {"algo": {"algo": "qlearning", "total_frames": 60_000},
               "env": {"name": "dungeon_quest", "frames": {"qlearning": 60_000, "dqn": 100_000}}}
     raised = {**stored, "env": {**stored["env"], "frames": {"qlearning": 60_000, "dqn": 400_000}}}
@@ -124,20 +124,19 @@ def test_same_run_ignores_the_budgets_of_other_algos_but_not_its_own():
               "env": {**stored["env"], "frames": {"qlearning": 90_000, "dqn": 100_000}}}
 
     def same(current):
-        return module.same_run(module.run_identity(stored), module.run_identity(current), {})
+        return same_run(run_identity(stored), run_identity(current), {})
 
     assert same(raised) and not same(longer)
-    assert not module.same_run(stored, raised, {})  # what the identity leaves out
-    assert module.run_identity(None) is None and module.run_identity({"seed": 1}) == {"seed": 1}
+    assert not same_run(stored, raised, {})  # what the identity leaves out
+    assert run_identity(None) is None and run_identity({"seed": 1}) == {"seed": 1}
 
 
 def test_the_teacher_method_is_part_of_a_runs_identity_only_when_it_distils():
-    module, _ = compose()
     stored = {"distill": True, "env": {"name": "officeworld"}}  # made before teacher_method existed
-    defaults = module.run_identity(json.loads(json.dumps(module.dataclasses.asdict(module.Config()))))
+    defaults = run_identity(json.loads(json.dumps(dataclasses.asdict(Config()))))
 
     def same(current):
-        return module.same_run(module.run_identity(stored), module.run_identity(current), defaults)
+        return same_run(run_identity(stored), run_identity(current), defaults)
 
     assert same({**stored, "teacher_method": "qlearning"})    # what those runs had
     assert not same({**stored, "teacher_method": "planning"})
@@ -194,20 +193,18 @@ def test_a_dqn_student_has_no_prior_without_phi_s_and_none_with_advice(tmp_path)
 
 
 def test_curve_figures_count_exactly_90_percent_as_reached():
-    module, _ = compose()
     metrics = [{"frames": f, "success_rate": s} for f, s in ((0, 0.0), (1000, 0.5), (2000, 0.9), (3000, 1.0))]
-    figures = module.curve_figures(metrics)
+    figures = curve_figures(metrics)
     assert figures["frames_to_90"] == 2000  # "≥ 90% success": 0.9 itself reaches it
     # trapezoids: (0 + 0.5)/2 + (0.5 + 0.9)/2 + (0.9 + 1)/2 over three 1000-frame intervals
     assert figures["success_auc"] == pytest.approx((0.25 + 0.7 + 0.95) / 3)
     assert figures["success_rate"] == 1.0 and figures["frames"] == 3000  # the last evaluation's record
-    assert module.curve_figures(metrics[:2])["frames_to_90"] is None
-    assert module.curve_figures(metrics, threshold=0.5)["frames_to_90"] == 1000
+    assert curve_figures(metrics[:2])["frames_to_90"] is None
+    assert curve_figures(metrics, threshold=0.5)["frames_to_90"] == 1000
 
 
 def test_code_version_names_the_commit_and_whether_tracked_code_changed(tmp_path):
-    module, _ = compose()
-    assert module.code_version(tmp_path) == {"commit": None, "modified": None}  # not a git checkout
+    assert code_version(tmp_path) == {"commit": None, "modified": None}  # not a git checkout
 
     def git(*args):
         return subprocess.run(["git", "-c", "user.name=t", "-c", "user.email=t@t", *args], cwd=tmp_path, check=True,
@@ -219,11 +216,11 @@ def test_code_version_names_the_commit_and_whether_tracked_code_changed(tmp_path
     git("add", ".")
     git("commit", "-qm", "first")
     head = git("rev-parse", "HEAD")
-    assert module.code_version(tmp_path) == {"commit": head, "modified": False}
+    assert code_version(tmp_path) == {"commit": head, "modified": False}
     (tmp_path / "outputs.txt").write_text("an untracked run artifact\n")
-    assert module.code_version(tmp_path)["modified"] is False
+    assert code_version(tmp_path)["modified"] is False
     (tmp_path / "experiments" / "train.py").write_text("a = 2\n")
-    assert module.code_version(tmp_path) == {"commit": head, "modified": True}
+    assert code_version(tmp_path) == {"commit": head, "modified": True}
 
 
 def test_bad_config_on_the_command_line_fails_with_hydras_error(tmp_path):
@@ -247,7 +244,7 @@ def test_bad_config_fails_in_hydra(override, message):
     from omegaconf.errors import OmegaConfBaseException
 
     with pytest.raises((HydraException, OmegaConfBaseException)) as info:
-        _, cfg = compose(override)
+        cfg = compose(override)
         from omegaconf import OmegaConf
 
         OmegaConf.to_container(cfg, resolve=True)
@@ -255,8 +252,8 @@ def test_bad_config_fails_in_hydra(override, message):
 
 
 def test_default_config_composes_and_passes_the_checks():
-    module, cfg = compose()
-    module.check(cfg)
+    cfg = compose()
+    check(cfg)
     assert (cfg.env.name, cfg.algo.algo, cfg.distill, cfg.baseline) == ("officeworld", "dqn", True, "automaton")
     # the ${fraction:...} interpolations resolve to frame counts within the budget
     assert cfg.algo.total_frames == cfg.env.frames.dqn
@@ -264,17 +261,17 @@ def test_default_config_composes_and_passes_the_checks():
     assert cfg.teacher.total_frames == cfg.env.teacher_frames == cfg.teacher.buffer_size
     assert cfg.teacher.lr == cfg.env.teacher_lr == 0.5
     # the coarsened student data makes a stochastic surrogate: a smaller teacher α
-    assert compose("env=dungeon_quest")[1].teacher.lr == 0.1
+    assert compose("env=dungeon_quest").teacher.lr == 0.1
 
 
 def test_an_env_algo_pair_specializes_only_itself_and_the_command_line_still_wins():
-    module, cfg = compose("env=blind_craftsman", "algo=dqn")
-    module.check(cfg)
+    cfg = compose("env=blind_craftsman", "algo=dqn")
+    check(cfg)
     assert (cfg.algo.gamma, cfg.teacher.gamma, cfg.env.step_cost) == (0.95, 0.95, 0.05)
     for other in (("env=blind_craftsman", "algo=qlearning"), ("env=officeworld", "algo=dqn")):
-        _, cfg = compose(*other)
+        cfg = compose(*other)
         assert (cfg.algo.gamma, cfg.env.step_cost) == (0.99, 0.01), other
-    _, cfg = compose("env=blind_craftsman", "algo=dqn", "algo.gamma=0.9", "env.step_cost=0.1")
+    cfg = compose("env=blind_craftsman", "algo=dqn", "algo.gamma=0.9", "env.step_cost=0.1")
     assert (cfg.algo.gamma, cfg.teacher.gamma, cfg.env.step_cost) == (0.9, 0.9, 0.1)
 
 
@@ -288,9 +285,9 @@ def test_an_env_algo_pair_specializes_only_itself_and_the_command_line_still_win
     (("env=dungeon_quest", "algo=td3", "env.surrogate_source=teacher_env"), "student_abstracted"),
 ])
 def test_inconsistent_options_are_refused(overrides, message):
-    module, cfg = compose(*overrides)
+    cfg = compose(*overrides)
     with pytest.raises(ValueError, match=message):
-        module.check(cfg)
+        check(cfg)
 
 
 def test_resume_after_sigkill_counts_every_frame_once(tmp_path):
@@ -369,16 +366,15 @@ def test_results_sweep_part_then_report_then_resume(tmp_path):
 
 
 def test_logger_choice(tmp_path):
-    module, _ = compose()
-    logger = module.make_logger("csv", tmp_path, "student")
+    logger = make_logger("csv", tmp_path, "student")
     logger.log_scalar("success_rate", 0.5, step=64)
     assert "0.5" in (tmp_path / "logs" / "student" / "scalars" / "success_rate.csv").read_text()
-    assert module.make_logger("none", tmp_path, "student") is None
+    assert make_logger("none", tmp_path, "student") is None
     try:
         import tensorboard  # noqa: F401
     except ImportError:
         with pytest.raises(ValueError, match=r"tensorboard.*\[tensorboard\]"):
-            module.make_logger("tensorboard", tmp_path, "student")
+            make_logger("tensorboard", tmp_path, "student")
     else:
-        module.make_logger("tensorboard", tmp_path, "teacher").log_scalar("loss", 1.0, step=1)
+        make_logger("tensorboard", tmp_path, "teacher").log_scalar("loss", 1.0, step=1)
         assert list((tmp_path / "logs" / "teacher").rglob("events.out.tfevents*"))

@@ -11,11 +11,11 @@ from torchrl.envs.utils import check_env_specs
 
 from torchrl_automaton.data import BehaviourConfig, collect_dataset
 from torchrl_automaton.envs import make_env
+from torchrl_automaton.pipeline import build_surrogate
 from torchrl_automaton.surrogate import (
     GridCoarsening,
     SurrogateEnv,
     TransitionModel,
-    build_surrogate,
     cumulative_table,
     kernel_fidelity,
     true_abstract_kernel,

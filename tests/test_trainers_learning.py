@@ -29,7 +29,8 @@ def tabular(**kwargs) -> TrainConfig:
 
 def surrogate_teacher(frames: int = 20_000):
     """Tabular teacher in the learned 5×5 surrogate (teacher-map data) ⊗ the ground-truth DFA."""
-    from torchrl_automaton.surrogate import SurrogateEnv, build_surrogate
+    from torchrl_automaton.pipeline import build_surrogate
+    from torchrl_automaton.surrogate import SurrogateEnv
 
     cfg = tabular(total_frames=frames, eval_every=frames // 4, eps_frames=frames // 2, buffer_size=frames)
     model = build_surrogate("dungeon_quest", "teacher_env", seed=0).model

@@ -25,8 +25,9 @@ from torchrl_automaton.envs import (
     register_env,
     registered_envs,
 )
+from torchrl_automaton.pipeline import build_surrogate
 from torchrl_automaton.pipeline.config import check, register_factory
-from torchrl_automaton.surrogate import SurrogateEnv, build_surrogate
+from torchrl_automaton.surrogate import SurrogateEnv
 
 # The user's package: FrozenLake (4x4, not slippery) through the gymnasium wrapper, its goal and
 # holes as events, the cell as position. Nothing in it is known to torchrl_automaton.

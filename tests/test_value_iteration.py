@@ -10,11 +10,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from train_helpers import TINY, compose, read_csv
 
+from torchrl_automaton import pipeline
 from torchrl_automaton.automata import DFA
 from torchrl_automaton.data import collect_dataset
 from torchrl_automaton.envs import make_env
 from torchrl_automaton.objectives import planned_experience, value_iteration
-from torchrl_automaton.surrogate import SurrogateEnv, TransitionModel, build_surrogate, success_probability
+from torchrl_automaton.pipeline import build_surrogate
+from torchrl_automaton.surrogate import SurrogateEnv, TransitionModel, success_probability
 from torchrl_automaton.trainers import TeacherFile, TrainConfig, make_agent_env
 from torchrl_automaton.transforms import AutomatonTransform
 
@@ -111,17 +113,17 @@ def test_value_iteration_refuses_bad_inputs():
 
 
 def test_the_pipelines_planned_teacher_is_at_its_optimum_and_a_learned_one_far_below_is_warned(tmp_path):
-    module, cfg = compose(*TINY, "stop_after=teacher")
+    cfg = compose(*TINY, "stop_after=teacher")
     assert cfg.teacher_method == "planning"  # the default
-    summary = module.run_pipeline(cfg, tmp_path / "planned")
+    summary = pipeline.run(cfg, tmp_path / "planned")
     assert summary["teacher"]["success_exact"] >= summary["teacher"]["success_optimal"] - 0.01
     teacher = TeacherFile.load(tmp_path / "planned" / "teacher.pt")
     assert teacher.config["method"] == "planning" and int(teacher.automaton_q.counts.sum()) >= 2048
     assert [row["frames"] for row in teacher.metrics] == [0]  # planned, not learned: one greedy evaluation
     assert not (tmp_path / "planned" / "teacher_curves.png").exists()  # one evaluation makes no curve
-    module, cfg = compose(*TINY, "stop_after=teacher", "teacher_method=qlearning")  # the paper's learned teacher
+    cfg = compose(*TINY, "stop_after=teacher", "teacher_method=qlearning")  # the paper's learned teacher
     with pytest.warns(UserWarning, match="below the surrogate's optimum"):
-        summary = module.run_pipeline(cfg, tmp_path / "learned")
+        summary = pipeline.run(cfg, tmp_path / "learned")
     assert summary["teacher"]["success_optimal"] - summary["teacher"]["success_exact"] > 0.01
     rows = read_csv(tmp_path / "learned" / "teacher_metrics.csv")
     assert [row["frames"] for row in rows] == [0, 512, 1024, 1536, 2048]  # a learned teacher's curve

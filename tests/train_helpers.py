@@ -1,10 +1,10 @@
 """What the tests of ``experiments/train.py`` share: the script, a tiny configuration, running it
-as a user would (a subprocess) and composing its config as Hydra does (in-process)."""
+as a user would (a subprocess), composing its config as Hydra does and running the pipeline
+(in-process)."""
 
 from __future__ import annotations
 
 import csv
-import importlib.util
 import subprocess
 import sys
 from pathlib import Path
@@ -31,18 +31,15 @@ def read_csv(path: Path) -> list[dict[str, float]]:
 
 
 def compose(*overrides):
-    """The run's config as Hydra composes it for the command line, and the script's module (its
-    ``run_pipeline``; the schema is ``torchrl_automaton.pipeline.config``'s, registered on import)."""
+    """The run's config as Hydra composes it for the command line (the schema is
+    ``torchrl_automaton.pipeline.config``'s, registered on import)."""
     from hydra import compose as hydra_compose
     from hydra import initialize_config_dir
 
-    module = sys.modules.get("train_script")
-    if module is None:
-        spec = importlib.util.spec_from_file_location("train_script", SCRIPT)
-        module = sys.modules["train_script"] = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(module)
+    import torchrl_automaton.pipeline.config  # noqa: F401  (registers the schema)
+
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
-        return module, hydra_compose("train", overrides=list(overrides))
+        return hydra_compose("train", overrides=list(overrides))
 
 
 def error_text(err: BaseException) -> str:
@@ -54,6 +51,7 @@ def error_text(err: BaseException) -> str:
 
 
 def run_pipeline(out: Path, *overrides: str) -> dict:
-    """The tiny run with ``overrides``, in-process (``train.py``'s ``run_pipeline``) into ``out``."""
-    module, cfg = compose(*TINY, *overrides)
-    return module.run_pipeline(cfg, out)
+    """The tiny run with ``overrides``, in-process (``torchrl_automaton.pipeline.run``) into ``out``."""
+    from torchrl_automaton.pipeline import run as pipeline_run
+
+    return pipeline_run(compose(*TINY, *overrides), out)

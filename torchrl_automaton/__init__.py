@@ -29,7 +29,7 @@ _EXPORTS = {
     "BehaviourConfig": "torchrl_automaton.data",
     "SurrogateEnv": "torchrl_automaton.surrogate",
     "TransitionModel": "torchrl_automaton.surrogate",
-    "build_surrogate": "torchrl_automaton.surrogate",
+    "build_surrogate": "torchrl_automaton.pipeline",
     "AutomatonQ": "torchrl_automaton.objectives",
     "DistillationEstimator": "torchrl_automaton.objectives",
     "DistillationDQNLoss": "torchrl_automaton.objectives",

@@ -35,8 +35,8 @@ from omegaconf import MISSING, OmegaConf
 from torchrl_automaton.envs import ContinuousEnv, load_factory, make_env, register_env, registered_envs
 from torchrl_automaton.envs.registry import env_factory, env_roles
 from torchrl_automaton.labelled_env import ground_truth_dfa
-from torchrl_automaton.surrogate import SOURCES as SURROGATE_SOURCES
-from torchrl_automaton.surrogate import source_role
+from torchrl_automaton.pipeline.surrogate_data import SOURCES as SURROGATE_SOURCES
+from torchrl_automaton.pipeline.surrogate_data import source_role
 from torchrl_automaton.trainers import ALGOS, TrainConfig
 from torchrl_automaton.trainers.config import MAX_SEED
 

@@ -1,12 +1,12 @@
 """The learned surrogate teacher (paper §4.2): abstractions, transition counts, ``SurrogateEnv``.
 
 ``D ──φ_s, φ_a──▶ TransitionModel (counts N[s,a,s'], label counts, Laplace α) ──▶ SurrogateEnv``.
-:func:`build_surrogate` does the whole chain for a benchmark env from one ``source`` value.
-See ``docs/surrogate.md``.
+:func:`torchrl_automaton.pipeline.build_surrogate` does the whole chain for a registered env from
+one ``source`` value (it collects data, so it lives in the pipeline layer). See ``docs/surrogate.md``.
 
 Example:
     >>> from torchrl.envs.utils import check_env_specs
-    >>> from torchrl_automaton.surrogate import build_surrogate
+    >>> from torchrl_automaton.pipeline import build_surrogate
     >>> env = build_surrogate("dungeon_quest", num_episodes=100, batch_size=[16], seed=0)
     >>> check_env_specs(env)
     >>> env.rollout(10, break_when_any_done=False)["next", "label"].shape
@@ -21,14 +21,12 @@ from torchrl_automaton.surrogate.abstraction import (
     PrototypeActions,
     abstraction_from_dict,
 )
-from torchrl_automaton.surrogate.build import SOURCES, build_surrogate, default_abstractions, source_role
 from torchrl_automaton.surrogate.env import SurrogateEnv, cumulative_table
 from torchrl_automaton.surrogate.fidelity import KernelFidelity, kernel_fidelity, true_abstract_kernel
 from torchrl_automaton.surrogate.success import success_probability
 from torchrl_automaton.surrogate.transition_model import SUPPORTS, TransitionModel
 
 __all__ = [
-    "SOURCES",
     "SUPPORTS",
     "Abstraction",
     "GridCoarsening",
@@ -39,11 +37,8 @@ __all__ = [
     "SurrogateEnv",
     "TransitionModel",
     "abstraction_from_dict",
-    "build_surrogate",
     "cumulative_table",
-    "default_abstractions",
     "kernel_fidelity",
-    "source_role",
     "success_probability",
     "true_abstract_kernel",
 ]

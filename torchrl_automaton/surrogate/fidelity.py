@@ -37,10 +37,10 @@ def true_abstract_kernel(
         >>> kernel.shape, [round(p, 3) for p in kernel[0, 3, :3].tolist()]
         (torch.Size([25, 4, 25]), [0.667, 0.333, 0.0])
     """
-    from torchrl_automaton.envs.grid import GridEnv
-
     base = getattr(env, "base_env", env)
-    if not isinstance(base, GridEnv):
+    # a grid env's known kernel: its transition table and reachable layout (GridEnv's; surrogate/
+    # does not import envs/)
+    if not callable(getattr(base, "transition_table", None)) or not hasattr(base, "layout"):
         raise TypeError(f"true_abstract_kernel needs a GridEnv (known kernel), got {type(base).__name__}")
     phi = Identity(base.num_cells, base.grid_shape) if state_abstraction is None else state_abstraction
     nxt = base.transition_table().cpu()

@@ -24,21 +24,33 @@ from __future__ import annotations
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import torch
+from tensordict import TensorDictBase
 
 from torchrl_automaton._atomic import torch_load_safe, torch_save_atomic
 from torchrl_automaton.surrogate.abstraction import Abstraction, Identity, abstraction_from_dict
 
-if TYPE_CHECKING:
-    from torchrl_automaton.data import OfflineDataset
-
-__all__ = ["SUPPORTS", "TransitionModel"]
+__all__ = ["SUPPORTS", "LabelledSteps", "TransitionModel"]
 
 #: valid ``support`` values
 SUPPORTS = ("all", "observed")
 _FORMAT, _VERSION = "torchrl_automaton.transition_model", 1
+
+
+class LabelledSteps(Protocol):
+    """What :meth:`TransitionModel.from_dataset` counts: an
+    :class:`~torchrl_automaton.data.OfflineDataset`, or anything with its attributes (this
+    layer does not import ``data``)."""
+
+    meta: dict[str, Any]
+    steps: TensorDictBase
+    alphabet: tuple[str, ...]
+    num_episodes: int
+    num_steps: int
+
+    def start_positions(self) -> torch.Tensor: ...
 
 
 def _check_alpha(alpha) -> float:
@@ -162,7 +174,7 @@ class TransitionModel:
     @classmethod
     def from_dataset(
         cls,
-        dataset: OfflineDataset,
+        dataset: LabelledSteps,
         state_abstraction: Abstraction | None = None,
         action_abstraction: Abstraction | None = None,
         *,

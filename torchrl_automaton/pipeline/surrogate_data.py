@@ -16,22 +16,22 @@ from __future__ import annotations
 import os
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import torch
+from torchrl.data import Categorical, OneHot
 
-from torchrl_automaton.surrogate.abstraction import (
+from torchrl_automaton.data import DEFAULT_NUM_EPISODES, BehaviourConfig, OfflineDataset, collect_dataset
+from torchrl_automaton.envs import ContinuousEnv, make_env
+from torchrl_automaton.envs.grid import GridEnv
+from torchrl_automaton.surrogate import (
     Abstraction,
     GridCoarsening,
     GridDiscretization,
     Identity,
     PrototypeActions,
+    SurrogateEnv,
+    TransitionModel,
 )
-from torchrl_automaton.surrogate.env import SurrogateEnv
-from torchrl_automaton.surrogate.transition_model import TransitionModel
-
-if TYPE_CHECKING:
-    from torchrl_automaton.data import BehaviourConfig, OfflineDataset
 
 __all__ = ["SOURCES", "build_surrogate", "default_abstractions", "source_role"]
 
@@ -43,7 +43,7 @@ def source_role(source: str) -> str:
     """The env role whose data a ``source`` uses (``"student"`` or ``"teacher"``).
 
     Example:
-        >>> from torchrl_automaton.surrogate import source_role
+        >>> from torchrl_automaton.pipeline import source_role
         >>> source_role("student_abstracted"), source_role("teacher_env")
         ('student', 'teacher')
     """
@@ -67,18 +67,13 @@ def default_abstractions(
     ``ValueError``.
 
     Example:
-        >>> from torchrl_automaton.surrogate import default_abstractions
+        >>> from torchrl_automaton.pipeline import default_abstractions
         >>> default_abstractions("dungeon_quest")
         (GridCoarsening(grid_shape=[10, 10], factor=[2, 2]), Identity(size=4, grid_shape=None))
         >>> phi_s, phi_a = default_abstractions("dungeon_quest_continuous")
         >>> phi_s.grid_shape, phi_a.size
         ((5, 5), 4)
     """
-    from torchrl.data import Categorical, OneHot
-
-    from torchrl_automaton.envs import ContinuousEnv, make_env
-    from torchrl_automaton.envs.grid import GridEnv
-
     env = make_env(env_name, role=source_role(source), batch_size=[1])
     if isinstance(env, GridEnv):
         if source == "teacher_env":
@@ -134,16 +129,13 @@ def build_surrogate(
     The transition model is ``env.model`` (save it with ``env.model.save(path)``).
 
     Example:
-        >>> from torchrl_automaton.surrogate import build_surrogate
+        >>> from torchrl_automaton.pipeline import build_surrogate
         >>> env = build_surrogate("dungeon_quest", "student_abstracted", num_episodes=100, batch_size=[4])
         >>> env.grid_shape, env.time_limit, env.model.info["dataset"]["role"]
         ((5, 5), 150, 'student')
         >>> build_surrogate("dungeon_quest", "teacher_env", num_episodes=50).grid_shape
         (5, 5)
     """
-    from torchrl_automaton.data import DEFAULT_NUM_EPISODES, OfflineDataset, collect_dataset
-    from torchrl_automaton.envs import make_env
-
     role = source_role(source)
     if dataset is None:
         dataset = collect_dataset(env_name, role, DEFAULT_NUM_EPISODES if num_episodes is None else num_episodes,

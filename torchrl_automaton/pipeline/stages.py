@@ -1,0 +1,238 @@
+"""The method's stages, one library call each: config in, a typed artifact out
+(:mod:`torchrl_automaton.pipeline.artifacts`). :func:`torchrl_automaton.pipeline.run` chains
+them in a run directory; a user may call any one alone.
+
+Example:
+    >>> from hydra import compose, initialize_config_dir
+    >>> from pathlib import Path
+    >>> import torchrl_automaton
+    >>> from torchrl_automaton.pipeline import stages
+    >>> conf = Path(torchrl_automaton.__file__).resolve().parents[1] / "conf"
+    >>> with initialize_config_dir(config_dir=str(conf), version_base="1.3"):
+    ...     cfg = compose("train", overrides=["env=dungeon_quest", "algo=qlearning", "dataset.episodes=1500",
+    ...                                       "progress=false"])
+    >>> dataset = stages.collect(cfg)
+    >>> dfa = stages.learn_automaton(cfg, dataset)
+    >>> teacher = stages.teacher(cfg, stages.surrogate(cfg, dataset), dfa)
+    >>> round(teacher.success["optimal"] - teacher.success["exact"], 9)  # planned: at the surrogate's optimum
+    0.0
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import warnings
+from typing import Any
+
+import torch
+from omegaconf import OmegaConf
+
+from torchrl_automaton.automata import DFA, rpni
+from torchrl_automaton.data import BehaviourConfig, OfflineDataset, collect_dataset
+from torchrl_automaton.envs import make_env
+from torchrl_automaton.objectives import (
+    AutomatonQ,
+    DistillationDDPGLoss,
+    DistillationDQNLoss,
+    DistillationTD3Loss,
+    fit_actor_prior,
+    fit_critic_prior,
+    fit_q_prior,
+    init_table_from_automaton_q,
+    lift_teacher_table,
+    planned_experience,
+    teacher_state_values,
+    value_iteration,
+)
+from torchrl_automaton.pipeline.artifacts import Student, Surrogate
+from torchrl_automaton.pipeline.config import Config, sample_rho
+from torchrl_automaton.pipeline.surrogate_data import build_surrogate, source_role
+from torchrl_automaton.surrogate import success_probability
+from torchrl_automaton.trainers import (
+    TeacherFile,
+    build_agent,
+    evaluate,
+    find_automaton_transform,
+    make_agent_env,
+    train,
+)
+from torchrl_automaton.transforms import PotentialAdvice
+
+__all__ = ["collect", "learn_automaton", "student", "surrogate", "teacher"]
+
+# The planned teacher's experience runs this many surrogate episodes side by side: 20k frames in
+# 79 batched steps (16 rows took 3 s of TorchRL step overhead), ~2 episodes per row at the
+# surrogates' time limits.
+PLANNED_EXPERIENCE_ROWS = 256
+DISTILLATION_LOSSES = {"qlearning": DistillationDQNLoss, "dqn": DistillationDQNLoss,
+                       "ddpg": DistillationDDPGLoss, "td3": DistillationTD3Loss}
+
+
+def env_kwargs(cfg: Config) -> dict[str, Any]:
+    """``make_env``'s options for the student env that the config sets."""
+    return {} if cfg.env.time_limit is None else {"time_limit": cfg.env.time_limit}
+
+
+def product_reward(cfg: Config) -> dict[str, Any]:
+    """The product reward's coefficients, the same for the teacher in the surrogate and the student."""
+    return {"step_cost": cfg.env.step_cost, "shaping": cfg.env.shaping, "shaping_scale": cfg.env.shaping_scale}
+
+
+def _behaviour(cfg: Config) -> BehaviourConfig:
+    return BehaviourConfig(cfg.dataset.explorer_fraction, cfg.dataset.epsilon)
+
+
+def collect(cfg: Config, path: str | os.PathLike | None = None) -> OfflineDataset:
+    """Stage 1: ``dataset.episodes`` labelled episodes of the student env (saved to ``path``)."""
+    return collect_dataset(cfg.env.name, "student", cfg.dataset.episodes, batch_size=cfg.dataset.batch_size,
+                           behaviour=_behaviour(cfg), seed=cfg.seed, path=path, **env_kwargs(cfg))
+
+
+def learn_automaton(cfg: Config, dataset: OfflineDataset) -> DFA:
+    """Stage 2: the task DFA, by RPNI from the dataset's labelled traces."""
+    return rpni(dataset.traces(collapse_repeats=cfg.collapse_repeats), alphabet_size=len(dataset.alphabet),
+                alphabet=dataset.alphabet)
+
+
+def surrogate(cfg: Config, dataset: OfflineDataset | None) -> Surrogate:
+    """Stage 3: the surrogate teacher MDP from transition counts: of the student's ``dataset``
+    through φ_s (``env.surrogate_source=student_abstracted``), or of ``surrogate.episodes`` new
+    episodes in the env's teacher map (``teacher_env``; ``dataset`` unused)."""
+    source = cfg.env.surrogate_source
+    data = dataset if source_role(source) == "student" else collect_dataset(
+        cfg.env.name, "teacher", cfg.surrogate.episodes, batch_size=cfg.dataset.batch_size, behaviour=_behaviour(cfg),
+        seed=cfg.seed)
+    env = build_surrogate(cfg.env.name, source, dataset=data, seed=cfg.seed, alpha=cfg.surrogate.alpha,
+                          support=cfg.surrogate.support, factor=cfg.env.factor, grid_shape=cfg.env.grid_shape)
+    return Surrogate(env.model, env.time_limit, source)
+
+
+def teacher(cfg: Config, surrogate: Surrogate, dfa: DFA, logger=None) -> TeacherFile:
+    """Stage 4: a tabular teacher in surrogate ⊗ DFA, planned by value iteration
+    (``teacher_method=planning``) or learned by Q-learning (``qlearning``, the paper's), with the
+    ``AutomatonQ`` of its experience and its exact success in the surrogate. Warns when that
+    success is more than ``teacher_gap_warning`` below the surrogate's optimum."""
+    model = surrogate.model
+    teacher_cfg = dataclasses.replace(OmegaConf.to_object(cfg.teacher), baseline="no_distill", seed=cfg.seed,
+                                      progress=cfg.progress)
+
+    def teacher_env(batch_size: int, seed: int):
+        return make_agent_env(surrogate.env(batch_size, seed), teacher_cfg, dfa, **product_reward(cfg))
+
+    if cfg.teacher_method == "planning":
+        # The surrogate is a known MDP: solve it, then roll the solution out ε-greedily for the
+        # experience AutomatonQ averages over.
+        env = teacher_env(teacher_cfg.num_envs, teacher_cfg.seed)
+        agent = build_agent(env, teacher_cfg)
+        with torch.no_grad():
+            agent.policy[0].module.table.copy_(value_iteration(model, find_automaton_transform(env), teacher_cfg.gamma))
+        experience = planned_experience(teacher_env(PLANNED_EXPERIENCE_ROWS, teacher_cfg.seed),
+                                        agent.policy[0].module.table.detach(), teacher_cfg.total_frames,
+                                        teacher_cfg.eps_end, teacher_cfg.seed)
+        metrics = [{"frames": 0, "grad_steps": 0, **evaluate(
+            teacher_env(teacher_cfg.eval_episodes, teacher_cfg.seed + 1), agent.policy, reward_key="reward")}]
+    else:
+        trained = train(teacher_env, teacher_cfg, eval_reward_key="reward", logger=logger, description="teacher")
+        agent, experience, metrics = trained.agent, trained.replay_buffer[:], trained.metrics
+    table = agent.policy[0].module.table.detach().clone()
+    # Exact, not from a few greedy episodes: the surrogate is a known MDP.
+    start_law = model.start_distribution()
+    success = {
+        "exact": float(start_law @ success_probability(model, dfa, surrogate.time_limit, table.argmax(-1))[:, 0]),
+        "optimal": float(start_law @ success_probability(model, dfa, surrogate.time_limit)[:, 0])}
+    gap = success["optimal"] - success["exact"]
+    if gap > cfg.teacher_gap_warning:
+        warnings.warn(f"the teacher's greedy success in the surrogate, {success['exact']:.1%}, is {gap:.1%} below "
+                      f"the surrogate's optimum {success['optimal']:.1%} (more than teacher_gap_warning="
+                      f"{cfg.teacher_gap_warning}): distillation can only pass on what the teacher knows", stacklevel=2)
+    return TeacherFile(
+        table=table, dfa=dfa, metrics=metrics, success=success, loss=agent.loss.state_dict(),
+        automaton_q=AutomatonQ.from_experience(experience, agent.policy[0], dfa.num_states, dfa.alphabet_size,
+                                               alphabet=dfa.alphabet),
+        config={"method": cfg.teacher_method, **dataclasses.asdict(teacher_cfg)})
+
+
+def student(cfg: Config, dfa: DFA | None, *, teacher: TeacherFile | None = None,
+            surrogate: Surrogate | None = None, dataset: OfflineDataset | None = None, logger=None,
+            checkpoint_path: str | os.PathLike | None = None, resume: bool = False) -> Student:
+    """Stage 5: the student in the real env (⊗ ``dfa`` for the automaton baselines), with the
+    teacher's knowledge when ``distill=true`` by the ``transfer`` mode: ``paper`` (the
+    DistillationEstimator's ``Q_avg`` blend + init), ``lifted`` (the teacher's table through φ_s
+    as the start) or ``advice`` (Φ = V_T(φ_s(s), ω) in the reward). A network student's prior is
+    fitted on the ``dataset``'s positions. ``checkpoint_path``/``resume``: a resumable run."""
+    automaton_method = cfg.baseline in ("automaton", "crm")
+    paper = cfg.distill and cfg.transfer == "paper"
+    if cfg.distill and (teacher is None or surrogate is None):
+        raise ValueError("distill=true needs the teacher and its surrogate")
+    trainer_baseline = {"automaton": "distill" if paper else "no_distill"}.get(cfg.baseline, cfg.baseline)
+    # A teacher_env surrogate's states are another map's cells: no φ_s to fit a DQN prior through.
+    liftable = cfg.algo.algo != "dqn" or source_role(cfg.env.surrogate_source) == "student"
+    lifted = cfg.distill and cfg.transfer == "lifted"
+    prior = lifted or (paper and cfg.distill_init and liftable)
+    # A student that starts from the teacher's values may explore less (transfer_epsilon).
+    exploration = {"eps_init": cfg.transfer_epsilon} if prior and cfg.transfer_epsilon is not None else {}
+    student_cfg = dataclasses.replace(OmegaConf.to_object(cfg.algo), baseline=trainer_baseline, seed=cfg.seed,
+                                      progress=cfg.progress, **exploration)
+    figures: dict[str, dict[str, float]] = {}
+    advice = None
+    if cfg.distill and cfg.transfer == "advice":
+        advice = PotentialAdvice(teacher_state_values(teacher.table), student_cfg.gamma,
+                                 surrogate.model.state_abstraction())
+        figures["advice"] = {"potential_min": round(float(advice.potential.min()), 6),
+                             "potential_max": round(float(advice.potential.max()), 6)}
+
+    def student_env(batch_size: int, seed: int, start_anywhere: bool):
+        base = make_env(cfg.env.name, batch_size=[batch_size], seed=seed, **env_kwargs(cfg),
+                        **({"random_start": True} if start_anywhere else {}))
+        if not automaton_method:
+            return make_agent_env(base, student_cfg)
+        if cfg.student_reward == "env":  # the paper's student: the env's own reward, ω in the state
+            return make_agent_env(base, student_cfg, dfa, product_reward=False)
+        return make_agent_env(base, student_cfg, dfa, advice=None if advice is None else advice.clone(),
+                              **product_reward(cfg))
+
+    loss_cls, loss_kwargs = None, None
+    if paper:
+        loss_cls = DISTILLATION_LOSSES[student_cfg.algo]
+        loss_kwargs = {"automaton_q": teacher.automaton_q,
+                       "rho": sample_rho(cfg.distill_rho, cfg.distill_rho_per, student_cfg)}
+    torch.manual_seed(student_cfg.seed)
+    # Only the training rows start anywhere; evaluation (seed + 1) starts at the map's start.
+    env = student_env(student_cfg.num_envs, student_cfg.seed, cfg.env.random_start)
+    agent = build_agent(env, student_cfg, loss_cls=loss_cls, loss_kwargs=loss_kwargs)
+    if lifted and student_cfg.algo == "qlearning":
+        # The teacher's table through φ_s: Q[s, ω, a] = Q_T[φ_s(s), ω, a].
+        lift_teacher_table(agent.policy[0].module, teacher.table, surrogate.model.state_abstraction())
+    elif paper and cfg.distill_init and student_cfg.algo == "qlearning":
+        # Paper §4.3: the student's Q-table starts from the teacher's automaton-level values.
+        init_table_from_automaton_q(agent.policy[0].module, teacher.automaton_q)
+    elif prior and student_cfg.algo != "qlearning":
+        figures.update(_fit_network_prior(cfg, agent, env, teacher, surrogate, dataset, dfa))
+    trained = train(env, student_cfg, eval_env=student_env(student_cfg.eval_episodes, student_cfg.seed + 1, False),
+                    agent=agent, logger=logger, description="student", checkpoint_path=checkpoint_path,
+                    checkpoint_every=cfg.checkpoint_every, resume=resume)
+    return Student(loss=trained.agent.loss.state_dict(), config=dataclasses.asdict(student_cfg),
+                   metrics=trained.metrics, figures=figures)
+
+
+def _fit_network_prior(cfg: Config, agent, env, teacher: TeacherFile, surrogate: Surrogate,
+                       dataset: OfflineDataset, dfa: DFA) -> dict[str, dict[str, float]]:
+    """The network students start from the teacher's table lifted through φ_s (and φ_a): a DQN
+    network fitted to it, an actor-critic's critic fitted to it and its actor greedy on that,
+    over the dataset's positions as the env observes them."""
+    model = surrogate.model
+    positions = dataset.steps["position"]
+    observation = make_env(cfg.env.name, **env_kwargs(cfg)).dynamics.observe(positions)
+    cells = model.state_abstraction()(positions)
+    if cfg.algo.algo == "dqn":
+        mse = fit_q_prior(agent.loss, observation, cells, teacher.table,
+                          action_abstraction=model.action_abstraction(), seed=cfg.seed)
+        print(f"[student] Q-network prior fitted to the teacher's lifted table (MSE {mse:.2g})")
+        return {"q_prior": {"mse": round(mse, 6), "states": positions.shape[0]}}
+    mse = fit_critic_prior(agent.loss, observation, cells, teacher.table, env.action_spec_unbatched,
+                           action_abstraction=model.action_abstraction(), seed=cfg.seed)
+    actor_q = fit_actor_prior(agent.loss, observation, cells, dfa.num_states, seed=cfg.seed)
+    print(f"[student] critic prior fitted to the teacher's lifted table (MSE {mse:.2g}); actor greedy on it "
+          f"(mean Q {actor_q:.3f})")
+    return {"critic_prior": {"mse": round(mse, 6), "states": positions.shape[0], "actor_q": round(actor_q, 4)}}
