@@ -28,6 +28,7 @@ Columns:
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import time
 
@@ -35,18 +36,27 @@ import torch
 from torchrl.collectors import Collector
 
 from torchrl_automaton.envs import make_env
-from torchrl_automaton.trainers import TrainConfig, build_agent, find_automaton_transform, make_agent_env, train
+from torchrl_automaton.trainers import (
+    DQNConfig,
+    QLearningConfig,
+    TD3Config,
+    TrainConfig,
+    build_agent,
+    find_automaton_transform,
+    make_agent_env,
+    train,
+)
 
 _TABULAR = {"algo": "qlearning", "target_update": "none", "replay": False, "lr": 0.5, "gamma": 0.99,
             "frames_per_batch": 64, "num_envs": 16, "eval_episodes": 16, "eps_frames": 5000}
 CONFIGS = {
-    "qlearning": ("dungeon_quest", "teacher", TrainConfig(**_TABULAR, batch_size=64)),
-    "qlearning-student": ("dungeon_quest", "student", TrainConfig(**_TABULAR, batch_size=64)),
-    "qlearning-online": ("dungeon_quest", "teacher", TrainConfig(**_TABULAR, batch_size=1)),
-    "dqn": ("dungeon_quest", "student", TrainConfig(
-        algo="dqn", batch_size=128, utd=2, lr=1e-3, frames_per_batch=64, num_envs=16, eval_episodes=16)),
-    "td3": ("dungeon_quest_continuous", "student", TrainConfig(
-        algo="td3", target_update="soft", batch_size=128, utd=2, lr=1e-3, frames_per_batch=64, num_envs=16,
+    "qlearning": ("dungeon_quest", "teacher", QLearningConfig(**_TABULAR, batch_size=64)),
+    "qlearning-student": ("dungeon_quest", "student", QLearningConfig(**_TABULAR, batch_size=64)),
+    "qlearning-online": ("dungeon_quest", "teacher", QLearningConfig(**_TABULAR, batch_size=1)),
+    "dqn": ("dungeon_quest", "student", DQNConfig(
+        batch_size=128, utd=2, lr=1e-3, frames_per_batch=64, num_envs=16, eval_episodes=16)),
+    "td3": ("dungeon_quest_continuous", "student", TD3Config(
+        target_update="soft", batch_size=128, utd=2, lr=1e-3, frames_per_batch=64, num_envs=16,
         eval_episodes=16)),
 }
 
@@ -104,7 +114,7 @@ def bench(algo: str, frames: int, steps: int) -> dict[str, float]:
         index = torch.randint(data.shape[0], (chunk,))
         agent.update(data[index], i)
     grad_sps = steps / (time.perf_counter() - start)
-    cfg = TrainConfig(**{**cfg.__dict__, "total_frames": frames})
+    cfg = dataclasses.replace(cfg, total_frames=frames)
     result = train(make, cfg)
     # The anchor right after, so that both see the same load on the shared machine.
     plain = plain_loop(name, role, cfg, frames) if cfg.algo == "qlearning" else float("nan")

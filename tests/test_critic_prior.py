@@ -9,14 +9,14 @@ from torchrl.data import Categorical
 from torchrl_automaton.envs import make_env
 from torchrl_automaton.objectives import fit_actor_prior, fit_critic_prior, teacher_state_values
 from torchrl_automaton.surrogate import GridDiscretization, PrototypeActions
-from torchrl_automaton.trainers import TabularQ, TrainConfig, build_agent, make_agent_env
+from torchrl_automaton.trainers import TabularQ, algorithm, build_agent, make_agent_env
 
 torch.set_num_threads(1)
 
 
 def agent(algo: str):
     torch.manual_seed(0)  # the networks' initialisation, whatever ran before
-    cfg = TrainConfig(algo=algo, target_update="soft", hidden=(64, 64))
+    cfg = algorithm(algo).config(target_update="soft", hidden=(64, 64))
     base = make_env("dungeon_quest_continuous", batch_size=[2], seed=0)
     env = make_agent_env(base, cfg, base.task_dfa())
     return build_agent(env, cfg), env

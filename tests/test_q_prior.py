@@ -9,14 +9,14 @@ from tensordict import TensorDict
 from torchrl_automaton.envs import make_env
 from torchrl_automaton.objectives import fit_q_prior
 from torchrl_automaton.surrogate import GridCoarsening
-from torchrl_automaton.trainers import TrainConfig, build_agent, make_agent_env
+from torchrl_automaton.trainers import algorithm, build_agent, make_agent_env
 
 torch.set_num_threads(1)
 
 
 def dqn_agent(target_update="soft", algo="dqn"):
     torch.manual_seed(0)
-    cfg = TrainConfig(algo=algo, target_update=target_update, hidden=(64, 64))
+    cfg = algorithm(algo).config(target_update=target_update, hidden=(64, 64))
     base = make_env("dungeon_quest", batch_size=[2], seed=0)
     env = make_agent_env(base, cfg, base.task_dfa())
     return build_agent(env, cfg), base

@@ -17,7 +17,7 @@ from torchrl.data import Bounded, Categorical
 from torchrl.modules import AdditiveGaussianModule, EGreedyModule, OrnsteinUhlenbeckProcessModule
 
 from torchrl_automaton.envs import make_env
-from torchrl_automaton.trainers import TabularQ, TrainConfig, build_agent, make_agent_env
+from torchrl_automaton.trainers import QLearningConfig, TabularQ, TrainConfig, build_agent, make_agent_env
 from torchrl_automaton.trainers.builders import TableAgent
 from torchrl_automaton.trainers.loop import anneal
 
@@ -110,7 +110,7 @@ def _agent(cfg: TrainConfig, **kwargs) -> TableAgent:
                                                 min_size=1, max_size=24))
 def test_agent_batch_matches_the_sequential_reference_on_a_small_mdp(seed, rows):
     mdp = _small_mdp(seed)
-    cfg = TrainConfig(algo="qlearning", target_update="none", lr=0.5, gamma=0.9)
+    cfg = QLearningConfig(target_update="none", lr=0.5, gamma=0.9)
     batched, online = _agent(cfg), _agent(cfg)
     Q = batched.table.table.detach().clone()
     s, w, a = (list(c) for c in zip(*rows))
@@ -135,7 +135,7 @@ def test_agent_batch_matches_the_sequential_reference_on_a_small_mdp(seed, rows)
 
 def test_agent_batch_with_a_hard_target_reads_the_target_copy():
     mdp = _small_mdp(0)
-    cfg = TrainConfig(algo="qlearning", target_update="hard", hard_update_period=2, lr=1.0, gamma=0.5)
+    cfg = QLearningConfig(target_update="hard", hard_update_period=2, lr=1.0, gamma=0.5)
     agent = _agent(cfg)
     target = agent.loss.target_value_network_params.get(agent.table_key)
     frozen = target.clone()
@@ -158,7 +158,7 @@ def test_distillation_blend_and_eta_per_batch():
                                                                                  dtype=torch.long)
     q_avg[1, 2], counts[1, 2] = 5.0, 3
     alpha, rho = 0.5, 0.5
-    cfg = TrainConfig(algo="qlearning", baseline="distill", target_update="none", lr=alpha, gamma=0.9)
+    cfg = QLearningConfig(baseline="distill", target_update="none", lr=alpha, gamma=0.9)
     agent = _agent(cfg, loss_cls=DistillationDQNLoss, loss_kwargs={"automaton_q": AutomatonQ(q_avg, counts),
                                                                    "rho": rho})
     mdp = _small_mdp(1)
@@ -180,7 +180,7 @@ def test_table_agent_checkpoint_round_trip(tmp_path):
 
     from torchrl_automaton.trainers.checkpoint import load_checkpoint, restore_checkpoint, save_checkpoint
 
-    cfg = TrainConfig(algo="qlearning", target_update="hard", hard_update_period=3, lr=0.5, gamma=0.9)
+    cfg = QLearningConfig(target_update="hard", hard_update_period=3, lr=0.5, gamma=0.9)
     agent, fresh = _agent(cfg), _agent(cfg)
     with torch.no_grad():
         fresh.table.table.zero_()
@@ -233,7 +233,7 @@ def test_fused_exploration_policy_writes_what_the_module_chain_writes(eps):
 
     from torchrl_automaton.trainers.builders import TableExplorationPolicy
 
-    cfg = TrainConfig(algo="qlearning", target_update="none", lr=0.5, eps_init=eps, eps_end=eps)
+    cfg = QLearningConfig(target_update="none", lr=0.5, eps_init=eps, eps_end=eps)
     agent = _agent(cfg)
     with torch.no_grad():  # ties in some rows: both must break them alike
         agent.table.table.copy_(torch.randint(3, agent.table.table.shape, generator=torch.Generator().manual_seed(5)))

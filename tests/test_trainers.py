@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import pytest
 import torch
 from tensordict import TensorDict
@@ -11,8 +13,13 @@ from torchrl.record.loggers import CSVLogger
 from torchrl_automaton.envs import make_env
 from torchrl_automaton.trainers import (
     EVAL_METRICS,
+    DDPGConfig,
+    DQNConfig,
+    QLearningConfig,
     TabularQ,
+    TD3Config,
     TrainConfig,
+    algorithm,
     build_agent,
     counterfactual_transitions,
     evaluate,
@@ -46,7 +53,7 @@ def env_factory(name: str, cfg: TrainConfig, role: str = "teacher", **transform_
     ("td3", "dungeon_quest_continuous", {"target_update": "soft", "init_random_frames": 16}),
 ])
 def test_loop_runs_end_to_end(algo, env_name, extra):
-    cfg = TrainConfig(algo=algo, **{**TINY, **extra})
+    cfg = algorithm(algo).config(**{**TINY, **extra})
     role = "student" if env_name == "dungeon_quest_continuous" else "teacher"
     result = train(env_factory(env_name, cfg, role), cfg)
     assert result.frames == 64
@@ -60,7 +67,7 @@ def test_loop_runs_end_to_end(algo, env_name, extra):
 @pytest.mark.parametrize("baseline", ["no_automaton", "qas", "crm"])
 @pytest.mark.parametrize("algo", ["qlearning", "dqn"])
 def test_baselines_run(baseline, algo):
-    cfg = TrainConfig(algo=algo, baseline=baseline, **TINY,
+    cfg = algorithm(algo).config(baseline=baseline, **TINY,
                       **({"target_update": "none"} if algo == "qlearning" else {}))
     result = train(env_factory("dungeon_quest", cfg), cfg)
     assert result.frames == 64
@@ -69,7 +76,7 @@ def test_baselines_run(baseline, algo):
 
 
 def test_td3_crm_continuous():
-    cfg = TrainConfig(algo="td3", baseline="crm", target_update="soft", **TINY)
+    cfg = TD3Config(baseline="crm", target_update="soft", **TINY)
     assert train(env_factory("dungeon_quest_continuous", cfg, "student"), cfg).frames == 64
 
 
@@ -77,7 +84,7 @@ def test_td3_crm_continuous():
 def test_continuous_exploration_noise(noise):
     # The noise is the collected action minus the greedy one (the policy barely moves at lr 1e-12):
     # OU is temporally correlated, Gaussian is not.
-    cfg = TrainConfig(algo="td3", target_update="soft", noise=noise, ou_theta=3.0, noise_sigma_init=0.5,
+    cfg = TD3Config(target_update="soft", noise=noise, ou_theta=3.0, noise_sigma_init=0.5,
                       noise_sigma_end=0.5, lr=1e-12, total_frames=512, frames_per_batch=64, num_envs=1,
                       batch_size=8, eval_episodes=1, seed=3)
     result = train(env_factory("dungeon_quest_continuous", cfg, "student"), cfg)
@@ -92,11 +99,11 @@ def test_continuous_exploration_noise(noise):
 
 def test_actor_penalty_adds_the_squared_pre_activation_when_the_actor_updates():
     base = make_env("dungeon_quest_continuous", batch_size=[8], seed=0)
-    env = make_agent_env(base, TrainConfig(algo="td3", target_update="soft"), base.task_dfa())
+    env = make_agent_env(base, TD3Config(target_update="soft"), base.task_dfa())
     batch = env.rollout(4, break_when_any_done=False).reshape(-1)
     for penalty in (0.0, 0.5):
         torch.manual_seed(0)
-        agent = build_agent(env, TrainConfig(algo="td3", target_update="soft", actor_penalty=penalty, policy_delay=2))
+        agent = build_agent(env, TD3Config(target_update="soft", actor_penalty=penalty, policy_delay=2))
         torch.manual_seed(1)  # TD3's target smoothing noise: the same draw in both calls
         out = agent.loss(batch.clone())
         with agent.loss.actor_network_params.to_module(agent.loss.actor_network), torch.no_grad():
@@ -109,24 +116,24 @@ def test_actor_penalty_adds_the_squared_pre_activation_when_the_actor_updates():
         torch.manual_seed(2)
         assert agent.update(batch.clone(), step=1) == pytest.approx(critic_only, rel=1e-6)  # no penalty
     with pytest.raises(ValueError, match="actor_penalty"):
-        TrainConfig(algo="dqn", actor_penalty=0.1).validate()
+        DQNConfig(actor_penalty=0.1).validate()
 
 
 # ---------------------------------------------------------------- determinism
 def test_same_seed_same_metrics():
-    cfg = TrainConfig(algo="dqn", seed=3, eps_frames=64, **{**TINY, "total_frames": 96})
+    cfg = DQNConfig(seed=3, eps_frames=64, **{**TINY, "total_frames": 96})
     a = train(env_factory("dungeon_quest", cfg), cfg)
     b = train(env_factory("dungeon_quest", cfg), cfg)
     assert a.metrics == b.metrics
     for pa, pb in zip(a.agent.policy.parameters(), b.agent.policy.parameters()):
         assert torch.equal(pa, pb)
-    other = TrainConfig(algo="dqn", seed=4, eps_frames=64, **{**TINY, "total_frames": 96})
+    other = DQNConfig(seed=4, eps_frames=64, **{**TINY, "total_frames": 96})
     c = train(env_factory("dungeon_quest", other), other)
     assert any(not torch.equal(pa, pc) for pa, pc in zip(a.agent.policy.parameters(), c.agent.policy.parameters()))
 
 
 def test_same_seed_same_metrics_td3():
-    cfg = TrainConfig(algo="td3", target_update="soft", seed=1, **TINY)
+    cfg = TD3Config(target_update="soft", seed=1, **TINY)
     a = train(env_factory("dungeon_quest_continuous", cfg, "student"), cfg)
     b = train(env_factory("dungeon_quest_continuous", cfg, "student"), cfg)
     assert a.metrics == b.metrics
@@ -147,7 +154,7 @@ def _transition(position, omega, action, reward, next_position, next_omega, term
 @pytest.mark.parametrize("terminated", [False, True])
 def test_tabular_step_equals_q_learning_update(terminated):
     alpha, gamma = 0.3, 0.9
-    cfg = TrainConfig(algo="qlearning", target_update="none", replay=False, batch_size=1, lr=alpha, gamma=gamma)
+    cfg = QLearningConfig(target_update="none", replay=False, batch_size=1, lr=alpha, gamma=gamma)
     base = make_env("dungeon_quest", role="teacher", batch_size=[1])
     agent = build_agent(make_agent_env(base, cfg, base.task_dfa()), cfg)
     table: TabularQ = agent.policy[0].module
@@ -167,7 +174,7 @@ def test_tabular_step_equals_q_learning_update(terminated):
 def test_tabular_batch_gives_every_distinct_entry_its_own_update():
     # Distinct (s, ω, a) rows of one batch: each gets its own full α-update.
     alpha, gamma = 0.5, 0.95
-    cfg = TrainConfig(algo="qlearning", target_update="none", lr=alpha, gamma=gamma)
+    cfg = QLearningConfig(target_update="none", lr=alpha, gamma=gamma)
     base = make_env("dungeon_quest", role="teacher", batch_size=[1])
     agent = build_agent(make_agent_env(base, cfg, base.task_dfa()), cfg)
     table = agent.policy[0].module.table
@@ -184,7 +191,7 @@ def test_tabular_batch_gives_every_distinct_entry_its_own_update():
 
 def test_make_agent_env_passes_transform_options_over_its_defaults():
     base = make_env("dungeon_quest", role="teacher", batch_size=[2])
-    cfg = TrainConfig(baseline="no_distill", gamma=0.9)
+    cfg = DQNConfig(baseline="no_distill", gamma=0.9)
     default = find_automaton_transform(make_agent_env(base, cfg, base.task_dfa()))
     assert (default.onehot, default.product_reward, default.gamma, default.step_cost) == (True, True, 0.9, 0.0)
     tuned = find_automaton_transform(make_agent_env(base, cfg, base.task_dfa(), gamma=0.5, step_cost=0.1,
@@ -196,7 +203,7 @@ def test_make_agent_env_passes_transform_options_over_its_defaults():
 # ---------------------------------------------------------------- CRM
 def test_counterfactual_transitions_one_per_automaton_state():
     base = make_env("dungeon_quest", role="teacher", batch_size=[4], seed=0)
-    env = make_agent_env(base, TrainConfig(baseline="crm"), base.task_dfa())
+    env = make_agent_env(base, DQNConfig(baseline="crm"), base.task_dfa())
     transform = find_automaton_transform(env)
     torch.manual_seed(0)
     real = env.rollout(60, break_when_any_done=False).reshape(-1)
@@ -258,7 +265,7 @@ def test_crm_online_update_is_one_synchronous_update_per_real_transition():
     # Tabular CRM without replay: the |Ω| counterfactuals of each real transition form one
     # summed-loss step, in collection order; replayed by hand from the stored transitions.
     alpha, gamma = 0.5, 0.9
-    cfg = TrainConfig(algo="qlearning", baseline="crm", target_update="none", replay=False, batch_size=1,
+    cfg = QLearningConfig(baseline="crm", target_update="none", replay=False, batch_size=1,
                       lr=alpha, gamma=gamma, total_frames=32, frames_per_batch=32, num_envs=4,
                       init_random_frames=0, eval_every=0, eval_episodes=1)
     result = train(env_factory("dungeon_quest", cfg), cfg)
@@ -306,7 +313,7 @@ def _scripted(td):
 @pytest.mark.parametrize("wrapped", [False, True])
 def test_evaluate_scripted(wrapped):
     base = make_env("dungeon_quest", role="teacher", batch_size=[2])
-    env = make_agent_env(base, TrainConfig(), base.task_dfa()) if wrapped else base
+    env = make_agent_env(base, DQNConfig(), base.task_dfa()) if wrapped else base
     metrics = evaluate(env, _scripted)
     # reward is the env's (+1 at completion), not the product reward, in both cases
     assert metrics == {"success_rate": 0.5, "reward_per_episode": 0.5, "steps_per_episode": (16 + 50) / 2,
@@ -351,14 +358,14 @@ def test_loss_class_is_injectable():
             calls.append(self.marker)
             return super().forward(tensordict)
 
-    cfg = TrainConfig(algo="dqn", baseline="distill", **TINY)
+    cfg = DQNConfig(baseline="distill", **TINY)
     result = train(env_factory("dungeon_quest", cfg), cfg, loss_cls=RecordingDQNLoss, loss_kwargs={"marker": "x"})
     assert isinstance(result.agent.loss, RecordingDQNLoss)
     assert calls and set(calls) == {"x"} and len(calls) == result.grad_steps
 
 
 def test_csv_logger(tmp_path):
-    cfg = TrainConfig(algo="dqn", **TINY)
+    cfg = DQNConfig(**TINY)
     logger = CSVLogger("run", log_dir=str(tmp_path))
     train(env_factory("dungeon_quest", cfg), cfg, logger=logger)
     files = {p.name for p in tmp_path.rglob("*.csv")}
@@ -366,37 +373,53 @@ def test_csv_logger(tmp_path):
 
 
 # ---------------------------------------------------------------- errors
-@pytest.mark.parametrize("field, value, error", [
-    ("algo", "ppo", ValueError), ("baseline", "magic", ValueError), ("num_envs", 0, ValueError),
-    ("frames_per_batch", 10, ValueError), ("lr", -1.0, ValueError), ("gamma", 1.5, ValueError),
-    ("total_frames", 1.5, TypeError), ("target_update", "polyak", ValueError), ("hidden", (), ValueError),
-    ("double_dqn", True, ValueError), ("noise", "pink", ValueError), ("ou_theta", 0.0, ValueError),
-    ("ou_theta", "fast", TypeError),
+@pytest.mark.parametrize("algo, field, value, error", [
+    ("dqn", "baseline", "magic", ValueError), ("dqn", "num_envs", 0, ValueError),
+    ("dqn", "frames_per_batch", 10, ValueError), ("dqn", "lr", -1.0, ValueError), ("dqn", "gamma", 1.5, ValueError),
+    ("dqn", "total_frames", 1.5, TypeError), ("dqn", "target_update", "polyak", ValueError),
+    ("dqn", "hidden", (), ValueError), ("dqn", "eps_end", 1.5, ValueError), ("qlearning", "q_init", "x", TypeError),
+    ("qlearning", "target_update", "soft", ValueError), ("ddpg", "noise", "pink", ValueError),
+    ("ddpg", "ou_theta", 0.0, ValueError), ("td3", "ou_theta", "fast", TypeError),
+    ("td3", "target_update", "none", ValueError), ("td3", "policy_delay", 0, ValueError),
 ])
-def test_bad_config_names_field(field, value, error):
-    kwargs = {"algo": "qlearning" if field == "double_dqn" else "dqn", "num_envs": 4, field: value}
-    cfg = TrainConfig(**kwargs)
+def test_bad_config_names_field(algo, field, value, error):
+    cfg = algorithm(algo).config(num_envs=4, **{field: value})
     with pytest.raises(error, match=field):
         cfg.validate()
 
 
+def test_each_algorithm_has_its_own_fields():
+    with pytest.raises(ValueError, match="algo must be one of"):
+        algorithm("ppo")
+    with pytest.raises(TypeError, match="double_dqn"):
+        QLearningConfig(double_dqn=True)  # a DQN field: not the table's
+    with pytest.raises(TypeError, match="eps_init"):
+        TD3Config(eps_init=0.5)
+    with pytest.raises(TypeError, match="configured by DQNConfig"):
+        TrainConfig(algo="dqn").validate()  # the shared fields alone build no agent
+    with pytest.raises(ValueError, match="TD3Config.algo must be one of"):
+        TD3Config(algo="ppo").validate()
+    assert {f.name for f in dataclasses.fields(TD3Config)} - {f.name for f in dataclasses.fields(DDPGConfig)} == {
+        "policy_delay", "policy_noise", "noise_clip"}
+
+
 def test_bad_inputs():
-    cfg = TrainConfig(algo="dqn", **TINY)
+    cfg = DQNConfig(**TINY)
     base = make_env("dungeon_quest", role="teacher", batch_size=[4])
     with pytest.raises(ValueError, match="eval_env"):
         train(make_agent_env(base, cfg, base.task_dfa()), cfg)
     with pytest.raises(ValueError, match="automaton_onehot"):
         build_agent(base, cfg)  # not wrapped in the AutomatonTransform
     with pytest.raises(ValueError, match="ignore"):
-        make_agent_env(base, TrainConfig(baseline="no_automaton"), base.task_dfa())
+        make_agent_env(base, DQNConfig(baseline="no_automaton"), base.task_dfa())
     with pytest.raises(ValueError, match="distillation loss"):
-        distill = TrainConfig(algo="dqn", baseline="distill", **TINY)
+        distill = DQNConfig(baseline="distill", **TINY)
         train(env_factory("dungeon_quest", distill), distill)
     with pytest.raises(ValueError, match="continuous"):
-        cont = TrainConfig(algo="td3", target_update="soft", baseline="no_automaton", **TINY)
+        cont = TD3Config(target_update="soft", baseline="no_automaton", **TINY)
         build_agent(base, cont)
     with pytest.raises(ValueError, match="num_envs"):
-        other = TrainConfig(algo="dqn", **{**TINY, "num_envs": 8})
+        other = DQNConfig(**{**TINY, "num_envs": 8})
         train(make_agent_env(base, other, base.task_dfa()), other, eval_env=base)
 
 
@@ -408,7 +431,7 @@ def test_distillation_losses_drop_in():
         DistillationTD3Loss,
     )
 
-    teacher_cfg = TrainConfig(algo="qlearning", target_update="none", replay=False, batch_size=1, lr=0.5, **{
+    teacher_cfg = QLearningConfig(target_update="none", replay=False, batch_size=1, lr=0.5, **{
         k: v for k, v in TINY.items() if k != "batch_size"})
     teacher = train(env_factory("dungeon_quest", teacher_cfg), teacher_cfg)
     dfa = make_env("dungeon_quest").task_dfa()
@@ -416,7 +439,7 @@ def test_distillation_losses_drop_in():
                                     dfa.alphabet_size)
     assert int(aq.counts.sum()) == 64
 
-    cfg = TrainConfig(algo="qlearning", baseline="distill", target_update="none", replay=False, batch_size=1,
+    cfg = QLearningConfig(baseline="distill", target_update="none", replay=False, batch_size=1,
                       lr=0.5, **{k: v for k, v in TINY.items() if k != "batch_size"})
     student = train(env_factory("dungeon_quest", cfg, role="student"), cfg, loss_cls=DistillationDQNLoss,
                     loss_kwargs={"automaton_q": aq, "rho": 0.9})
@@ -424,7 +447,7 @@ def test_distillation_losses_drop_in():
     # η counts the (ω, σ) pairs the student trained on: one per gradient step of batch 1
     assert int(student.agent.loss.value_estimator.eta.sum()) == student.grad_steps
 
-    cont = TrainConfig(algo="td3", baseline="distill", target_update="soft", **TINY)
+    cont = TD3Config(baseline="distill", target_update="soft", **TINY)
     result = train(env_factory("dungeon_quest_continuous", cont, role="student"), cont,
                    loss_cls=DistillationTD3Loss, loss_kwargs={"automaton_q": aq, "rho": 0.9})
     assert isinstance(result.agent.loss, DistillationTD3Loss)
@@ -437,7 +460,7 @@ def test_distillation_with_empty_teacher_equals_plain_tabular_step():
     base = make_env("dungeon_quest", role="teacher", batch_size=[1])
     updates = []
     for distill in (False, True):
-        cfg = TrainConfig(algo="qlearning", baseline="distill" if distill else "no_distill", target_update="none",
+        cfg = QLearningConfig(baseline="distill" if distill else "no_distill", target_update="none",
                           lr=0.5, gamma=0.9)
         kwargs = {"loss_cls": DistillationDQNLoss, "loss_kwargs": {
             "automaton_q": AutomatonQ.zeros(dfa.num_states, dfa.alphabet_size), "rho": 0.5}} if distill else {}
@@ -478,7 +501,7 @@ def test_resume_continues_from_the_checkpoint(algo, extra, tmp_path):
 
     env_name = "dungeon_quest_continuous" if algo == "td3" else "dungeon_quest"
     role = "student" if algo == "td3" else "teacher"
-    cfg = TrainConfig(algo=algo, **{**TINY, "total_frames": 160, "eval_every": 16, **extra})
+    cfg = algorithm(algo).config(**{**TINY, "total_frames": 160, "eval_every": 16, **extra})
     path = tmp_path / "checkpoint.pt"
     with pytest.raises(_Crash):
         train(env_factory(env_name, cfg, role), cfg, checkpoint_path=path, checkpoint_every=64,
@@ -497,10 +520,10 @@ def test_resume_continues_from_the_checkpoint(algo, extra, tmp_path):
 
 
 def test_resume_refuses_another_configuration(tmp_path):
-    cfg = TrainConfig(algo="dqn", **TINY)
+    cfg = DQNConfig(**TINY)
     path = tmp_path / "checkpoint.pt"
     train(env_factory("dungeon_quest", cfg), cfg, checkpoint_path=path)
-    other = TrainConfig(algo="dqn", **{**TINY, "lr": 0.1})
+    other = DQNConfig(**{**TINY, "lr": 0.1})
     with pytest.raises(ValueError, match=r"lr: 0.001 → 0.1"):
         train(env_factory("dungeon_quest", other), other, checkpoint_path=path, resume=True)
     (tmp_path / "junk.pt").write_bytes(b"not a checkpoint")
@@ -515,7 +538,7 @@ def _round_trip_agent(algo: str, distill: bool, seed: int):
     from torchrl_automaton.objectives import AutomatonQ, DistillationDQNLoss, DistillationTD3Loss
 
     continuous = algo in ("ddpg", "td3")
-    cfg = TrainConfig(algo=algo, baseline="distill" if distill else "no_distill", eps_frames=100, noise_frames=100,
+    cfg = algorithm(algo).config(baseline="distill" if distill else "no_distill", eps_frames=100, noise_frames=100,
                       **({"target_update": "soft"} if continuous else {"target_update": "hard",
                                                                       "hard_update_period": 3}))
     base = make_env("dungeon_quest_continuous" if continuous else "dungeon_quest",

@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from torchrl_automaton.envs import make_env
-from torchrl_automaton.trainers import TrainConfig, make_agent_env, train
+from torchrl_automaton.trainers import QLearningConfig, TrainConfig, make_agent_env, train
 
 pytestmark = pytest.mark.slow
 
@@ -21,10 +21,10 @@ GAMMA, STEP_COST = 0.99, 0.01
 DQ_DFA = make_env("dungeon_quest").task_dfa()
 
 
-def tabular(**kwargs) -> TrainConfig:
+def tabular(**kwargs) -> QLearningConfig:
     base = {"algo": "qlearning", "target_update": "none", "replay": False, "batch_size": 1, "lr": 0.5, "gamma": GAMMA,
                 "frames_per_batch": 64, "num_envs": 16, "eval_episodes": 16, "eps_end": 0.1}
-    return TrainConfig(**{**base, **kwargs})
+    return QLearningConfig(**{**base, **kwargs})
 
 
 def surrogate_teacher(frames: int = 20_000):

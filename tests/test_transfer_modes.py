@@ -15,7 +15,7 @@ from torchrl_automaton.envs import make_env
 from torchrl_automaton.objectives import lift_teacher_table, teacher_state_values
 from torchrl_automaton.surrogate import GridCoarsening
 from torchrl_automaton.trainers import (
-    TrainConfig,
+    QLearningConfig,
     build_agent,
     counterfactual_transitions,
     find_automaton_transform,
@@ -51,7 +51,7 @@ def test_the_lifted_table_is_the_teachers_through_phi_entry_by_entry(grid, facto
 
 def test_lifting_into_the_trainers_table_agent_changes_its_greedy_policy():
     base = make_env("dungeon_quest", role="student", batch_size=[2])
-    cfg = TrainConfig(algo="qlearning", baseline="no_distill", replay=False, batch_size=1, target_update="none",
+    cfg = QLearningConfig(baseline="no_distill", replay=False, batch_size=1, target_update="none",
                       num_envs=2, eval_episodes=2)
     env = make_agent_env(base, cfg, base.task_dfa())
     agent = build_agent(env, cfg)
@@ -197,7 +197,7 @@ def test_crm_recomputes_the_advice_of_every_counterfactual_row():
 
 
 def test_the_crm_loop_stores_advised_counterfactual_rows():
-    cfg = TrainConfig(algo="qlearning", baseline="crm", replay=False, batch_size=1, target_update="none",
+    cfg = QLearningConfig(baseline="crm", replay=False, batch_size=1, target_update="none",
                       num_envs=4, frames_per_batch=64, total_frames=64, eval_every=64, eval_episodes=2,
                       buffer_size=64, progress=False)
     base = make_env("dungeon_quest", batch_size=[4], seed=0)

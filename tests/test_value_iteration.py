@@ -17,7 +17,7 @@ from torchrl_automaton.envs import make_env
 from torchrl_automaton.objectives import planned_experience, value_iteration
 from torchrl_automaton.pipeline import build_surrogate
 from torchrl_automaton.surrogate import SurrogateEnv, TransitionModel, success_probability
-from torchrl_automaton.trainers import TeacherFile, TrainConfig, make_agent_env
+from torchrl_automaton.trainers import QLearningConfig, TeacherFile, make_agent_env
 from torchrl_automaton.transforms import AutomatonTransform
 
 ALPHABET = ("none", "key", "door")
@@ -88,7 +88,7 @@ def test_the_planned_policy_reaches_the_surrogates_exact_optimum(source):
 
 def test_planned_experience_is_seeded_and_greedy_without_epsilon():
     model, dfa = corridor()
-    cfg = TrainConfig(algo="qlearning", baseline="no_distill", target_update="none", replay=False, batch_size=1)
+    cfg = QLearningConfig(baseline="no_distill", target_update="none", replay=False, batch_size=1)
     env = make_agent_env(SurrogateEnv(model, time_limit=6, batch_size=[4], seed=0), cfg, dfa)
     table = torch.zeros(3, dfa.num_states, 2)
     table[..., 1] = 1.0  # always right

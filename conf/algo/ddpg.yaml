@@ -1,4 +1,7 @@
 # DDPG: tanh actor, one critic over observation ⊕ one-hot ω (⊕ action).
+defaults:
+  - ddpg_schema   # its config node: ddpg's fields only (trainers/algorithms/ddpg.py)
+  - _self_
 algo: ddpg
 total_frames: ${env.frames.ddpg}
 target_update: soft

@@ -1,6 +1,9 @@
 # Double DQN over observation ⊕ one-hot ω, soft target updates, 4 gradient steps per 64 frames.
 # OfficeWorld needs ε to stay high (0.3) for the agent to find mail and then the office; with
 # eps_end 0.1 it never reached the office in 300k frames.
+defaults:
+  - dqn_schema   # its config node: dqn's fields only (trainers/algorithms/dqn.py)
+  - _self_
 algo: dqn
 total_frames: ${env.frames.dqn}
 target_update: soft

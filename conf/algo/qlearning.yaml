@@ -1,4 +1,7 @@
 # Tabular Q-learning over (position, ω): DQNLoss with a table, SGD at lr = α, online updates.
+defaults:
+  - qlearning_schema   # its config node: qlearning's fields only (trainers/algorithms/qlearning.py)
+  - _self_
 algo: qlearning
 total_frames: ${env.frames.qlearning}
 target_update: none

@@ -1,4 +1,7 @@
 # TD3: tanh actor, twin critics over observation ⊕ one-hot ω (⊕ action), delayed actor.
+defaults:
+  - td3_schema   # its config node: td3's fields only (trainers/algorithms/td3.py)
+  - _self_
 algo: td3
 total_frames: ${env.frames.td3}
 target_update: soft

@@ -37,7 +37,7 @@ from torchrl_automaton.envs.registry import env_factory, env_roles
 from torchrl_automaton.labelled_env import ground_truth_dfa
 from torchrl_automaton.pipeline.surrogate_data import SOURCES as SURROGATE_SOURCES
 from torchrl_automaton.pipeline.surrogate_data import source_role
-from torchrl_automaton.trainers import ALGOS, TrainConfig
+from torchrl_automaton.trainers import QLearningConfig, TrainConfig, algorithm, registered_algorithms
 from torchrl_automaton.trainers.config import MAX_SEED
 
 __all__ = ["BASELINES", "DFA_SOURCES", "LOGGERS", "STAGES", "STUDENT_REWARDS", "TEACHER_METHODS", "TRANSFERS",
@@ -96,8 +96,8 @@ class SurrogateConfig:
 @dataclass
 class Config:
     env: EnvConfig = field(default_factory=EnvConfig)
-    algo: TrainConfig = field(default_factory=TrainConfig)
-    teacher: TrainConfig = field(default_factory=TrainConfig)
+    algo: TrainConfig = field(default_factory=TrainConfig)  # an algorithm's node: conf/algo/<name>.yaml
+    teacher: QLearningConfig = field(default_factory=QLearningConfig)
     seed: int = 0
     baseline: str = "automaton"
     distill: bool = True
@@ -216,6 +216,9 @@ def check(cfg: Config, env_group: str | None = None, overrides: Sequence[str] = 
     if cfg.transfer_epsilon is not None and not (math.isfinite(cfg.transfer_epsilon)
                                                  and 0.0 <= cfg.transfer_epsilon <= 1.0):
         raise ValueError(f"transfer_epsilon must be null or a number in [0, 1], got {cfg.transfer_epsilon}")
+    if cfg.transfer_epsilon is not None and not algorithm(cfg.algo.algo).discrete:
+        raise ValueError(f"transfer_epsilon sets a discrete student's starting ε; algo={cfg.algo.algo!r} explores "
+                         "with action noise (algo.noise_sigma_init)")
     if cfg.distill and cfg.transfer != "paper":
         paper_only = [k for k in override_keys(overrides) if k in ("distill_rho", "distill_rho_per", "distill_init")]
         if paper_only:
@@ -306,7 +309,7 @@ def unknown_keys(node: Any, schema: type, prefix: str = "") -> list[str]:
         if child is not None and dataclasses.is_dataclass(child):
             out += unknown_keys(node[key], child, f"{name}.")
         elif name == "env.frames":
-            out += [f"env.frames.{algo}" for algo in node[key] if algo not in ALGOS]
+            out += [f"env.frames.{algo}" for algo in node[key] if algo not in registered_algorithms()]
     return out
 
 
@@ -333,7 +336,8 @@ def run_identity(config: Any) -> Any:
     run's own is already resolved into ``algo.total_frames``; another algo's budget changes
     nothing here (a DQN budget raised once made a sweep redo finished tabular runs). Without
     distillation there is no surrogate and no teacher, so their settings (and the transfer's)
-    change nothing either; nor does an unset ``env.factory`` (a built-in domain)."""
+    change nothing either; nor does an unset ``env.factory`` (a built-in domain), nor, in the
+    ``algo`` and ``teacher`` nodes, a field of another algorithm."""
     if not isinstance(config, dict) or not isinstance(config.get("env"), dict):
         return config
     teacherless = config.get("distill") is False
@@ -341,5 +345,12 @@ def run_identity(config: Any) -> Any:
     skip_env = {"frames"} | ({"surrogate_source", "teacher_frames", "teacher_lr"} if teacherless else set())
     if config["env"].get("factory") is None:  # a built-in domain: the same run as before env.factory existed
         skip_env.add("factory")
-    return {**{k: v for k, v in config.items() if k not in skip},
-            "env": {k: v for k, v in config["env"].items() if k not in skip_env}}
+    identity = {**{k: v for k, v in config.items() if k not in skip},
+                "env": {k: v for k, v in config["env"].items() if k not in skip_env}}
+    for node in ("algo", "teacher"):
+        # Configs stored before each algorithm had its own node hold every algorithm's fields;
+        # the others' change nothing here.
+        if isinstance(identity.get(node), dict) and identity[node].get("algo") in registered_algorithms():
+            own = {f.name for f in dataclasses.fields(algorithm(identity[node]["algo"]).config)}
+            identity[node] = {k: v for k, v in identity[node].items() if k in own}
+    return identity

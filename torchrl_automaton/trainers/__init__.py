@@ -8,8 +8,8 @@ episode, reward per step against env frames), atomic checkpoints and ``resume=Tr
 
 Example:
     >>> from torchrl_automaton.envs import make_env
-    >>> from torchrl_automaton.trainers import TrainConfig, make_agent_env, train
-    >>> cfg = TrainConfig(algo="dqn", total_frames=32, frames_per_batch=16, num_envs=4,
+    >>> from torchrl_automaton.trainers import DQNConfig, make_agent_env, train
+    >>> cfg = DQNConfig(total_frames=32, frames_per_batch=16, num_envs=4,
     ...                   batch_size=8, eval_episodes=2)
     >>> env_fn = lambda n, seed: make_agent_env(
     ...     make_env("dungeon_quest", role="teacher", batch_size=[n], seed=seed), cfg,
@@ -18,41 +18,53 @@ Example:
     32
 """
 
+from torchrl_automaton.trainers.algorithms import DDPGConfig, DQNConfig, QLearningConfig, TD3Config
+from torchrl_automaton.trainers.algorithms.qlearning import TabularQ
 from torchrl_automaton.trainers.baselines import (
     AUTOMATON_BASELINES,
     counterfactual_transitions,
     find_automaton_transform,
     make_agent_env,
 )
-from torchrl_automaton.trainers.builders import (
-    Agent,
-    ConcatMLP,
-    TabularQ,
-    agent_in_keys,
-    build_agent,
-)
+from torchrl_automaton.trainers.builders import Agent, ConcatMLP, agent_in_keys, build_agent
 from torchrl_automaton.trainers.checkpoint import load_checkpoint
-from torchrl_automaton.trainers.config import ALGOS, BASELINES, TrainConfig
+from torchrl_automaton.trainers.config import BASELINES, EpsilonGreedyConfig, TrainConfig
 from torchrl_automaton.trainers.loop import EVAL_METRICS, TrainResult, evaluate, train
+from torchrl_automaton.trainers.registry import (
+    Algorithm,
+    TeacherStart,
+    algorithm,
+    register_algorithm,
+    registered_algorithms,
+)
 from torchrl_automaton.trainers.teacher_file import TeacherFile
 
 __all__ = [
-    "ALGOS",
     "AUTOMATON_BASELINES",
     "BASELINES",
     "EVAL_METRICS",
     "Agent",
+    "Algorithm",
     "ConcatMLP",
+    "DDPGConfig",
+    "DQNConfig",
+    "EpsilonGreedyConfig",
+    "QLearningConfig",
+    "TD3Config",
     "TabularQ",
     "TeacherFile",
+    "TeacherStart",
     "TrainConfig",
     "TrainResult",
     "agent_in_keys",
+    "algorithm",
     "build_agent",
     "counterfactual_transitions",
     "evaluate",
     "find_automaton_transform",
     "load_checkpoint",
     "make_agent_env",
+    "register_algorithm",
+    "registered_algorithms",
     "train",
 ]

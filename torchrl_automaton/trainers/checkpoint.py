@@ -30,7 +30,8 @@ _FREE_FIELDS = ("progress",)
 
 def _config_dict(cfg: TrainConfig) -> dict[str, Any]:
     data = asdict(cfg)
-    data["hidden"] = list(data["hidden"])
+    if "hidden" in data:  # a tuple in the dataclass, a list once stored
+        data["hidden"] = list(data["hidden"])
     for name in _FREE_FIELDS:
         data.pop(name)
     return data

@@ -1,33 +1,63 @@
-"""The training configuration: one small dataclass for every algorithm and baseline."""
+"""The training configuration: what every algorithm shares (:class:`TrainConfig`), and the
+ε-greedy fields of the discrete ones. Each algorithm's own node subclasses it in its module
+(:mod:`torchrl_automaton.trainers.algorithms`); ``conf/algo/<name>.yaml`` is that node.
+"""
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
-__all__ = ["ALGOS", "BASELINES", "MAX_SEED", "TrainConfig"]
+from torchrl_automaton.trainers.registry import algorithm
+
+__all__ = ["BASELINES", "MAX_SEED", "EpsilonGreedyConfig", "TrainConfig", "check_fields", "check_hidden"]
 
 #: the largest seed: numpy's generators take seeds below 2**32, and runs add frame counts to it
 MAX_SEED = 2**31 - 1
 
-#: valid :attr:`TrainConfig.algo` values
-ALGOS: tuple[str, ...] = ("qlearning", "dqn", "ddpg", "td3")
 #: valid :attr:`TrainConfig.baseline` values
 BASELINES: tuple[str, ...] = ("distill", "no_distill", "no_automaton", "qas", "crm")
 
-_DISCRETE = ("qlearning", "dqn")
+
+def check_fields(cfg, ints: tuple[str, ...] = (), positive_ints: tuple[str, ...] = (),
+                 reals: tuple[str, ...] = (), unit: tuple[str, ...] = ()) -> None:
+    """Type and range checks of ``cfg``'s named fields, with errors naming the field."""
+    name_of = type(cfg).__name__
+    for name in positive_ints + ints:
+        value = getattr(cfg, name)
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise TypeError(f"{name_of}.{name} must be an int, got {type(value).__name__}")
+        if value < (1 if name in positive_ints else 0):
+            raise ValueError(f"{name_of}.{name} must be {'>= 1' if name in positive_ints else '>= 0'}, got {value}")
+    for name in reals + unit:
+        value = getattr(cfg, name)
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise TypeError(f"{name_of}.{name} must be a real number, got {type(value).__name__}")
+        if not math.isfinite(value):
+            raise ValueError(f"{name_of}.{name} must be finite, got {value}")
+        if name in unit and not 0.0 <= value <= 1.0:
+            raise ValueError(f"{name_of}.{name} must lie in [0, 1], got {value}")
+
+
+def check_hidden(cfg) -> None:
+    if not cfg.hidden or not all(isinstance(h, int) and not isinstance(h, bool) and h > 0 for h in cfg.hidden):
+        raise ValueError(f"{type(cfg).__name__}.hidden must be a non-empty sequence of positive ints, got "
+                         f"{cfg.hidden!r}")
 
 
 @dataclass
 class TrainConfig:
-    """Hyperparameters of :func:`~torchrl_automaton.trainers.train` (teacher and student alike).
+    """Hyperparameters of :func:`~torchrl_automaton.trainers.train` that every algorithm reads
+    (teacher and student alike); an algorithm's config subclasses it with its own fields
+    (``QLearningConfig``, ``DQNConfig``, ``DDPGConfig``, ``TD3Config``).
 
     Frames are env steps summed over the batch (``num_envs`` rows make ``num_envs`` frames per
     env step). After every collection of ``frames_per_batch`` frames (once
     ``init_random_frames`` have been collected) the loop makes ``utd`` gradient steps.
 
     Attributes:
-        algo: ``"qlearning"`` (table over ``(position, ω)``), ``"dqn"``, ``"ddpg"`` or ``"td3"``.
+        algo: the algorithm's registered name (``"qlearning"``, ``"dqn"``, ``"ddpg"``, ``"td3"``);
+            each config class has its own.
         baseline: what the agent sees and is trained on (see :func:`make_agent_env`):
             ``"distill"``/``"no_distill"``/``"crm"`` — env ⊗ DFA with the product reward;
             ``"no_automaton"`` — raw observation, env reward; ``"qas"`` — observation ⊕
@@ -40,37 +70,25 @@ class TrainConfig:
             (``utd`` is then the number of passes); with ``batch_size=1`` this is online Q-learning.
         utd: gradient steps (or passes, without replay) per collection.
         lr: learning rate (for ``qlearning`` the tabular α).
-        gamma: discount (also the AutomatonTransform shaping γ when the loop builds the env).
-        eps_init, eps_end, eps_frames: ε-greedy annealing (discrete) over ``eps_frames`` frames.
-        noise: continuous exploration, ``"gaussian"`` (independent per step) or ``"ou"``
-            (Ornstein–Uhlenbeck, temporally correlated, reset at every episode start).
-        noise_sigma_init, noise_sigma_end, noise_frames: the noise scale σ, annealed linearly
-            over ``noise_frames`` frames (OU: the process's σ times an annealed factor 1 → end/init).
-        ou_theta: the OU mean-reversion rate (time step 0.01, TorchRL's; larger θ forgets sooner).
-        actor_penalty: DDPG/TD3: weight of the squared pre-tanh actor output added to the actor
-            loss, which keeps the actor out of tanh saturation (0: plain TorchRL loss).
+        gamma: discount (also the product reward's shaping γ when the loop builds the env).
         target_update: ``"hard"`` (every ``hard_update_period`` gradient steps), ``"soft"``
             (Polyak ``tau``) or ``"none"`` (target = online network; what ``qlearning`` uses).
-        double_dqn: double DQN target (``dqn`` only).
-        q_init: initial value of every Q-table entry (``qlearning``; > 0 is optimistic exploration).
-        hidden: hidden layer widths of the MLPs.
-        policy_delay, policy_noise, noise_clip: TD3.
         eval_every: frames between greedy evaluations (0: only at the end).
         eval_episodes: M, the eval env's batch size (one episode per row).
         seed: seeds torch, the training env and the eval env (eval env uses ``seed + 1``).
         progress: show a tqdm progress bar.
 
     Example:
-        >>> cfg = TrainConfig(algo="dqn", total_frames=1000)
-        >>> cfg.validate().algo
+        >>> from torchrl_automaton.trainers import DQNConfig
+        >>> DQNConfig(total_frames=1000).validate().algo
         'dqn'
-        >>> TrainConfig(algo="ppo").validate()
+        >>> TrainConfig(algo="dqn").validate()
         Traceback (most recent call last):
         ...
-        ValueError: TrainConfig.algo must be one of ('qlearning', 'dqn', 'ddpg', 'td3'), got 'ppo'
+        TypeError: TrainConfig holds the fields every algorithm shares; algo='dqn' is configured by DQNConfig
     """
 
-    algo: str = "dqn"
+    algo: str = ""
     baseline: str = "no_distill"
     total_frames: int = 10_000
     frames_per_batch: int = 64
@@ -82,24 +100,9 @@ class TrainConfig:
     utd: int = 1
     lr: float = 1e-3
     gamma: float = 0.99
-    eps_init: float = 1.0
-    eps_end: float = 0.05
-    eps_frames: int = 5_000
-    noise_sigma_init: float = 0.5
-    noise_sigma_end: float = 0.1
-    noise_frames: int = 20_000
-    noise: str = "gaussian"
-    ou_theta: float = 0.15
-    actor_penalty: float = 0.0
     target_update: str = "hard"
     hard_update_period: int = 200
     tau: float = 0.005
-    double_dqn: bool = False
-    q_init: float = 0.0
-    hidden: tuple[int, ...] = field(default_factory=lambda: (64, 64))
-    policy_delay: int = 2
-    policy_noise: float = 0.2
-    noise_clip: float = 0.5
     eval_every: int = 0
     eval_episodes: int = 16
     seed: int = 0
@@ -108,60 +111,42 @@ class TrainConfig:
     @property
     def discrete(self) -> bool:
         """Whether the algorithm acts in a discrete action space."""
-        return self.algo in _DISCRETE
+        return algorithm(self.algo).discrete
 
     def validate(self) -> TrainConfig:
         """Check every field; raise ``ValueError``/``TypeError`` naming the bad one. Returns ``self``."""
-        if self.algo not in ALGOS:
-            raise ValueError(f"TrainConfig.algo must be one of {ALGOS}, got {self.algo!r}")
+        spec = algorithm(self.algo, f"{type(self).__name__}.algo")
+        if type(self) is not spec.config:
+            raise TypeError(f"{type(self).__name__} holds the fields every algorithm shares; algo={self.algo!r} is "
+                            f"configured by {spec.config.__name__}")
         if self.baseline not in BASELINES:
             raise ValueError(f"TrainConfig.baseline must be one of {BASELINES}, got {self.baseline!r}")
-        if self.noise not in ("gaussian", "ou"):
-            raise ValueError(f"TrainConfig.noise must be 'gaussian' or 'ou', got {self.noise!r}")
         if self.target_update not in ("hard", "soft", "none"):
             raise ValueError(f"TrainConfig.target_update must be 'hard', 'soft' or 'none', got {self.target_update!r}")
-        positive = ("total_frames", "frames_per_batch", "num_envs", "buffer_size", "batch_size", "utd",
-                    "hard_update_period", "eval_episodes", "policy_delay")
-        non_negative = ("init_random_frames", "eps_frames", "noise_frames", "eval_every")
-        for name in positive + non_negative:
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int):
-                raise TypeError(f"TrainConfig.{name} must be an int, got {type(value).__name__}")
-            if value < (1 if name in positive else 0):
-                raise ValueError(f"TrainConfig.{name} must be {'>= 1' if name in positive else '>= 0'}, got {value}")
+        check_fields(self, ints=("init_random_frames", "eval_every"),
+                     positive_ints=("total_frames", "frames_per_batch", "num_envs", "buffer_size", "batch_size", "utd",
+                                    "hard_update_period", "eval_episodes"),
+                     reals=("lr",), unit=("gamma", "tau"))
         if self.frames_per_batch % self.num_envs:
             raise ValueError(f"TrainConfig.frames_per_batch ({self.frames_per_batch}) must be a multiple of "
                              f"num_envs ({self.num_envs}): the collector steps all rows together")
-        for name in ("lr", "gamma", "eps_init", "eps_end", "noise_sigma_init", "noise_sigma_end", "tau",
-                     "policy_noise", "noise_clip", "q_init", "ou_theta", "actor_penalty"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise TypeError(f"TrainConfig.{name} must be a real number, got {type(value).__name__}")
-            if not math.isfinite(value):
-                raise ValueError(f"TrainConfig.{name} must be finite, got {value}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed <= MAX_SEED:
             raise ValueError(f"TrainConfig.seed must be an int in [0, {MAX_SEED}], got {self.seed!r}")
         if not self.lr > 0:
             raise ValueError(f"TrainConfig.lr must be > 0, got {self.lr}")
-        for name in ("gamma", "eps_init", "eps_end", "tau"):
-            if not 0.0 <= getattr(self, name) <= 1.0:
-                raise ValueError(f"TrainConfig.{name} must lie in [0, 1], got {getattr(self, name)}")
-        if not self.actor_penalty >= 0:
-            raise ValueError(f"TrainConfig.actor_penalty must be >= 0, got {self.actor_penalty}")
-        if self.actor_penalty and self.discrete:
-            raise ValueError(f"TrainConfig.actor_penalty applies to algo='ddpg'/'td3' only, got algo={self.algo!r}")
-        if not self.ou_theta > 0:
-            raise ValueError(f"TrainConfig.ou_theta must be > 0, got {self.ou_theta}")
-        if self.noise == "ou" and not self.noise_sigma_init > 0:
-            raise ValueError(f"TrainConfig.noise_sigma_init must be > 0 with noise='ou', got {self.noise_sigma_init}")
-        if not self.hidden or not all(isinstance(h, int) and not isinstance(h, bool) and h > 0 for h in self.hidden):
-            raise ValueError(f"TrainConfig.hidden must be a non-empty sequence of positive ints, got {self.hidden!r}")
-        if self.double_dqn and self.algo != "dqn":
-            raise ValueError(f"TrainConfig.double_dqn applies to algo='dqn' only, got algo={self.algo!r}")
-        if self.algo == "qlearning" and self.target_update == "soft":
-            raise ValueError("TrainConfig.target_update='soft' is not tabular Q-learning; use 'none' "
-                             "(target = online) or 'hard' for algo='qlearning'")
-        if self.algo in ("ddpg", "td3") and self.target_update == "none":
-            raise ValueError(f"TrainConfig.target_update must be 'soft' or 'hard' for algo={self.algo!r} "
-                             "(its loss always keeps target networks), got 'none'")
+        return self
+
+
+@dataclass
+class EpsilonGreedyConfig(TrainConfig):
+    """The discrete algorithms' ε-greedy exploration: ε anneals linearly from ``eps_init`` to
+    ``eps_end`` over ``eps_frames`` frames."""
+
+    eps_init: float = 1.0
+    eps_end: float = 0.05
+    eps_frames: int = 5_000
+
+    def validate(self) -> EpsilonGreedyConfig:
+        super().validate()
+        check_fields(self, ints=("eps_frames",), unit=("eps_init", "eps_end"))
         return self
