@@ -18,7 +18,7 @@ from torchrl.modules import AdditiveGaussianModule, EGreedyModule, OrnsteinUhlen
 
 from torchrl_automaton.envs import make_env
 from torchrl_automaton.trainers import QLearningConfig, TabularQ, TrainConfig, build_agent, make_agent_env
-from torchrl_automaton.trainers.builders import TableAgent
+from torchrl_automaton.trainers.algorithms.qlearning import TableAgent
 from torchrl_automaton.trainers.loop import anneal
 
 torch.set_num_threads(1)
@@ -231,7 +231,7 @@ def test_fused_exploration_policy_writes_what_the_module_chain_writes(eps):
     from tensordict.nn import TensorDictSequential
     from torchrl.envs import ExplorationType, set_exploration_type
 
-    from torchrl_automaton.trainers.builders import TableExplorationPolicy
+    from torchrl_automaton.trainers.algorithms.qlearning import TableExplorationPolicy
 
     cfg = QLearningConfig(target_update="none", lr=0.5, eps_init=eps, eps_end=eps)
     agent = _agent(cfg)
