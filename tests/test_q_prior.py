@@ -16,7 +16,7 @@ torch.set_num_threads(1)
 
 def dqn_agent(target_update="soft", algo="dqn"):
     torch.manual_seed(0)
-    cfg = algorithm(algo).config(target_update=target_update, hidden=(64, 64))
+    cfg = algorithm(algo).config(target_update=target_update, **({"hidden": (64, 64)} if algo == "dqn" else {}))
     base = make_env("dungeon_quest", batch_size=[2], seed=0)
     env = make_agent_env(base, cfg, base.task_dfa())
     return build_agent(env, cfg), base

@@ -115,8 +115,8 @@ def test_actor_penalty_adds_the_squared_pre_activation_when_the_actor_updates():
         critic_only = float(agent.loss(batch.clone())["loss_qvalue"])
         torch.manual_seed(2)
         assert agent.update(batch.clone(), step=1) == pytest.approx(critic_only, rel=1e-6)  # no penalty
-    with pytest.raises(ValueError, match="actor_penalty"):
-        DQNConfig(actor_penalty=0.1).validate()
+    with pytest.raises(TypeError, match="actor_penalty"):
+        DQNConfig(actor_penalty=0.1)  # an actor-critic field
 
 
 # ---------------------------------------------------------------- determinism
@@ -383,7 +383,7 @@ def test_csv_logger(tmp_path):
     ("td3", "target_update", "none", ValueError), ("td3", "policy_delay", 0, ValueError),
 ])
 def test_bad_config_names_field(algo, field, value, error):
-    cfg = algorithm(algo).config(num_envs=4, **{field: value})
+    cfg = algorithm(algo).config(**{"num_envs": 4, field: value})
     with pytest.raises(error, match=field):
         cfg.validate()
 
@@ -538,9 +538,9 @@ def _round_trip_agent(algo: str, distill: bool, seed: int):
     from torchrl_automaton.objectives import AutomatonQ, DistillationDQNLoss, DistillationTD3Loss
 
     continuous = algo in ("ddpg", "td3")
-    cfg = algorithm(algo).config(baseline="distill" if distill else "no_distill", eps_frames=100, noise_frames=100,
-                      **({"target_update": "soft"} if continuous else {"target_update": "hard",
-                                                                      "hard_update_period": 3}))
+    schedule = {"target_update": "soft", "noise_frames": 100} if continuous else {
+        "target_update": "hard", "hard_update_period": 3, "eps_frames": 100}
+    cfg = algorithm(algo).config(baseline="distill" if distill else "no_distill", **schedule)
     base = make_env("dungeon_quest_continuous" if continuous else "dungeon_quest",
                     role="student" if continuous else "teacher", batch_size=[4], seed=0)
     dfa = base.task_dfa()

@@ -42,11 +42,12 @@ def make_agent_env(env: EnvBase, cfg: TrainConfig, dfa: DFA | None = None, *, ad
 
     Example:
         >>> from torchrl_automaton.envs import make_env
+        >>> from torchrl_automaton.trainers import DQNConfig
         >>> base = make_env("dungeon_quest", role="teacher", batch_size=[2])
-        >>> env = make_agent_env(base, TrainConfig(baseline="no_distill"), base.task_dfa())
+        >>> env = make_agent_env(base, DQNConfig(baseline="no_distill"), base.task_dfa())
         >>> "automaton_onehot" in env.observation_spec.keys()
         True
-        >>> make_agent_env(base, TrainConfig(baseline="crm"))
+        >>> make_agent_env(base, DQNConfig(baseline="crm"))
         Traceback (most recent call last):
         ...
         ValueError: baseline 'crm' needs a dfa (a learned one, or env.task_dfa() for the ground truth)
@@ -72,8 +73,9 @@ def find_automaton_transform(env: EnvBase) -> AutomatonTransform | None:
 
     Example:
         >>> from torchrl_automaton.envs import make_env
+        >>> from torchrl_automaton.trainers import DQNConfig
         >>> base = make_env("dungeon_quest", role="teacher")
-        >>> find_automaton_transform(make_agent_env(base, TrainConfig(), base.task_dfa())).num_states
+        >>> find_automaton_transform(make_agent_env(base, DQNConfig(), base.task_dfa())).num_states
         8
     """
     return next((t for t in reversed(_transform_chain(env)) if isinstance(t, AutomatonTransform)), None)

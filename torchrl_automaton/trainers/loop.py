@@ -227,8 +227,8 @@ def train(
     Example:
         >>> import torch
         >>> from torchrl_automaton.envs import make_env
-        >>> from torchrl_automaton.trainers import TrainConfig, make_agent_env, train
-        >>> cfg = TrainConfig(algo="qlearning", target_update="none", replay=False, batch_size=1,
+        >>> from torchrl_automaton.trainers import QLearningConfig, make_agent_env, train
+        >>> cfg = QLearningConfig(target_update="none", replay=False, batch_size=1,
         ...                   lr=0.5, total_frames=64, frames_per_batch=16, num_envs=4, eval_episodes=2)
         >>> def env_fn(batch_size, seed):
         ...     base = make_env("dungeon_quest", role="teacher", batch_size=[batch_size], seed=seed)
