@@ -2,6 +2,11 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+from pathlib import Path
+
 import gymnasium
 import numpy as np
 import pytest
@@ -10,9 +15,18 @@ from gymnasium.utils.env_checker import check_env
 from torchrl.envs import GymEnv
 from torchrl.envs.utils import check_env_specs, step_mdp
 
-from torchrl_automaton.envs import ENV_NAMES, GYM_IDS, AutomatonGymEnv, gym_id, make_env
+from torchrl_automaton.envs import ENV_NAMES, GYM_IDS, GYM_NAMES, AutomatonGymEnv, gym_id, make_env, registered_envs
+from torchrl_automaton.envs.officeworld import xy_to_cell
 
 torch.set_num_threads(1)
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _fresh_python(code: str) -> subprocess.CompletedProcess:
+    """``code`` in a new interpreter (nothing imported yet) that imports this checkout."""
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
+    return subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True, text=True,
+                          timeout=120)
 
 
 def test_every_env_and_role_is_registered():
@@ -22,6 +36,34 @@ def test_every_env_and_role_is_registered():
     assert "torchrl_automaton/OfficeWorldTeacher-v0" in gymnasium.registry
     with pytest.raises(ValueError, match="valid names"):
         gym_id("nope")
+    with pytest.raises(ValueError, match="role must be 'student' or 'teacher'"):
+        gym_id("officeworld", "expert")
+    # one list of the domains: the registry's and the gymnasium ids'
+    assert tuple(GYM_NAMES) == ENV_NAMES == registered_envs()[:len(ENV_NAMES)]
+
+
+def test_gymnasium_make_with_the_module_prefix_imports_and_registers_the_package():
+    # gymnasium imports "torchrl_automaton" (the package only), then looks the id up
+    result = _fresh_python(
+        "import gymnasium\n"
+        "env = gymnasium.make('torchrl_automaton:torchrl_automaton/OfficeWorld-v0')\n"
+        "obs, info = env.reset(seed=0)\n"
+        "obs, reward, terminated, truncated, info = env.step(3)\n"
+        "print(obs.shape, int(info['position']), terminated)")
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert result.stdout.split() == ["(21,)", str(xy_to_cell(3, 1)), "False"]  # right, through the door
+
+
+def test_import_torchrl_automaton_registers_the_ids_without_importing_torchrl():
+    result = _fresh_python(
+        "import sys, gymnasium, torchrl_automaton\n"
+        "print(sorted(i for i in gymnasium.registry if i.startswith('torchrl_automaton/')))\n"
+        "print('torchrl' in sys.modules)")
+    assert result.returncode == 0, result.stderr[-3000:]
+    ids, torchrl_imported = result.stdout.splitlines()
+    assert ids == str(sorted(GYM_IDS)) and torchrl_imported == "False"
+    automata = _fresh_python("import sys, torchrl_automaton.automata\nprint('torchrl' in sys.modules)")
+    assert automata.returncode == 0 and automata.stdout.strip() == "False", automata.stderr[-3000:]
 
 
 @pytest.mark.parametrize("env_id", GYM_IDS)

@@ -1,10 +1,15 @@
 """torchrl-automaton: non-Markovian RL with learned task automata on TorchRL.
 
 Public names are imported lazily, so ``import torchrl_automaton.automata`` stays free of
-torchrl (the automata layer is a plain torch library).
+torchrl (the automata layer is a plain torch library). Importing the package registers the
+gymnasium ids ``torchrl_automaton/<Name>[Teacher]-v0`` by entry-point string (torchrl is
+imported only when ``gymnasium.make`` builds one), so gymnasium's
+``gymnasium.make("torchrl_automaton:torchrl_automaton/OfficeWorld-v0")`` finds them.
 """
 
 from importlib import import_module
+
+from torchrl_automaton._names import register_gym_envs
 
 __version__ = "0.1.0"
 
@@ -53,6 +58,8 @@ _EXPORTS = {
 }
 
 __all__ = sorted(_EXPORTS)
+
+register_gym_envs()
 
 
 def __getattr__(name: str):

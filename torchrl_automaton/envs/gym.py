@@ -3,8 +3,10 @@ labelled env (:func:`gym_labelled_env`: TorchRL's ``GymEnv`` + ``LabelingTransfo
 functions for ``position`` and ``success``).
 
 Ids are ``torchrl_automaton/<Name>-v0`` and ``torchrl_automaton/<Name>Teacher-v0`` with
-``<Name>`` in :data:`~torchrl_automaton.envs.registry.GYM_NAMES`; they are registered when
-:mod:`torchrl_automaton.envs` is imported. The step runs the same ``transition`` code (and
+``<Name>`` in :data:`~torchrl_automaton.envs.registry.GYM_NAMES`; ``import torchrl_automaton``
+registers them (:func:`register_gym_envs`, which imports no torchrl), so
+``gymnasium.make("torchrl_automaton:torchrl_automaton/OfficeWorld-v0")`` works from a bare
+interpreter. The step runs the same ``transition`` code (and
 lookup tables) as the batched env, on one agent.
 
 Observation: the batched env's ``observation`` vector (float32). Action: ``Discrete(4)`` for
@@ -30,28 +32,14 @@ from torchrl.data import Bounded, Categorical, Composite
 from torchrl.envs import Compose, DTypeCastTransform, GymEnv, SerialEnv, TransformedEnv
 from torchrl.envs.transforms import Transform
 
+from torchrl_automaton._names import gym_id, register_gym_envs
 from torchrl_automaton.automata import DFA
 from torchrl_automaton.envs.continuous import EXTENT, ContinuousEnv
-from torchrl_automaton.envs.registry import ENV_NAMES, GYM_NAMES, make_env
+from torchrl_automaton.envs.registry import make_env
 from torchrl_automaton.labelled_env import check_batch_size, check_env_protocol, check_time_limit
 from torchrl_automaton.transforms import LabelingTransform
 
 __all__ = ["AutomatonGymEnv", "LabelledGymEnv", "gym_id", "gym_labelled_env", "register_gym_envs"]
-
-NAMESPACE = "torchrl_automaton"
-
-
-def gym_id(name: str, role: str = "student") -> str:
-    """Gymnasium id of an env, e.g. ``gym_id("officeworld", "teacher")``.
-
-    Example:
-        >>> from torchrl_automaton.envs.gym import gym_id
-        >>> gym_id("officeworld"), gym_id("officeworld", "teacher")
-        ('torchrl_automaton/OfficeWorld-v0', 'torchrl_automaton/OfficeWorldTeacher-v0')
-    """
-    if name not in GYM_NAMES:
-        raise ValueError(f"unknown env name {name!r}; valid names: {', '.join(ENV_NAMES)}")
-    return f"{NAMESPACE}/{GYM_NAMES[name]}{'Teacher' if role == 'teacher' else ''}-v0"
 
 
 class AutomatonGymEnv(gymnasium.Env):
@@ -167,28 +155,6 @@ class AutomatonGymEnv(gymnasium.Env):
             "task_state": np.int64(task_state.item()),
             "task_flags": self.dynamics.flags_of(task_state).view(-1).numpy().copy(),
         }
-
-
-def register_gym_envs() -> list[str]:
-    """Register every env and role with gymnasium (idempotent); returns the ids.
-
-    Example:
-        >>> from torchrl_automaton.envs.gym import register_gym_envs
-        >>> "torchrl_automaton/BuildingBridgeTeacher-v0" in register_gym_envs()
-        True
-    """
-    ids = []
-    for name in ENV_NAMES:
-        for role in ("student", "teacher"):
-            env_id = gym_id(name, role)
-            if env_id not in gymnasium.registry:
-                gymnasium.register(
-                    id=env_id,
-                    entry_point="torchrl_automaton.envs.gym:AutomatonGymEnv",
-                    kwargs={"name": name, "role": role},
-                )
-            ids.append(env_id)
-    return ids
 
 
 class _EntryTransform(Transform):

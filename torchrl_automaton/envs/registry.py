@@ -19,8 +19,8 @@ from dataclasses import dataclass
 import torch
 from torchrl.envs import EnvBase
 
+from torchrl_automaton._names import ENV_NAMES, GYM_NAMES, ROLES, check_role
 from torchrl_automaton.envs import blind_craftsman, building_bridge, continuous, dungeon_quest, officeworld
-from torchrl_automaton.envs._roles import ROLES, check_role
 from torchrl_automaton.labelled_env import check_env_protocol
 
 __all__ = ["ENV_NAMES", "GYM_NAMES", "env_factory", "env_roles", "load_factory", "make_env", "register_env",
@@ -213,19 +213,10 @@ def _describe(factory: EnvFactory) -> str:
     return f"{module.rpartition('.')[2]}.{getattr(factory, '__qualname__', type(factory).__name__)}"
 
 
-for _name, _factory in (("dungeon_quest", dungeon_quest.make), ("dungeon_quest_continuous", continuous.make),
-                        ("blind_craftsman", blind_craftsman.make), ("officeworld", officeworld.make),
-                        ("building_bridge", building_bridge.make)):
-    register_env(_name, _factory, roles=ROLES)
-
-#: the five benchmark domains (what :func:`registered_envs` holds before any user registration)
-ENV_NAMES: tuple[str, ...] = registered_envs()
-
-#: gymnasium id stems: ``torchrl_automaton/<stem>-v0`` (student), ``<stem>Teacher-v0`` (teacher)
-GYM_NAMES: dict[str, str] = {
-    "dungeon_quest": "DungeonQuest",
-    "dungeon_quest_continuous": "DungeonQuestContinuous",
-    "blind_craftsman": "BlindCraftsman",
-    "officeworld": "OfficeWorld",
-    "building_bridge": "BuildingBridge",
-}
+_DOMAINS = {"dungeon_quest": dungeon_quest.make, "dungeon_quest_continuous": continuous.make,
+            "blind_craftsman": blind_craftsman.make, "officeworld": officeworld.make,
+            "building_bridge": building_bridge.make}
+# ENV_NAMES (the five domains, in this order) and GYM_NAMES live in torchrl_automaton._names, which
+# `import torchrl_automaton` reads to register the gymnasium ids without importing torchrl.
+for _name in ENV_NAMES:
+    register_env(_name, _DOMAINS[_name], roles=ROLES)
