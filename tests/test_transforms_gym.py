@@ -13,7 +13,7 @@ import pytest
 import torch
 from gymnasium import spaces
 from torchrl.envs import Compose, GymEnv, GymWrapper, SerialEnv, TransformedEnv
-from torchrl.envs.utils import check_env_specs, step_mdp
+from torchrl.envs.utils import check_env_specs
 
 from torchrl_automaton.automata import DFA
 from torchrl_automaton.transforms import AutomatonTransform, LabelingTransform
@@ -126,53 +126,6 @@ def test_gym_discrete_label_arrives_one_hot_and_is_read_as_such():
         TransformedEnv(GymWrapper(SymbolEnv(3)), AutomatonTransform(DFA([[0] * 4], [False]))).observation_spec  # noqa: B018
 
 
-# ------------------------------------------------------------------ MiniGrid DoorKey
-def test_minigrid_doorkey_key_door_goal():
-    doorkey = load_example("minigrid_doorkey")
-    env = doorkey.make_env(size=5)
-    check_env_specs(env)
-    td = env.reset()
-    grid = env.base_env._env.unwrapped
-
-    def stand_facing(kind: str) -> None:
-        """Teleport the agent next to the first ``kind`` object, facing it (MiniGrid's dirs:
-        0 = +x, 1 = +y, 2 = -x, 3 = -y), so that one action interacts with it."""
-        target = next((x, y) for x in range(grid.width) for y in range(grid.height)
-                      if grid.grid.get(x, y) is not None and grid.grid.get(x, y).type == kind)
-        for direction, (dx, dy) in enumerate([(1, 0), (0, 1), (-1, 0), (0, -1)]):
-            cell = grid.grid.get(target[0] - dx, target[1] - dy)
-            if cell is None or cell.can_overlap():
-                grid.agent_pos, grid.agent_dir = (target[0] - dx, target[1] - dy), direction
-                return
-        raise AssertionError(f"no free cell next to the {kind}")
-
-    pickup, toggle, forward = 3, 5, 2
-    seen = []
-    for kind, action in (("key", pickup), ("door", toggle), ("goal", forward)):
-        stand_facing(kind)
-        td["action"] = torch.eye(7, dtype=torch.long)[action]
-        td = env.step(td)
-        seen.append((int(td["next", "label"]), int(td["next", "automaton_state"]), bool(td["next", "done"])))
-        final_reward, env_reward = float(td["next", "reward"]), float(td["next", "env_reward"])
-        td = step_mdp(td)
-    assert seen == [(1, 1, False), (2, 2, False), (3, 3, True)]
-    assert final_reward == 1.0 and 0 < env_reward < 1  # MiniGrid pays 1 − 0.9·steps/max_steps
-
-
-def test_doorkey_progress_reads_the_grid():
-    doorkey = load_example("minigrid_doorkey")
-    grid = torch.ones(2, 5, 5, 3, dtype=torch.uint8)  # "empty" everywhere
-    grid[:, 1, 1, 0] = doorkey.KEY
-    grid[:, 2, 2, 0], grid[:, 2, 2, 2] = doorkey.DOOR, 2  # locked
-    grid[:, 3, 3, 0] = doorkey.GOAL
-    grid[1, 1, 1, 0] = 1  # row 1: the key is gone (carried)
-    assert doorkey.progress(grid).tolist() == [0, 1]
-    grid[1, 2, 2, 2] = doorkey.OPEN
-    assert doorkey.progress(grid).tolist() == [0, 2]
-    grid[1, 3, 3, 0] = 10  # the agent stands on the goal
-    assert doorkey.progress(grid).tolist() == [0, 3]
-
-
 # ------------------------------------------------------------------ LabelingTransform contract
 def test_labeling_transform_validates_fn_output():
     def env(fn, **kw):
@@ -250,11 +203,8 @@ def test_documented_recipe_runs_as_written(document):
         exec(compile(block, document, "exec"), namespace)  # noqa: S102  (running the docs is the test)
 
 
-@pytest.mark.parametrize("name, argv", [("frozenlake_automaton", ["--episodes", "2"]),
-                                        ("minigrid_doorkey", ["--episodes", "1"])])
-def test_examples_run(name, argv, monkeypatch, capsys):
-    monkeypatch.setattr(sys, "argv", [name, *argv])
-    load_example(name).main()
-    out = capsys.readouterr().out
-    assert ("relabelling reproduces the online automaton states and rewards: True" in out
-            if name == "frozenlake_automaton" else "furthest progress" in out)
+def test_frozenlake_example_runs(monkeypatch, capsys):
+    # examples/doorkey/doorkey_env.py's script is run by tests/test_example_doorkey.py
+    monkeypatch.setattr(sys, "argv", ["frozenlake_automaton", "--episodes", "2"])
+    frozenlake.main()
+    assert "relabelling reproduces the online automaton states and rewards: True" in capsys.readouterr().out

@@ -30,9 +30,12 @@ def read_csv(path: Path) -> list[dict[str, float]]:
         return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
 
 
-def compose(*overrides):
+def compose(*overrides, config_dir: Path | None = None):
     """The run's config as Hydra composes it for the command line, and the script's module (its
-    ``run_pipeline``; the schema is ``torchrl_automaton.pipeline.config``'s, registered on import)."""
+    ``run_pipeline``; the schema is ``torchrl_automaton.pipeline.config``'s, registered on import).
+
+    ``config_dir``: what ``train.py --config-dir DIR`` adds, another config dir on the search path
+    (its ``env/NAME.yaml`` is then an ``env=NAME`` choice)."""
     from hydra import compose as hydra_compose
     from hydra import initialize_config_dir
 
@@ -41,8 +44,10 @@ def compose(*overrides):
         spec = importlib.util.spec_from_file_location("train_script", SCRIPT)
         module = sys.modules["train_script"] = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(module)
+    # hydra.searchpath is how a compose call gets what --config-dir gives the command line
+    search = [] if config_dir is None else [f"hydra.searchpath=[file://{Path(config_dir).resolve()}]"]
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
-        return module, hydra_compose("train", overrides=list(overrides))
+        return module, hydra_compose("train", overrides=[*search, *overrides])
 
 
 def error_text(err: BaseException) -> str:
@@ -53,7 +58,8 @@ def error_text(err: BaseException) -> str:
     return "\n".join(text)
 
 
-def run_pipeline(out: Path, *overrides: str) -> dict:
-    """The tiny run with ``overrides``, in-process (``train.py``'s ``run_pipeline``) into ``out``."""
-    module, cfg = compose(*TINY, *overrides)
+def run_pipeline(out: Path, *overrides: str, config_dir: Path | None = None) -> dict:
+    """The tiny run with ``overrides`` (and ``config_dir``, as :func:`compose`), in-process
+    (``train.py``'s ``run_pipeline``) into ``out``."""
+    module, cfg = compose(*TINY, *overrides, config_dir=config_dir)
     return module.run_pipeline(cfg, out)
