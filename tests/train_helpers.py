@@ -30,16 +30,21 @@ def read_csv(path: Path) -> list[dict[str, float]]:
         return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
 
 
-def compose(*overrides):
+def compose(*overrides, config_dir: Path | None = None):
     """The run's config as Hydra composes it for the command line (the schema is
-    ``torchrl_automaton.pipeline.config``'s, registered on import)."""
+    ``torchrl_automaton.pipeline.config``'s, registered on import).
+
+    ``config_dir``: what ``train.py --config-dir DIR`` adds, another config dir on the search path
+    (its ``env/NAME.yaml`` is then an ``env=NAME`` choice)."""
     from hydra import compose as hydra_compose
     from hydra import initialize_config_dir
 
     import torchrl_automaton.pipeline.config  # noqa: F401  (registers the schema)
 
+    # hydra.searchpath is how a compose call gets what --config-dir gives the command line
+    search = [] if config_dir is None else [f"hydra.searchpath=[file://{Path(config_dir).resolve()}]"]
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
-        return hydra_compose("train", overrides=list(overrides))
+        return hydra_compose("train", overrides=[*search, *overrides])
 
 
 def error_text(err: BaseException) -> str:
@@ -50,8 +55,9 @@ def error_text(err: BaseException) -> str:
     return "\n".join(text)
 
 
-def run_pipeline(out: Path, *overrides: str) -> dict:
-    """The tiny run with ``overrides``, in-process (``torchrl_automaton.pipeline.run``) into ``out``."""
+def run_pipeline(out: Path, *overrides: str, config_dir: Path | None = None) -> dict:
+    """The tiny run with ``overrides`` (and ``config_dir``, as :func:`compose`), in-process
+    (``torchrl_automaton.pipeline.run``) into ``out``."""
     from torchrl_automaton.pipeline import run as pipeline_run
 
-    return pipeline_run(compose(*TINY, *overrides), out)
+    return pipeline_run(compose(*TINY, *overrides, config_dir=config_dir), out)
