@@ -211,7 +211,7 @@ def student(cfg: Config, dfa: DFA | None, *, teacher: TeacherFile | None = None,
         figures.update(_fit_network_prior(cfg, agent, env, teacher, surrogate, dataset, dfa))
     trained = train(env, student_cfg, eval_env=student_env(student_cfg.eval_episodes, student_cfg.seed + 1, False),
                     agent=agent, logger=logger, description="student", checkpoint_path=checkpoint_path,
-                    checkpoint_every=cfg.checkpoint_every, resume=resume)
+                    checkpoint_every=cfg.checkpoint_every if checkpoint_path is not None else 0, resume=resume)
     return Student(loss=trained.agent.loss.state_dict(), config=dataclasses.asdict(student_cfg),
                    metrics=trained.metrics, figures=figures)
 
