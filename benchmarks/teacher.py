@@ -6,7 +6,7 @@ the surrogate's optimum from each ``summary.json`` and the teacher stage's secon
 ``timings.json``. The anchor of each row is the surrogate's own optimum (``success_optimal``).
 
     python benchmarks/teacher.py                        # 4 domains × 2 sources × 2 teachers × 3 seeds
-    python benchmarks/teacher.py --seeds 1 --envs officeworld --extra env.step_cost=0.02
+    python benchmarks/teacher.py --seeds 1 --envs officeworld --extra reward.step_cost=0.02
 """
 
 from __future__ import annotations

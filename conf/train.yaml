@@ -13,7 +13,7 @@ baseline: automaton       # automaton (env ⊗ DFA) | crm | no_automaton | qas
 distill: true             # transfer the teacher's knowledge to the student (baseline=automaton or crm)
 transfer: paper           # paper (§4.3: Q_avg blend + init) | lifted (teacher table through φ_s as the start) | advice (Φ = V_T(φ_s(s), ω) in the reward); lifted/advice need env.surrogate_source=student_abstracted
 transfer_epsilon: null    # ε at the start of a student that starts from the teacher's values (null: algo.eps_init)
-student_reward: product   # product (DFA product reward, env.shaping/step_cost) | env (the env's own reward, ω in the state; transfer=paper)
+student_reward: product   # product (the DFA product reward: reward.*) | env (the env's own reward, ω in the state; transfer=paper)
 distill_rho: 0.99         # transfer=paper: β = ρ^η, the teacher's weight decays with the student's visits of (ω, σ)
 distill_rho_per: sample   # transfer=paper: ρ decays β per sampled replay entry (the reference's) | visit (per env frame: ρ^(1/samples per frame) per sample)
 distill_init: true        # transfer=paper: start from the teacher: qlearning table from Q_avg, ddpg/td3 critic+actor prior, dqn Q prior (student_abstracted only)

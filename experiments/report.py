@@ -33,11 +33,11 @@ from collections import Counter, defaultdict
 from pathlib import Path
 
 import numpy as np
-from omegaconf import OmegaConf
+from omegaconf import DictConfig, OmegaConf
 
 from torchrl_automaton._atomic import write_atomic
 from torchrl_automaton.pipeline import source_role
-from torchrl_automaton.pipeline.config import Config
+from torchrl_automaton.pipeline.config import Config, run_identity
 from torchrl_automaton.trainers.curves import ROWS, plot_bands
 
 RESAMPLES = 2000
@@ -64,6 +64,7 @@ def bootstrap_ci(strata: list[np.ndarray], statistic=iqm, rng_seed: int = 0) -> 
     return float(statistic(pooled)), float(np.percentile(stats, 2.5)), float(np.percentile(stats, 97.5))
 
 
+REWARD_DEFAULT = "/reward@_global_.reward"  # how an env yaml chooses its reward option
 ENV_CONF = Path(__file__).resolve().parents[1] / "conf" / "env"
 
 
@@ -79,6 +80,20 @@ def env_setting(env: str, key: str) -> float:
     default = getattr(train_schema().env, key)
     path = ENV_CONF / f"{env}.yaml"
     return float(OmegaConf.load(path).get(key, default)) if path.exists() else default
+
+
+@functools.lru_cache(maxsize=None)
+def env_reward_setting(env: str, key: str) -> float:
+    """The product-reward coefficient ``key`` of the reward option an env's config chooses
+    (``RewardConfig``'s default where it chooses none or the option sets none)."""
+    default = getattr(train_schema().reward, key)
+    path = ENV_CONF / f"{env}.yaml"
+    choices = [entry[REWARD_DEFAULT] for entry in (OmegaConf.load(path).get("defaults", []) if path.exists() else [])
+               if isinstance(entry, DictConfig) and REWARD_DEFAULT in entry]
+    if not choices:
+        return default
+    option = OmegaConf.load(ENV_CONF.parent / "reward" / f"{choices[0]}.yaml") or {}
+    return float(option.get(key, default))
 
 
 def method_name(config: dict) -> str:
@@ -117,12 +132,12 @@ def method_name(config: dict) -> str:
         variants.append("env reward")
     if config["distill"] and config.get("transfer_epsilon") is not None:
         variants.append(f"ε₀={config['transfer_epsilon']}")
-    if not config["env"].get("shaping", defaults.env.shaping):
+    # the reward node (runs stored before it: the env node's coefficients, k = 1 before it existed)
+    reward = {**OmegaConf.to_container(defaults.reward), **run_identity(config)["reward"]}
+    if not reward["shaping"]:
         variants.append("no shaping")
-    # runs made before shaping_scale existed had k = 1; name a k other than the env's default
-    elif (scale := config["env"].get("shaping_scale", defaults.env.shaping_scale)) != env_setting(
-            config["env"].get("name", ""), "shaping_scale"):
-        variants.append(f"shaping ×{scale:g}")
+    elif reward["shaping_scale"] != env_reward_setting(config["env"].get("name", ""), "shaping_scale"):
+        variants.append(f"shaping ×{reward['shaping_scale']:g}")
     return name + (f" ({', '.join(variants)})" if variants else "")
 
 

@@ -63,11 +63,11 @@ part() {
         continuous_ddpg) methods "$1" dungeon_quest_continuous ddpg "$FIVE" ;;
         ablations)  # why distillation helps or not: teacher quality, reward shaping, β schedule, the prior
             multirun "$1/teacher_alpha" env=dungeon_quest algo=qlearning seed="$TEN" distill=true env.teacher_lr=0.5
-            multirun "$1/sparse" env=dungeon_quest,officeworld algo=qlearning seed="$TEN" env.shaping=false \
+            multirun "$1/sparse" env=dungeon_quest,officeworld algo=qlearning seed="$TEN" reward.shaping=false \
                 distill=true,false
             multirun "$1/sparse_5" env=blind_craftsman,building_bridge algo=qlearning seed="$FIVE" \
-                env.shaping=false distill=true,false
-            multirun "$1/sparse_noinit" env=dungeon_quest algo=qlearning seed="$TEN" env.shaping=false \
+                reward.shaping=false distill=true,false
+            multirun "$1/sparse_noinit" env=dungeon_quest algo=qlearning seed="$TEN" reward.shaping=false \
                 distill=true distill_init=false
             multirun "$1/rho" env=dungeon_quest algo=qlearning seed="$TEN" distill=true distill_rho=0.9,0.999
             multirun "$1/noinit" env=dungeon_quest algo=qlearning seed="$TEN" distill=true distill_init=false

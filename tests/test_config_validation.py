@@ -17,12 +17,12 @@ from torchrl_automaton.transforms import AutomatonTransform
     (("distill_rho=2",), "distill_rho must be a finite number in"),
     (("distill_rho=-1",), "distill_rho"),
     (("distill_rho=nan",), "distill_rho"),
-    (("env.step_cost=nan",), "env.step_cost must be a finite number"),
-    (("env.shaping_scale=0",), "env.shaping_scale must be > 0"),
-    (("env.shaping_scale=-0.5",), "env.shaping_scale"),
-    (("algo.q_init=nan",), "algo: TrainConfig.q_init must be finite"),
-    (("algo.q_init=inf",), "algo: TrainConfig.q_init must be finite"),
-    (("teacher.lr=inf",), "teacher: TrainConfig.lr must be finite"),
+    (("reward.step_cost=nan",), "reward.step_cost must be a finite number"),
+    (("reward.shaping_scale=0",), "reward.shaping_scale must be > 0"),
+    (("reward.shaping_scale=-0.5",), "reward.shaping_scale"),
+    (("algo.q_init=nan",), "algo: QLearningConfig.q_init must be finite"),
+    (("algo.q_init=inf",), "algo: QLearningConfig.q_init must be finite"),
+    (("teacher.lr=inf",), "teacher: QLearningConfig.lr must be finite"),
     (("teacher.algo=dqn",), "teacher.algo must be 'qlearning'"),
     (("seed=-1",), "seed must be an int >= 0"),
     (("seed=4294967296",), "seed must be at most"),
@@ -130,7 +130,7 @@ def test_the_grid_configs_product_reward_has_no_wandering_equilibrium(env, algo)
     cfg = compose(f"env={env}", f"algo={algo}")
     gamma = cfg.algo.gamma
     automaton = AutomatonTransform(make_env(env).task_dfa(), product_reward=True, gamma=gamma,
-                                   step_cost=cfg.env.step_cost, shaping=cfg.env.shaping,
-                                   shaping_scale=cfg.env.shaping_scale)
+                                   step_cost=cfg.reward.step_cost, shaping=cfg.reward.shaping,
+                                   shaping_scale=cfg.reward.shaping_scale)
     loiter = loiter_rewards(automaton).double()
     assert loiter.numel() > 0 and (loiter < -1e-6).all() and (loiter / (1 - gamma) > -1).all()

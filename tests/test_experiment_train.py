@@ -267,12 +267,12 @@ def test_default_config_composes_and_passes_the_checks():
 def test_an_env_algo_pair_specializes_only_itself_and_the_command_line_still_wins():
     cfg = compose("env=blind_craftsman", "algo=dqn")
     check(cfg)
-    assert (cfg.algo.gamma, cfg.teacher.gamma, cfg.env.step_cost) == (0.95, 0.95, 0.05)
+    assert (cfg.algo.gamma, cfg.teacher.gamma, cfg.reward.step_cost) == (0.95, 0.95, 0.05)
     for other in (("env=blind_craftsman", "algo=qlearning"), ("env=officeworld", "algo=dqn")):
         cfg = compose(*other)
-        assert (cfg.algo.gamma, cfg.env.step_cost) == (0.99, 0.01), other
-    cfg = compose("env=blind_craftsman", "algo=dqn", "algo.gamma=0.9", "env.step_cost=0.1")
-    assert (cfg.algo.gamma, cfg.teacher.gamma, cfg.env.step_cost) == (0.9, 0.9, 0.1)
+        assert (cfg.algo.gamma, cfg.reward.step_cost) == (0.99, 0.01), other
+    cfg = compose("env=blind_craftsman", "algo=dqn", "algo.gamma=0.9", "reward.step_cost=0.1")
+    assert (cfg.algo.gamma, cfg.teacher.gamma, cfg.reward.step_cost) == (0.9, 0.9, 0.1)
 
 
 @pytest.mark.parametrize("overrides, message", [

@@ -135,10 +135,14 @@ def test_report_tables_figures_and_per_seed_csv(tmp_path, capsys):
 
 def test_method_names_spell_out_ablations():
     base = {"baseline": "automaton", "distill": True, "dfa_source": "learned", "distill_rho": 0.99,
-            "distill_init": True, "algo": {"algo": "qlearning"}, "env": {"shaping": True}}
+            "distill_init": True, "algo": {"algo": "qlearning"}, "env": {}, "reward": {"shaping": True}}
+    old = {k: v for k, v in base.items() if k != "reward"}  # stored before the reward node: it sat in env
     assert report.method_name(base) == "distill"
     assert report.method_name({**base, "distill": False, "dfa_source": "ground_truth"}) == "no_distill (true DFA)"
-    assert report.method_name({**base, "distill_rho": 0.9, "env": {"shaping": False}}) == "distill (ρ=0.9, no shaping)"
+    assert report.method_name({**base, "distill_rho": 0.9, "reward": {"shaping": False}}) == \
+        "distill (ρ=0.9, no shaping)"
+    assert report.method_name({**old, "distill_rho": 0.9, "env": {"name": "officeworld", "shaping": False}}) == \
+        "distill (ρ=0.9, no shaping)"
     assert report.method_name({**base, "baseline": "qas", "distill": False}) == "qas"
     assert report.method_name({**base, "distill_init": False}) == "distill (no table init)"
     assert report.method_name({**base, "distill_init": False, "algo": {"algo": "td3"}}) == "distill (no prior)"
@@ -146,7 +150,7 @@ def test_method_names_spell_out_ablations():
     lifted = {**base, "algo": {"algo": "dqn"}, "env": {"surrogate_source": "student_abstracted"}}
     assert report.method_name({**lifted, "distill_init": False}) == "distill (no prior)"
     # a teacher α other than the one the env's config sets (conf/env/dungeon_quest.yaml: 0.1)
-    dungeon = {**base, "env": {"name": "dungeon_quest", "shaping": True, "shaping_scale": 0.9}}
+    dungeon = {**old, "env": {"name": "dungeon_quest", "shaping": True, "shaping_scale": 0.9}}
     assert report.method_name({**dungeon, "teacher": {"lr": 0.5}}) == "distill (teacher α=0.5)"
     assert report.method_name({**dungeon, "teacher": {"lr": 0.1}}) == "distill"
     assert report.method_name({**dungeon, "distill": False, "teacher": {"lr": 0.5}}) == "no_distill"
@@ -157,7 +161,15 @@ def test_method_names_spell_out_ablations():
     assert report.method_name({**dungeon, "env": {"name": "dungeon_quest"}}) == "distill (shaping ×1)"
     assert report.method_name({**dungeon, "env": {"name": "dungeon_quest", "shaping_scale": 0.5}}) == \
         "distill (shaping ×0.5)"
-    assert report.method_name({**base, "env": {"name": "dungeon_quest_continuous"}}) == "distill"
+    assert report.method_name({**old, "env": {"name": "dungeon_quest_continuous"}}) == "distill"
+    # today's runs: the reward node, against the option the env yaml chooses (conf/reward/)
+    assert report.method_name({**base, "env": {"name": "dungeon_quest_continuous"},
+                               "reward": {"shaping_scale": 1.0}}) == "distill"
+    assert report.method_name({**base, "env": {"name": "dungeon_quest_continuous"}}) == "distill (shaping ×0.9)"
+    assert report.method_name({**base, "env": {"name": "dungeon_quest"}, "reward": {"shaping_scale": 0.5}}) == \
+        "distill (shaping ×0.5)"
+    assert report.method_name({**base, "env": {"name": "dungeon_quest"}, "reward": {"shaping": False}}) == \
+        "distill (no shaping)"
     assert report.method_name({**dungeon, "env": {"name": "dungeon_quest", "shaping": False}}) == \
         "distill (no shaping)"
     # which teacher: runs without teacher_method had the Q-learning teacher; a planned one's α means nothing
@@ -170,13 +182,14 @@ def test_method_names_spell_out_ablations():
 
 def test_method_names_say_the_transfer_mode_and_its_setting():
     base = {"baseline": "automaton", "distill": True, "dfa_source": "learned", "algo": {"algo": "qlearning"},
-            "env": {"shaping": True, "surrogate_source": "student_abstracted"}, "teacher_method": "planning"}
+            "env": {"surrogate_source": "student_abstracted"}, "reward": {"shaping": True},
+            "teacher_method": "planning"}
     assert report.method_name({**base, "transfer": "lifted"}) == "lifted (planned teacher)"
     assert report.method_name({**base, "transfer": "advice", "baseline": "crm"}) == "crm + advice (planned teacher)"
     assert report.method_name({**base, "transfer": "paper"}) == "distill (planned teacher)"
     assert report.method_name({**base, "transfer": "advice", "distill": False, "baseline": "crm"}) == "crm"
     paper = {**base, "transfer": "paper", "teacher_method": "qlearning", "student_reward": "env",
-             "env": {"shaping": True, "surrogate_source": "teacher_env"}}
+             "env": {"surrogate_source": "teacher_env"}}
     assert report.method_name(paper) == "distill (teacher map, env reward)"
     assert report.method_name({**base, "transfer": "lifted", "transfer_epsilon": 0.3}) == \
         "lifted (planned teacher, ε₀=0.3)"

@@ -43,8 +43,8 @@ def test_resume_of_a_finished_run_refuses_changed_values_and_keeps_its_summary(k
     summary = run_pipeline(out, "resume=true")  # the same run goes on from its teacher to the end
     assert summary["student"]["frames"] == 2048
     before = (out / "summary.json").read_bytes()
-    with pytest.raises(ValueError, match=r"distill_rho: 0\.99 → 0\.5.*env\.shaping: True → False"):
-        run_pipeline(out, "resume=true", "distill_rho=0.5", "env.shaping=false")
+    with pytest.raises(ValueError, match=r"distill_rho: 0\.99 → 0\.5.*reward\.shaping: True → False"):
+        run_pipeline(out, "resume=true", "distill_rho=0.5", "reward.shaping=false")
     assert (out / "summary.json").read_bytes() == before
 
 

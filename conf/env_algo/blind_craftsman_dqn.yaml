@@ -6,5 +6,5 @@
 # (docs/RESULTS.md). The step cost stays at 1 − γ, so loitering never pays under shaping.
 algo:
   gamma: 0.95
-env:
+reward:
   step_cost: 0.05

@@ -16,7 +16,7 @@ Example:
     >>> with initialize_config_dir(config_dir=str(conf), version_base="1.3"):
     ...     cfg = compose("train", overrides=["env=dungeon_quest", "algo=qlearning"])
     >>> check(cfg)  # the whole config, before any stage
-    >>> cfg.teacher_method, cfg.env.shaping_scale
+    >>> cfg.teacher_method, cfg.reward.shaping_scale
     ('planning', 0.9)
 """
 
@@ -41,8 +41,8 @@ from torchrl_automaton.trainers import QLearningConfig, TrainConfig, algorithm, 
 from torchrl_automaton.trainers.config import MAX_SEED
 
 __all__ = ["BASELINES", "DFA_SOURCES", "LOGGERS", "STAGES", "STUDENT_REWARDS", "TEACHER_METHODS", "TRANSFERS",
-           "Config", "DatasetConfig", "EnvConfig", "SurrogateConfig", "check", "override_keys", "register_factory",
-           "run_identity", "same_run", "sample_rho", "unknown_keys"]
+           "Config", "DatasetConfig", "EnvConfig", "RewardConfig", "SurrogateConfig", "check", "override_keys",
+           "register_factory", "run_identity", "same_run", "sample_rho", "unknown_keys"]
 
 BASELINES = ("automaton", "crm", "no_automaton", "qas")
 TEACHER_METHODS = ("planning", "qlearning")
@@ -52,6 +52,8 @@ TRANSFERS = ("paper", "lifted", "advice")
 STUDENT_REWARDS = ("product", "env")
 DFA_SOURCES = ("learned", "ground_truth")
 STAGES = ("collect", "rpni", "surrogate", "teacher", "student")
+# the product reward's keys in the env node of configs stored before the reward node existed
+REWARD_KEYS_BEFORE = ("step_cost", "shaping", "shaping_scale")
 LOGGERS = ("csv", "tensorboard", "none")
 
 # `eps_frames: ${fraction:${.total_frames},0.5}` in the algo configs.
@@ -66,9 +68,6 @@ class EnvConfig:
     name: str = MISSING
     factory: str | None = None             # a user env: "package.module:function", registered as `name`
     time_limit: int | None = None          # the student env's; null: the env's default
-    step_cost: float = 0.01                # product-reward cost per non-terminal step
-    shaping: bool = True                   # product reward: potential shaping from the DFA
-    shaping_scale: float = 1.0             # k of k·(γΦ(ω') − Φ(ω)) (conf/env: 0.9 on the grids)
     random_start: bool = False             # training rows start anywhere (evaluation: the map's start)
     surrogate_source: str = "teacher_env"  # teacher_env | student_abstracted
     factor: int = 2                        # φ_s of student_abstracted (grid coarsening)
@@ -76,6 +75,21 @@ class EnvConfig:
     teacher_frames: int = 20_000
     teacher_lr: float = 0.5                # the tabular teacher's α; smaller in a stochastic surrogate
     frames: dict[str, int] = field(default_factory=dict)  # student frames per algo
+
+
+@dataclass
+class RewardConfig:
+    """The product reward's coefficients, given to the teacher in the surrogate and to the
+    student alike: these defaults (``conf/reward/grid.yaml``), or the option an env yaml chooses
+    (``conf/reward/``; ``reward=NAME`` or ``reward.KEY=`` on the command line). Unlike the other
+    nodes' defaults these are today's: configs stored before the node existed are read with
+    their own values (:func:`run_identity`)."""
+
+    accept: float = 1.0                    # on entering an accepting DFA state (terminal)
+    dead: float = -1.0                     # on entering a dead DFA state (terminal)
+    step_cost: float = 0.01                # per non-terminal step
+    shaping: bool = True                   # potential shaping from the DFA
+    shaping_scale: float = 0.9             # k of k·(γΦ(ω') − Φ(ω)): below 1, loitering in ω always costs
 
 
 @dataclass
@@ -96,6 +110,7 @@ class SurrogateConfig:
 @dataclass
 class Config:
     env: EnvConfig = field(default_factory=EnvConfig)
+    reward: RewardConfig = field(default_factory=RewardConfig)
     algo: TrainConfig = field(default_factory=TrainConfig)  # an algorithm's node: conf/algo/<name>.yaml
     teacher: QLearningConfig = field(default_factory=QLearningConfig)
     seed: int = 0
@@ -167,17 +182,23 @@ def check(cfg: Config, env_group: str | None = None, overrides: Sequence[str] = 
         raise ValueError(f"env.grid_shape must be two cell counts [rows, columns], got {list(cfg.env.grid_shape)}")
     for name, value, low, high in (("distill_rho", cfg.distill_rho, 0.0, 1.0),
                                    ("teacher_gap_warning", cfg.teacher_gap_warning, 0.0, 1.0),
-                                   ("env.step_cost", cfg.env.step_cost, -math.inf, math.inf),
-                                   ("env.shaping_scale", cfg.env.shaping_scale, 0.0, math.inf),
+                                   ("reward.accept", cfg.reward.accept, -math.inf, math.inf),
+                                   ("reward.dead", cfg.reward.dead, -math.inf, math.inf),
+                                   ("reward.step_cost", cfg.reward.step_cost, -math.inf, math.inf),
+                                   ("reward.shaping_scale", cfg.reward.shaping_scale, 0.0, math.inf),
                                    ("env.teacher_lr", cfg.env.teacher_lr, 0.0, math.inf),
                                    ("dataset.explorer_fraction", cfg.dataset.explorer_fraction, 0.0, 1.0),
                                    ("dataset.epsilon", cfg.dataset.epsilon, 0.0, 1.0),
                                    ("surrogate.alpha", cfg.surrogate.alpha, 0.0, math.inf)):
         if not (math.isfinite(value) and low <= value <= high):
             raise ValueError(f"{name} must be a finite number in [{low}, {high}], got {value}")
-    if cfg.env.shaping_scale <= 0:
-        raise ValueError(f"env.shaping_scale must be > 0 (the factor of the shaping potential), got "
-                         f"{cfg.env.shaping_scale}")
+    if cfg.reward.shaping_scale <= 0:
+        raise ValueError(f"reward.shaping_scale must be > 0 (the factor of the shaping potential), got "
+                         f"{cfg.reward.shaping_scale}")
+    if cfg.distill and cfg.teacher.gamma != cfg.algo.gamma:
+        raise ValueError(f"teacher.gamma={cfg.teacher.gamma} and algo.gamma={cfg.algo.gamma} differ: the teacher's "
+                         "values and the student's product reward (its shaping's γ) must share one scale for the "
+                         "transfer (teacher.gamma follows algo.gamma unless set)")
     if cfg.teacher.algo != "qlearning":
         raise ValueError(f"teacher.algo must be 'qlearning' (the teacher is a table over the surrogate's states), "
                          f"got {cfg.teacher.algo!r}")
@@ -337,9 +358,16 @@ def run_identity(config: Any) -> Any:
     nothing here (a DQN budget raised once made a sweep redo finished tabular runs). Without
     distillation there is no surrogate and no teacher, so their settings (and the transfer's)
     change nothing either; nor does an unset ``env.factory`` (a built-in domain), nor, in the
-    ``algo`` and ``teacher`` nodes, a field of another algorithm."""
+    ``algo`` and ``teacher`` nodes, a field of another algorithm. A config stored before the
+    ``reward`` node existed has its coefficients moved there from ``env``."""
     if not isinstance(config, dict) or not isinstance(config.get("env"), dict):
         return config
+    if "reward" not in config:  # stored before the reward node: its coefficients sat in env
+        # k was 1 before shaping_scale existed; accept and dead were the fixed ±1
+        moved = {"accept": 1.0, "dead": -1.0, "shaping_scale": 1.0} | {
+            k: config["env"][k] for k in REWARD_KEYS_BEFORE if k in config["env"]}
+        config = {**config, "reward": moved, "env": {k: v for k, v in config["env"].items()
+                                                      if k not in REWARD_KEYS_BEFORE}}
     teacherless = config.get("distill") is False
     skip = {"teacher_method", "transfer", "transfer_epsilon", "teacher", "surrogate"} if teacherless else set()
     skip_env = {"frames"} | ({"surrogate_source", "teacher_frames", "teacher_lr"} if teacherless else set())

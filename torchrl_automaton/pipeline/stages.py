@@ -76,7 +76,7 @@ def env_kwargs(cfg: Config) -> dict[str, Any]:
 
 def product_reward(cfg: Config) -> dict[str, Any]:
     """The product reward's coefficients, the same for the teacher in the surrogate and the student."""
-    return {"step_cost": cfg.env.step_cost, "shaping": cfg.env.shaping, "shaping_scale": cfg.env.shaping_scale}
+    return {"step_cost": cfg.reward.step_cost, "shaping": cfg.reward.shaping, "shaping_scale": cfg.reward.shaping_scale}
 
 
 def _behaviour(cfg: Config) -> BehaviourConfig:

@@ -5,10 +5,7 @@ factory: doorkey_env:make # the module must be importable: PYTHONPATH=examples/d
 # MiniGrid's max_steps. Its default, 10·5² = 250 (the factory's), makes the collection's unsuccessful
 # episodes 2.5× longer; the optimal episode is 11 steps.
 time_limit: 100
-step_cost: 0.01           # product reward per non-terminal step (see docs/training.md)
-shaping: true             # product reward: potential shaping γΦ(ω') − Φ(ω) from the DFA
-shaping_scale: 0.9        # k of k·(γΦ(ω') − Φ(ω)): below 1, loitering in ω always costs at step_cost = 1 − γ
-random_start: false       # the factory has no random start
+# the product reward: the schema's defaults (conf/reward/grid.yaml); reward.KEY= changes one
 # DoorKey has no teacher map: the surrogate counts the student's own transitions. Its φ_s is the
 # identity on `position` (cell × direction × key/door stage, 400 indices; a user env without an
 # abstractions() method), so env.factor and env.grid_shape do not apply.
