@@ -22,7 +22,7 @@ from torchrl.data import Categorical, Composite, Unbounded
 from torchrl.envs import Compose, EnvBase, TransformedEnv
 
 from torchrl_automaton.automata import DFA
-from torchrl_automaton.transforms import AutomatonTransform
+from torchrl_automaton.transforms import AutomatonTransform, ProductReward
 
 # Episodes of the random-label env end on their own with this probability per step, so that
 # partial resets happen in the timed loop as they do in training.
@@ -92,8 +92,8 @@ def variants(make_bare, dfa: DFA) -> dict[str, EnvBase]:
         "bare env": make_bare(),
         "TransformedEnv, no transform": TransformedEnv(make_bare(), Compose()),
         "AutomatonTransform (ω only)": TransformedEnv(make_bare(), AutomatonTransform(dfa)),
-        "AutomatonTransform (ω, one-hot, product reward)": TransformedEnv(
-            make_bare(), AutomatonTransform(dfa, onehot=True, product_reward=True)),
+        "AutomatonTransform (ω, one-hot) + ProductReward": TransformedEnv(
+            make_bare(), Compose(AutomatonTransform(dfa, onehot=True), ProductReward(dfa, 0.99))),
     }
 
 

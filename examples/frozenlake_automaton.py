@@ -1,8 +1,8 @@
 """FrozenLake with a non-Markovian task: visit the flag (top-right cell) *before* the goal.
 
 The task is a DFA over symbols that a LabelingTransform reads off GymEnv's observation;
-AutomatonTransform adds the automaton state ω and the product reward (paper Eq. 4). FrozenLake's
-own reward (1 at the goal, whatever the path) stays available as ``env_reward``.
+AutomatonTransform adds the automaton state ω and ProductReward the product reward (paper Eq. 4).
+FrozenLake's own reward (1 at the goal, whatever the path) stays available as ``env_reward``.
 
     python examples/frozenlake_automaton.py [--episodes 200] [--seed 0]
 
@@ -20,7 +20,7 @@ import torch
 from torchrl.envs import Compose, GymEnv, TransformedEnv
 
 from torchrl_automaton.automata import DFA
-from torchrl_automaton.transforms import AutomatonTransform, LabelingTransform
+from torchrl_automaton.transforms import AutomatonTransform, LabelingTransform, ProductReward
 
 ALPHABET = ("none", "flag", "goal", "hole")
 # The 4x4 map: S F F F / F H F H / F F F H / H F F G; the flag is cell 3 (top right).
@@ -42,13 +42,14 @@ def label_cells(observation: torch.Tensor) -> torch.Tensor:
     return CELL_SYMBOL[observation.argmax(-1)]
 
 
-def automaton_transform(gamma: float = 0.95) -> AutomatonTransform:
-    return AutomatonTransform(task_dfa(), product_reward=True, gamma=gamma)
+def task_transforms(gamma: float = 0.95) -> Compose:
+    """ω (and the task's termination), then the product reward."""
+    return Compose(AutomatonTransform(task_dfa()), ProductReward(task_dfa(), gamma))
 
 
 def make_env(gamma: float = 0.95, is_slippery: bool = False) -> TransformedEnv:
     return TransformedEnv(GymEnv("FrozenLake-v1", is_slippery=is_slippery), Compose(
-        LabelingTransform(label_cells, ALPHABET, events=True), automaton_transform(gamma)))
+        LabelingTransform(label_cells, ALPHABET, events=True), task_transforms(gamma)))
 
 
 def verdict(episode) -> str:
@@ -79,7 +80,7 @@ def main() -> None:
         outcomes[(verdict(episode), int(episode["next", "env_reward"].sum()))] += 1
     print(f"{args.episodes} random episodes, (automaton verdict, FrozenLake return): {dict(outcomes)}")
     # Offline: strip what the transform wrote, relabel, compare.
-    relabel = automaton_transform()
+    relabel = task_transforms()
     same = True
     for episode in episodes:
         stored = episode.exclude("automaton_state", ("next", "automaton_state"), ("next", "reward"))

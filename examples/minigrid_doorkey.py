@@ -19,7 +19,7 @@ import torch
 from torchrl.envs import Compose, GymWrapper, TransformedEnv
 
 from torchrl_automaton.automata import DFA
-from torchrl_automaton.transforms import AutomatonTransform, LabelingTransform
+from torchrl_automaton.transforms import AutomatonTransform, LabelingTransform, ProductReward
 
 ALPHABET = ("none", "key", "door", "goal")
 STAGES = ("start", "has key", "door open", "at goal")  # the names of the DFA's states 0..3
@@ -55,7 +55,7 @@ def make_env(size: int = 5, gamma: float = 0.99) -> TransformedEnv:
     base = GymWrapper(ImgObsWrapper(FullyObsWrapper(gym.make(f"MiniGrid-DoorKey-{size}x{size}-v0"))))
     return TransformedEnv(base, Compose(
         LabelingTransform(progress, ALPHABET, in_keys=["pixels"], events=True),
-        AutomatonTransform(task_dfa(), product_reward=True, gamma=gamma)))
+        AutomatonTransform(task_dfa()), ProductReward(task_dfa(), gamma)))
 
 
 def main() -> None:

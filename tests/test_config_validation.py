@@ -8,7 +8,7 @@ from test_transforms import loiter_rewards
 from train_helpers import TINY, compose, run
 
 from torchrl_automaton.envs import make_env
-from torchrl_automaton.transforms import AutomatonTransform
+from torchrl_automaton.transforms import ProductReward
 
 
 @pytest.mark.parametrize("overrides, message", [
@@ -127,8 +127,7 @@ def test_the_grid_configs_product_reward_has_no_wandering_equilibrium(env, algo)
     # over the rest of an episode (docs/training.md, "The wandering equilibrium")
     _, cfg = compose(f"env={env}", f"algo={algo}")
     gamma = cfg.algo.gamma
-    automaton = AutomatonTransform(make_env(env).task_dfa(), product_reward=True, gamma=gamma,
-                                   step_cost=cfg.env.step_cost, shaping=cfg.env.shaping,
-                                   shaping_scale=cfg.env.shaping_scale)
-    loiter = loiter_rewards(automaton).double()
+    reward = ProductReward(make_env(env).task_dfa(), gamma, step_cost=cfg.env.step_cost, shaping=cfg.env.shaping,
+                           shaping_scale=cfg.env.shaping_scale)
+    loiter = loiter_rewards(reward).double()
     assert loiter.numel() > 0 and (loiter < -1e-6).all() and (loiter / (1 - gamma) > -1).all()

@@ -6,7 +6,7 @@ import pytest
 import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from torchrl.envs import TransformedEnv
+from torchrl.envs import Compose, TransformedEnv
 from torchrl.envs.utils import check_env_specs
 
 from torchrl_automaton.data import BehaviourConfig, collect_dataset
@@ -20,7 +20,7 @@ from torchrl_automaton.surrogate import (
     kernel_fidelity,
     true_abstract_kernel,
 )
-from torchrl_automaton.transforms import AutomatonTransform
+from torchrl_automaton.transforms import AutomatonTransform, ProductReward
 
 
 @pytest.fixture(scope="module")
@@ -130,7 +130,7 @@ def test_check_env_specs_alone_and_in_the_product(coarse_model, student_data):
     env = SurrogateEnv(coarse_model, time_limit=30, batch_size=[6], seed=0)
     check_env_specs(env)
     dfa = make_env("dungeon_quest").task_dfa()
-    check_env_specs(TransformedEnv(env, AutomatonTransform(dfa, onehot=True, product_reward=True)))
+    check_env_specs(TransformedEnv(env, Compose(AutomatonTransform(dfa, onehot=True), ProductReward(dfa, 0.99))))
     check_env_specs(SurrogateEnv(coarse_model, time_limit=3, batch_size=[2, 3], seed=0))
 
 
@@ -157,7 +157,7 @@ def test_automaton_transform_terminates_surrogate_episodes(student_data):
     model = TransitionModel.from_dataset(collect_dataset("dungeon_quest", "teacher", num_episodes=300, seed=0))
     dfa = make_env("dungeon_quest").task_dfa()
     env = TransformedEnv(SurrogateEnv(model, time_limit=50, batch_size=[256], seed=0),
-                         AutomatonTransform(dfa, product_reward=True))
+                         AutomatonTransform(dfa))
     torch.manual_seed(0)
     td = env.rollout(50, break_when_any_done=False)
     omega = td["next", "automaton_state"]

@@ -17,9 +17,11 @@ from torchrl_automaton.trainers import (
     counterfactual_transitions,
     evaluate,
     find_automaton_transform,
+    find_product_reward,
     make_agent_env,
     train,
 )
+from torchrl_automaton.trainers.baselines import reward_transforms_after
 
 torch.set_num_threads(1)
 
@@ -185,23 +187,35 @@ def test_tabular_batch_gives_every_distinct_entry_its_own_update():
 def test_make_agent_env_passes_transform_options_over_its_defaults():
     base = make_env("dungeon_quest", role="teacher", batch_size=[2])
     cfg = TrainConfig(baseline="no_distill", gamma=0.9)
-    default = find_automaton_transform(make_agent_env(base, cfg, base.task_dfa()))
-    assert (default.onehot, default.product_reward, default.gamma, default.step_cost) == (True, True, 0.9, 0.0)
-    tuned = find_automaton_transform(make_agent_env(base, cfg, base.task_dfa(), gamma=0.5, step_cost=0.1,
-                                                    shaping=False))
-    assert (tuned.onehot, tuned.product_reward, tuned.gamma, tuned.step_cost, tuned.shaping) == (
-        True, True, 0.5, 0.1, False)
+    env = make_agent_env(base, cfg, base.task_dfa())
+    default, reward = find_automaton_transform(env), find_product_reward(env)
+    assert (default.onehot, default.terminate) == (True, True)
+    assert (reward.gamma, reward.step_cost, reward.shaping, reward.shaping_scale) == (0.9, 0.0, True, 1.0)
+    env = make_agent_env(base, cfg, base.task_dfa(), gamma=0.5, step_cost=0.1, shaping=False, shaping_scale=0.5,
+                         onehot=False)
+    tuned, reward = find_automaton_transform(env), find_product_reward(env)
+    assert (tuned.onehot, reward.gamma, reward.step_cost, reward.shaping, reward.shaping_scale) == (
+        False, 0.5, 0.1, False, 0.5)
+    # the env's own reward with ω in the state: no ProductReward, and no reward options to ignore
+    own = make_agent_env(base, cfg, base.task_dfa(), product_reward=False)
+    assert find_product_reward(own) is None and find_automaton_transform(own).onehot
+    assert "env_reward" not in own.observation_spec.keys()
+    with pytest.raises(ValueError, match="step_cost"):
+        make_agent_env(base, cfg, base.task_dfa(), product_reward=False, step_cost=0.1)
+    with pytest.raises(ValueError, match="ignore"):
+        make_agent_env(base, TrainConfig(baseline="no_automaton"), step_cost=0.1)
 
 
 # ---------------------------------------------------------------- CRM
 def test_counterfactual_transitions_one_per_automaton_state():
     base = make_env("dungeon_quest", role="teacher", batch_size=[4], seed=0)
     env = make_agent_env(base, TrainConfig(baseline="crm"), base.task_dfa())
-    transform = find_automaton_transform(env)
+    transform, reward = find_automaton_transform(env), find_product_reward(env)
     torch.manual_seed(0)
     real = env.rollout(60, break_when_any_done=False).reshape(-1)
-    B, Q, S = real.shape[0], transform.num_states, transform.num_symbols
-    cf = counterfactual_transitions(real, transform)
+    B, Q = real.shape[0], transform.num_states
+    assert reward_transforms_after(env, transform) == [reward]
+    cf = counterfactual_transitions(real, transform, [reward])
     assert cf.shape == (Q * B,)
     dfa = base.task_dfa()
     sigma = real["next", "label"]
@@ -211,14 +225,19 @@ def test_counterfactual_transitions_one_per_automaton_state():
         torch.testing.assert_close(rows["next", "automaton_state"], dfa.delta[q, sigma])
         torch.testing.assert_close(rows["automaton_onehot"], torch.eye(Q)[[q] * B])
         torch.testing.assert_close(rows["next", "automaton_onehot"], torch.eye(Q)[dfa.delta[q, sigma]])
-        torch.testing.assert_close(rows["next", "reward"].squeeze(-1), transform.reward_table[q * S + sigma])
+        assert torch.equal(rows["next", "reward"].squeeze(-1), reward.symbol_table()[q, sigma])
         # the env part is unchanged
         assert torch.equal(rows["next", "position"], real["next", "position"])
         assert torch.equal(rows["action"], real["action"])
     # the real transitions are among them, unchanged
     index = real["automaton_state"] * B + torch.arange(B)
-    for key in (("next", "reward"), ("next", "automaton_state"), ("next", "terminated"), ("next", "done")):
+    for key in (("next", "reward"), ("next", "env_reward"), ("next", "automaton_state"), ("next", "terminated"),
+                ("next", "done")):
         assert torch.equal(cf[index][key], real[key])
+    assert torch.equal(cf["next", "env_reward"], real["next", "env_reward"].repeat(Q, 1))  # the env's, kept
+    # without a product reward (the env's own), every row keeps the real reward
+    kept = counterfactual_transitions(real, transform)
+    assert torch.equal(kept["next", "reward"], real["next", "reward"].repeat(Q, 1))
 
 
 def test_counterfactual_termination_is_each_automaton_states_own():
@@ -229,7 +248,7 @@ def test_counterfactual_termination_is_each_automaton_states_own():
 
     dfa = DFA.from_transitions(4, ("none", "a", "b", "c"), {(0, 1): 1, (1, 2): 2, (0, 3): 3, (1, 3): 3},
                                accepting=[2], dead=[3])
-    transform = AutomatonTransform(dfa, onehot=True, product_reward=True, shaping=False)
+    transform = AutomatonTransform(dfa, onehot=True)
     omega, sigma = torch.tensor([1, 0, 0, 0]), torch.tensor([2, 0, 1, 3])
     env_terminated = torch.tensor([False, True, False, False])
     truncated = torch.tensor([False, False, True, False])
@@ -280,14 +299,22 @@ def test_crm_online_update_is_one_synchronous_update_per_real_transition():
 
 def test_counterfactual_rejects_bad_input():
     dfa = make_env("dungeon_quest").task_dfa()
-    from torchrl_automaton.transforms import AutomatonTransform
+    from torchrl_automaton.transforms import AutomatonTransform, PotentialAdvice, ProductReward
 
     with pytest.raises(TypeError, match="AutomatonTransform"):
         counterfactual_transitions(TensorDict({}, [2]), dfa)
     with pytest.raises(ValueError, match="automaton_state"):
-        counterfactual_transitions(TensorDict({}, [2]), AutomatonTransform(dfa, product_reward=True))
+        counterfactual_transitions(TensorDict({}, [2]), AutomatonTransform(dfa), [ProductReward(dfa, 0.9)])
     with pytest.raises(ValueError, match="flat"):
         counterfactual_transitions(TensorDict({}, [2, 3]), AutomatonTransform(dfa))
+    with pytest.raises(TypeError, match="first of reward_transforms must be the ProductReward"):
+        counterfactual_transitions(TensorDict({}, [2]), AutomatonTransform(dfa),
+                                   [PotentialAdvice(torch.zeros(25, dfa.num_states), 0.9)])
+    real = TensorDict({"automaton_state": torch.tensor([0]), "next": {
+        "label": torch.tensor([0]), "terminated": torch.zeros(1, 1, dtype=torch.bool),
+        "done": torch.zeros(1, 1, dtype=torch.bool)}}, [1])
+    with pytest.raises(ValueError, match="'reward'"):
+        counterfactual_transitions(real, AutomatonTransform(dfa), [ProductReward(dfa, 0.9)])
 
 
 # ---------------------------------------------------------------- evaluation on a scripted policy
@@ -632,19 +659,20 @@ def test_load_checkpoint_refuses_other_files(tmp_path):
 
 def test_crm_keeps_the_reward_terms_added_after_the_automaton_on_every_counterfactual_row():
     from torchrl_automaton.automata import DFA
-    from torchrl_automaton.transforms import AutomatonTransform
+    from torchrl_automaton.transforms import AutomatonTransform, ProductReward
 
     dfa = DFA.from_transitions(3, ("none", "a", "b"), {(0, 1): 1, (1, 2): 2}, accepting=[2])
-    automaton = AutomatonTransform(dfa, product_reward=True, step_cost=0.1)
+    automaton, reward = AutomatonTransform(dfa), ProductReward(dfa, 0.99, step_cost=0.1)
     omega, sigma = torch.tensor([0, 1]), torch.tensor([2, 0])
     bonus = torch.tensor([0.25, -0.5])  # e.g. a state-dependent term a later reward transform added
-    real_product = automaton.reward_table[omega * 3 + sigma]
+    table = reward.symbol_table()
+    real_product = table[omega, sigma]
     batch = TensorDict({"automaton_state": omega, "next": {
         "label": sigma, "automaton_state": dfa.delta[omega, sigma], "reward": (real_product + bonus).unsqueeze(-1),
+        "env_reward": torch.zeros(2, 1),
         "terminated": torch.zeros(2, 1, dtype=torch.bool), "done": torch.zeros(2, 1, dtype=torch.bool)}}, [2])
-    out = counterfactual_transitions(batch, automaton)
-    rows = out["automaton_state"] * 3 + sigma.repeat(3)
-    expected = automaton.reward_table[rows] + bonus.repeat(3)
+    out = counterfactual_transitions(batch, automaton, [reward])
+    expected = table[out["automaton_state"], sigma.repeat(3)] + bonus.repeat(3)
     assert torch.allclose(out["next", "reward"].squeeze(-1), expected)
     real = out["automaton_state"] == omega.repeat(3)
     assert torch.allclose(out["next", "reward"][real].squeeze(-1), batch["next", "reward"].squeeze(-1))

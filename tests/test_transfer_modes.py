@@ -23,7 +23,7 @@ from torchrl_automaton.trainers import (
     train,
 )
 from torchrl_automaton.trainers.baselines import reward_transforms_after
-from torchrl_automaton.transforms import AutomatonTransform, PotentialAdvice
+from torchrl_automaton.transforms import AutomatonTransform, PotentialAdvice, ProductReward
 
 
 def advised_env(batch_size: int = 4, seed: int = 0, potential: torch.Tensor | None = None, role: str = "student"):
@@ -33,8 +33,8 @@ def advised_env(batch_size: int = 4, seed: int = 0, potential: torch.Tensor | No
     phi = GridCoarsening((10, 10), 2) if role == "student" else GridCoarsening((5, 5), 1)
     if potential is None:
         potential = torch.rand(phi.size, dfa.num_states, generator=torch.Generator().manual_seed(seed))
-    automaton = AutomatonTransform(dfa, product_reward=True, step_cost=0.01)
-    return TransformedEnv(base, Compose(automaton, PotentialAdvice(potential, 0.99, phi))), potential, phi
+    automaton, reward = AutomatonTransform(dfa), ProductReward(dfa, 0.99, step_cost=0.01)
+    return TransformedEnv(base, Compose(automaton, reward, PotentialAdvice(potential, 0.99, phi))), potential, phi
 
 
 # ---------------------------------------------------------------- the lifted start
@@ -83,7 +83,8 @@ def test_advice_env_passes_check_env_specs():
 def test_advice_adds_gamma_phi_next_minus_phi_and_zero_after_termination():
     env, potential, phi = advised_env(batch_size=8, role="teacher")
     plain = TransformedEnv(make_env("dungeon_quest", role="teacher", batch_size=[8], seed=0),
-                           AutomatonTransform(env.base_env.task_dfa(), product_reward=True, step_cost=0.01))
+                           Compose(AutomatonTransform(env.base_env.task_dfa()),
+                                   ProductReward(env.base_env.task_dfa(), 0.99, step_cost=0.01)))
     torch.manual_seed(3)
     rollout = env.rollout(120, break_when_any_done=False)
     torch.manual_seed(3)
@@ -181,14 +182,16 @@ def test_crm_recomputes_the_advice_of_every_counterfactual_row():
     automaton = find_automaton_transform(env)
     torch.manual_seed(0)
     batch = env.rollout(60, break_when_any_done=False).reshape(-1)
-    rows = counterfactual_transitions(batch, automaton, reward_transforms_after(env, automaton))
+    reward_transforms = reward_transforms_after(env, automaton)
+    assert [type(t) for t in reward_transforms] == [ProductReward, PotentialAdvice]
+    rows = counterfactual_transitions(batch, automaton, reward_transforms)
     B, Q, S = batch.shape[0], automaton.num_states, automaton.num_symbols
     omega = rows["automaton_state"]
     sigma = batch["next", "label"].repeat(Q)
     omega_next = automaton.next_state_table[omega * S + sigma]
     term = rows["next", "terminated"].squeeze(-1)
     position, position_next = batch["position"].repeat(Q), batch["next", "position"].repeat(Q)
-    product = automaton.reward_table[omega * S + sigma]
+    product = reward_transforms[0].symbol_table()[omega, sigma]
     advice = 0.99 * torch.where(term, 0.0, potential[phi(position_next), omega_next]) - potential[phi(position), omega]
     torch.testing.assert_close(rows["next", "reward"].squeeze(-1), product + advice)
     # the real rows are unchanged
@@ -209,16 +212,15 @@ def test_the_crm_loop_stores_advised_counterfactual_rows():
                               advice=PotentialAdvice(potential, cfg.gamma, phi), step_cost=0.01)
 
     stored = train(env_fn, cfg).replay_buffer[:]
-    automaton = AutomatonTransform(base.task_dfa(), product_reward=True, step_cost=0.01)
-    S = automaton.num_symbols
+    table = ProductReward(base.task_dfa(), 0.99, step_cost=0.01).symbol_table()
     omega, sigma = stored["automaton_state"], stored["next", "label"]
     term = stored["next", "terminated"].squeeze(-1)
     after = torch.where(term, 0.0, potential[phi(stored["next", "position"]), stored["next", "automaton_state"]])
-    expected = automaton.reward_table[omega * S + sigma] + 0.99 * after - potential[phi(stored["position"]), omega]
+    expected = table[omega, sigma] + 0.99 * after - potential[phi(stored["position"]), omega]
     torch.testing.assert_close(stored["next", "reward"].squeeze(-1), expected)
 
 
 def test_teacher_values_as_the_potential():
     table = torch.randn(25, 8, 4)
     env, _, _ = advised_env(potential=teacher_state_values(table))
-    assert torch.equal(env.transform[1].potential, table.max(-1).values)
+    assert torch.equal(env.transform[-1].potential, table.max(-1).values)

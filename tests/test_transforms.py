@@ -1,4 +1,4 @@
-"""AutomatonTransform: ω tracking, partial resets, labels, product reward, offline relabelling."""
+"""AutomatonTransform and ProductReward: ω tracking, partial resets, labels, product reward, offline relabelling."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ from torchrl.envs import Compose, EnvBase, SerialEnv, StepCounter, TransformedEn
 from torchrl.envs.utils import check_env_specs, step_mdp
 
 from torchrl_automaton.automata import DFA
-from torchrl_automaton.transforms import AutomatonTransform, potential
+from torchrl_automaton.transforms import AutomatonTransform, ProductReward, potential
 
 FAST = settings(max_examples=25, deadline=None)
 
@@ -86,6 +86,11 @@ def dfas(draw, max_states: int = 6, max_symbols: int = 4) -> DFA:
 BATCH_SHAPES = [(), (3,), (2, 3)]
 
 
+def product(dfa: DFA, *, onehot: bool = False, terminate: bool = True, gamma: float = 0.99, **reward) -> Compose:
+    """env ⊗ DFA with the product reward: ``AutomatonTransform`` then ``ProductReward``."""
+    return Compose(AutomatonTransform(dfa, onehot=onehot, terminate=terminate), ProductReward(dfa, gamma, **reward))
+
+
 def scripted_rollout(env: EnvBase, symbols: torch.Tensor) -> TensorDict:
     """Roll out with the labels ``symbols [*B, T]`` (the EchoEnv's actions)."""
     return env.rollout(symbols.shape[-1], actions=list(symbols.movedim(-1, 0)), break_when_any_done=False)
@@ -139,7 +144,7 @@ def test_partial_reset_resets_only_the_done_rows():
     dfa = quest_dfa()
     for batch, mask in (((4,), torch.tensor([True, False, True, False])),
                         ((2, 3), torch.tensor([[True, False, False], [False, True, False]]))):
-        env = TransformedEnv(EchoEnv(4, batch), AutomatonTransform(dfa, onehot=True, product_reward=True))
+        env = TransformedEnv(EchoEnv(4, batch), product(dfa, onehot=True))
         td = env.reset()
         td["action"] = torch.full(batch, 1)  # "a": every row moves 0 → 1
         td = step_mdp(env.step(td))
@@ -177,7 +182,7 @@ def test_native_auto_reset_resets_only_the_done_rows(data, batch):
     numel = torch.Size(batch).numel()
     symbols = torch.tensor(data.draw(st.lists(st.integers(0, 3), min_size=horizon * numel,
                                               max_size=horizon * numel))).reshape(*batch, horizon)
-    make = partial(AutomatonTransform, dfa, onehot=True, product_reward=True)
+    make = partial(product, dfa, onehot=True)
     env = TransformedEnv(NativeAutoResetEchoEnv(4, batch), make())
     assert env.__dict__.get("_torchrl_native_autoreset")
     reference = scripted_rollout(TransformedEnv(EchoEnv(4, batch), make()), symbols)  # env.reset path
@@ -200,7 +205,7 @@ def test_a_skipped_row_is_not_ended_by_the_label_it_did_not_emit():
     # "a a" accepts. Both rows are at ω = 1; only row 1 steps, but the EchoEnv writes label "a" in
     # both rows: row 0's (ω, σ) = (1, a) is terminal, yet row 0 did not step.
     dfa = DFA.from_transitions(3, ("none", "a"), {(0, 1): 1, (1, 1): 2}, accepting=[2])
-    env = TransformedEnv(EchoEnv(2, (2,)), AutomatonTransform(dfa, product_reward=True))
+    env = TransformedEnv(EchoEnv(2, (2,)), product(dfa))
     td = env.reset()
     td["action"] = torch.tensor([1, 1])
     td = step_mdp(env.step(td))
@@ -242,10 +247,10 @@ def test_step_without_reset_is_a_clear_error():
 def test_onehot_and_index_labels_give_the_same_result(symbols, encoding):
     dfa = quest_dfa()
     script = torch.tensor(symbols).expand(2, -1)
-    options = {"onehot": True, "product_reward": True, "gamma": 0.9, "step_cost": 0.01}
-    by_index = scripted_rollout(TransformedEnv(EchoEnv(4, (2,)), AutomatonTransform(dfa, **options)), script)
+    options = {"onehot": True, "gamma": 0.9, "step_cost": 0.01}
+    by_index = scripted_rollout(TransformedEnv(EchoEnv(4, (2,)), product(dfa, **options)), script)
     other = scripted_rollout(
-        TransformedEnv(EchoEnv(4, (2,), label_encoding=encoding), AutomatonTransform(dfa, **options)), script)
+        TransformedEnv(EchoEnv(4, (2,), label_encoding=encoding), product(dfa, **options)), script)
     for key in ("automaton_state", ("next", "automaton_state"), ("next", "automaton_onehot"),
                 ("next", "reward"), ("next", "done")):
         assert torch.equal(by_index[key], other[key]), key
@@ -311,7 +316,7 @@ def test_reward_values_for_accept_dead_and_shaping_steps():
     dfa = quest_dfa()
     gamma, cost = 0.9, 0.01
     phi = potential(dfa)
-    env = TransformedEnv(EchoEnv(4, (3,)), AutomatonTransform(dfa, product_reward=True, gamma=gamma, step_cost=cost))
+    env = TransformedEnv(EchoEnv(4, (3,)), product(dfa, gamma=gamma, step_cost=cost))
     # row 0: none, a, b (accept); row 1: c, b (dead); row 2: c, a, none, none
     rollout = scripted_rollout(env, torch.tensor([[0, 1, 2, 0], [3, 2, 0, 0], [3, 1, 0, 0]]))
     reward = rollout["next", "reward"].squeeze(-1)
@@ -329,12 +334,12 @@ def test_reward_values_for_accept_dead_and_shaping_steps():
 def test_reward_options():
     dfa = quest_dfa()
     script = torch.tensor([[1, 0, 2], [2, 0, 0]])
-    plain = TransformedEnv(EchoEnv(4, (2,)), AutomatonTransform(
-        dfa, product_reward=True, shaping=False, accept_reward=10.0, dead_reward=-5.0, step_cost=0.5))
+    plain = TransformedEnv(EchoEnv(4, (2,)), product(
+        dfa, shaping=False, accept_reward=10.0, dead_reward=-5.0, step_cost=0.5))
     reward = scripted_rollout(plain, script)["next", "reward"].squeeze(-1)
     assert reward.tolist() == [[-0.5, -0.5, 10.0], [-5.0, -0.5, -0.5]]
     # Without termination, every step that ends in an accepting/dead state pays again.
-    endless = TransformedEnv(EchoEnv(4, (2,)), AutomatonTransform(dfa, product_reward=True, terminate=False))
+    endless = TransformedEnv(EchoEnv(4, (2,)), product(dfa, terminate=False))
     rollout = scripted_rollout(endless, script)
     torch.testing.assert_close(rollout["next", "reward"].squeeze(-1)[:, 1:], torch.tensor([[0.005, 1.0], [-1.0, -1.0]]))
     assert not rollout["next", "done"].any()
@@ -342,7 +347,7 @@ def test_reward_options():
 
 def test_reward_keeps_dtype_and_spec_is_unbounded():
     env = TransformedEnv(EchoEnv(4, (2,), reward_dtype=torch.float64),
-                         AutomatonTransform(quest_dfa(), product_reward=True))
+                         product(quest_dfa()))
     check_env_specs(env)
     assert isinstance(env.reward_spec, Unbounded)
     assert env.observation_spec["env_reward"].dtype == torch.float64
@@ -352,7 +357,7 @@ def test_reward_keeps_dtype_and_spec_is_unbounded():
 def test_gamma_one_shaping_is_telescoping():
     # With γ = 1 the shaping of an episode sums to Φ(last) − Φ(first): potential-based.
     dfa = quest_dfa()
-    env = TransformedEnv(EchoEnv(4), AutomatonTransform(dfa, product_reward=True, gamma=1.0, terminate=False))
+    env = TransformedEnv(EchoEnv(4), product(dfa, gamma=1.0, terminate=False))
     rollout = scripted_rollout(env, torch.tensor([3, 0, 1, 0]))
     phi = potential(dfa)
     torch.testing.assert_close(rollout["next", "reward"].sum(), phi[1] - phi[0])
@@ -361,8 +366,7 @@ def test_gamma_one_shaping_is_telescoping():
 def test_shaping_scale_multiplies_the_shaping_term_only():
     dfa, gamma, cost = quest_dfa(), 0.9, 0.01
     phi = potential(dfa)
-    env = TransformedEnv(EchoEnv(4, (2,)), AutomatonTransform(dfa, product_reward=True, gamma=gamma, step_cost=cost,
-                                                              shaping_scale=0.5))
+    env = TransformedEnv(EchoEnv(4, (2,)), product(dfa, gamma=gamma, step_cost=cost, shaping_scale=0.5))
     reward = scripted_rollout(env, torch.tensor([[0, 1, 2], [3, 2, 0]]))["next", "reward"].squeeze(-1)
     def shaped(w, w2):
         return 0.5 * (gamma * phi[w2] - phi[w]) - cost
@@ -370,14 +374,15 @@ def test_shaping_scale_multiplies_the_shaping_term_only():
     torch.testing.assert_close(reward, torch.tensor(expected))
     for bad in (0.0, -1.0):
         with pytest.raises(ValueError, match="shaping_scale must be > 0"):
-            AutomatonTransform(dfa, product_reward=True, shaping_scale=bad)
+            ProductReward(dfa, 0.99, shaping_scale=bad)
 
 
-def loiter_rewards(automaton: AutomatonTransform) -> torch.Tensor:
+def loiter_rewards(reward: ProductReward) -> torch.Tensor:
     """The product reward of every non-terminal step that stays in its ω (δ(ω, σ) = ω)."""
-    q, s = automaton.num_states, automaton.num_symbols
-    stays = automaton.next_state_table.view(q, s) == torch.arange(q).unsqueeze(1)
-    return automaton.reward_table.view(q, s)[stays & ~automaton.terminal_table.view(q, s)]
+    dfa = reward.dfa
+    stays = dfa.delta == torch.arange(dfa.num_states).unsqueeze(1)
+    terminal = (dfa.accepting | dfa.dead)[dfa.delta]
+    return reward.symbol_table()[stays & ~terminal]
 
 
 @FAST
@@ -385,15 +390,84 @@ def loiter_rewards(automaton: AutomatonTransform) -> torch.Tensor:
 def test_below_scale_one_loitering_always_costs_and_less_than_dying(dfa, gamma, scale):
     # step cost 1 − γ (the configs'): with k < 1 no self-loop is free, and loitering forever
     # (its reward / (1 − γ)) is still better than the dead reward −1
-    automaton = AutomatonTransform(dfa, product_reward=True, gamma=gamma, step_cost=1 - gamma, shaping_scale=scale)
-    loiter = loiter_rewards(automaton).double()
+    loiter = loiter_rewards(ProductReward(dfa, gamma, step_cost=1 - gamma, shaping_scale=scale)).double()
     assert (loiter < -1e-6).all() and (loiter / (1 - gamma) > -1 - 1e-5).all()
 
 
 def test_at_scale_one_loitering_far_from_acceptance_is_free():
     # the wandering equilibrium that shaping_scale < 1 removes: Φ(ω0) = −1, so γΦ − Φ = 1 − γ = the cost
-    automaton = AutomatonTransform(quest_dfa(), product_reward=True, gamma=0.99, step_cost=0.01)
-    assert float(loiter_rewards(automaton).max()) == pytest.approx(0.0, abs=1e-7)
+    reward = ProductReward(quest_dfa(), 0.99, step_cost=0.01)
+    assert float(loiter_rewards(reward).max()) == pytest.approx(0.0, abs=1e-7)
+
+
+@settings(max_examples=40, deadline=None)
+@given(dfa=dfas(), gamma=st.floats(0.5, 1.0), scale=st.floats(0.1, 2.0), cost=st.sampled_from([0.0, 0.01, 0.1]),
+       data=st.data())
+def test_on_random_dfas_reward_is_accept_dead_or_telescoping_shaping(dfa, gamma, scale, cost, data):
+    # terminate=False: the episode runs through accepting/dead states, so every kind of step occurs
+    horizon = 10
+    symbols = torch.tensor(data.draw(st.lists(st.integers(0, dfa.alphabet_size - 1), min_size=horizon,
+                                              max_size=horizon)))
+    env = TransformedEnv(EchoEnv(dfa.alphabet_size),
+                         product(dfa, terminate=False, gamma=gamma, shaping_scale=scale, step_cost=cost))
+    rollout = scripted_rollout(env, symbols)
+    omega, omega_next = rollout["automaton_state"], rollout["next", "automaton_state"]
+    reward = rollout["next", "reward"].squeeze(-1).double()
+    phi = potential(dfa).double()
+    accept, dead = dfa.accepting[omega_next], dfa.dead[omega_next]
+    assert (reward[accept] == 1.0).all() and (reward[dead] == -1.0).all()
+    neutral = ~(accept | dead)
+    shaped = scale * (gamma * phi[omega_next] - phi[omega]) - cost
+    torch.testing.assert_close(reward[neutral], shaped[neutral], rtol=0, atol=1e-5)
+    # up to the first accepting/dead entry the shaping telescopes: Σ γ^t (r_t + c) = k (γ^T Φ(ω_T) − Φ(ω_0))
+    ends = (~neutral).nonzero()
+    T = int(ends[0]) if len(ends) else horizon
+    discount = gamma ** torch.arange(T, dtype=torch.float64)
+    final = phi[omega_next[T - 1]] if T else phi[0]
+    telescoped = scale * (gamma ** T * final - phi[0])
+    assert float((discount * (reward[:T] + cost)).sum()) == pytest.approx(float(telescoped), abs=1e-4)
+
+
+@FAST
+@given(dfa=dfas(), batch=st.sampled_from([(3,), (2, 3)]), data=st.data())
+def test_product_reward_of_stored_transitions_equals_the_online_reward(dfa, batch, data):
+    # stored rows (the env's reward and ω, ω' only), shuffled as a replay sample would be
+    horizon = 8
+    numel = torch.Size(batch).numel()
+    symbols = torch.tensor(data.draw(st.lists(st.integers(0, dfa.alphabet_size - 1), min_size=horizon * numel,
+                                              max_size=horizon * numel))).reshape(*batch, horizon)
+    env = TransformedEnv(EchoEnv(dfa.alphabet_size, batch, p_end=0.1), product(dfa, gamma=0.9, step_cost=0.01))
+    online = scripted_rollout(env, symbols).reshape(-1)
+    order = torch.randperm(online.shape[0], generator=torch.Generator().manual_seed(0))
+    stored = online[order].clone()
+    stored["next", "reward"] = stored["next"].pop("env_reward")
+    out = ProductReward(dfa, 0.9, step_cost=0.01)(stored)
+    assert torch.equal(out["next", "reward"], online[order]["next", "reward"])
+    assert torch.equal(out["next", "env_reward"], online[order]["next", "env_reward"])
+    # again on rows that keep their env_reward: the reward is recomputed, env_reward untouched
+    again = ProductReward(dfa, 0.9, step_cost=0.01)(online.clone().exclude(("next", "reward")))
+    assert torch.equal(again["next", "reward"], online["next", "reward"])
+
+
+def test_symbol_table_is_the_reward_of_each_automaton_transition():
+    dfa = quest_dfa()
+    reward = ProductReward(dfa, 0.9, step_cost=0.01)
+    table = reward.symbol_table()
+    assert table.shape == (dfa.num_states, dfa.alphabet_size) and table.dtype == torch.float32
+    omega = torch.arange(dfa.num_states).unsqueeze(1).expand_as(dfa.delta)
+    assert torch.equal(table, reward.reward(omega, dfa.delta))
+    assert table[1, 2] == 1.0 and table[0, 2] == -1.0  # a then b accepts; b first is fatal
+
+
+def test_product_reward_needs_the_automaton_state_before_it():
+    dfa = quest_dfa()
+    with pytest.raises(ValueError, match="after an AutomatonTransform"):
+        TransformedEnv(EchoEnv(4), ProductReward(dfa, 0.9)).observation_spec  # noqa: B018
+    with pytest.raises(ValueError, match="after an AutomatonTransform"):
+        TransformedEnv(EchoEnv(4), Compose(ProductReward(dfa, 0.9), AutomatonTransform(dfa))).observation_spec  # noqa: B018
+    other = DFA.from_transitions(2, ("none", "a", "b", "c"), {(0, 1): 1}, accepting=[1])
+    with pytest.raises(ValueError, match="takes 5 values but ProductReward's DFA has 2 states"):
+        TransformedEnv(EchoEnv(4), Compose(AutomatonTransform(dfa), ProductReward(other, 0.9))).observation_spec  # noqa: B018
 
 
 # ------------------------------------------------------------------ offline relabelling
@@ -414,7 +488,7 @@ def strip(rollout: TensorDict, keep_start: bool = False) -> TensorDict:
 def test_offline_relabelling_equals_online(batch):
     dfa = quest_dfa()
     def make():
-        return AutomatonTransform(dfa, onehot=True, product_reward=True, gamma=0.95, step_cost=0.01)
+        return product(dfa, onehot=True, gamma=0.95, step_cost=0.01)
     env = TransformedEnv(EchoEnv(4, batch, p_end=0.1, seed=3), Compose(StepCounter(max_steps=7), make()))
     env.set_seed(3)
     torch.manual_seed(0)
@@ -440,7 +514,7 @@ def test_offline_relabelling_of_collector_batches():
 
     dfa = quest_dfa()
     def make():
-        return AutomatonTransform(dfa, onehot=True, product_reward=True)
+        return product(dfa, onehot=True)
     env = TransformedEnv(EchoEnv(4, (3,), p_end=0.1), Compose(StepCounter(max_steps=6), make()))
     env.set_seed(0)
     torch.manual_seed(0)
@@ -465,7 +539,7 @@ def test_offline_relabelling_of_bare_env_data():
                                 "reward": torch.ones(2, 5, 1),
                                 "done": torch.tensor([[False, False, False, True, False], [False] * 5]).unsqueeze(-1)}},
                       [2, 5])
-    out = AutomatonTransform(dfa, product_reward=True, shaping=False)(data)
+    out = product(dfa, shaping=False)(data)
     assert out["automaton_state"].tolist() == [[0, 1, 0, 1, 0], [0, 0, 0, 0, 1]]
     assert out["next", "automaton_state"].tolist() == [[1, 2, 1, 1, 4], [3, 3, 0, 1, 2]]
     assert out["next", "reward"].squeeze(-1).tolist() == [[0, 1, 0, 0, 0], [-1, -1, 0, 0, 1]]
@@ -483,22 +557,31 @@ def test_offline_time_dimension_is_the_named_one():
 
 
 def test_offline_errors():
-    t = AutomatonTransform(quest_dfa(), product_reward=True)
+    t = AutomatonTransform(quest_dfa())
     with pytest.raises(ValueError, match="time dimension"):
         t(TensorDict({"next": {"label": torch.tensor(1)}}, []))
     with pytest.raises(ValueError, match="'next'"):
         t(TensorDict({"label": torch.tensor([1])}, [1]))
-    with pytest.raises(ValueError, match="env's reward"):
-        t(TensorDict({"next": {"label": torch.tensor([1])}}, [1]))
     with pytest.raises(TypeError, match="TensorDict"):
         t({"next": {}})
+    reward = ProductReward(quest_dfa(), 0.99)
+    with pytest.raises(ValueError, match="env's reward"):
+        reward(TensorDict({"automaton_state": torch.tensor([0]), "next": {"automaton_state": torch.tensor([1])}}, [1]))
+    with pytest.raises(ValueError, match="before and after the step"):
+        reward(TensorDict({"next": {"automaton_state": torch.tensor([1]), "reward": torch.zeros(1, 1)}}, [1]))
+    with pytest.raises(ValueError, match="'next'"):
+        reward(TensorDict({"automaton_state": torch.tensor([1])}, [1]))
+    with pytest.raises(TypeError, match="TensorDict"):
+        reward({"next": {}})
 
 
 # ------------------------------------------------------------------ specs and batched envs
 @pytest.mark.parametrize("batch", BATCH_SHAPES)
-@pytest.mark.parametrize("options", [{}, {"onehot": True, "product_reward": True}, {"terminate": False}])
-def test_check_env_specs(batch, options):
-    check_env_specs(TransformedEnv(EchoEnv(4, batch, p_end=0.2), AutomatonTransform(quest_dfa(), **options)))
+@pytest.mark.parametrize("options", [{}, {"onehot": True}, {"terminate": False}])
+@pytest.mark.parametrize("with_reward", [False, True])
+def test_check_env_specs(batch, options, with_reward):
+    transform = product(quest_dfa(), **options) if with_reward else AutomatonTransform(quest_dfa(), **options)
+    check_env_specs(TransformedEnv(EchoEnv(4, batch, p_end=0.2), transform))
 
 
 def test_state_is_in_the_state_spec():
@@ -511,7 +594,7 @@ def test_state_is_in_the_state_spec():
 def test_serial_env_inside_and_outside():
     dfa = quest_dfa()
     def make():
-        return AutomatonTransform(dfa, onehot=True, product_reward=True)
+        return product(dfa, onehot=True)
     script = torch.tensor([[1, 0, 2, 3], [2, 3, 1, 2]])
     reference = scripted_rollout(TransformedEnv(EchoEnv(4, (2,)), make()), script)
     inside = SerialEnv(2, lambda: TransformedEnv(EchoEnv(4), make()))
@@ -525,7 +608,7 @@ def test_serial_env_inside_and_outside():
 
 
 def product_echo_env(dfa: DFA) -> EnvBase:
-    return TransformedEnv(EchoEnv(dfa.alphabet_size), AutomatonTransform(dfa, product_reward=True))
+    return TransformedEnv(EchoEnv(dfa.alphabet_size), product(dfa))
 
 
 def test_parallel_env():
@@ -544,36 +627,50 @@ def test_set_keys_and_nested_keys():
     dfa = quest_dfa()
 
     base = EchoEnv(4, (2,), label_key="symbol")
-    transform = AutomatonTransform(dfa, onehot=True, product_reward=True).set_keys(
-        label="symbol", automaton_state=("task", "omega"), automaton_onehot=("task", "omega_onehot"),
-        env_reward="true_reward")
-    env = TransformedEnv(base, transform)
+    transform = AutomatonTransform(dfa, onehot=True).set_keys(
+        label="symbol", automaton_state=("task", "omega"), automaton_onehot=("task", "omega_onehot"))
+    reward = ProductReward(dfa, 0.9, shaping=False).set_keys(automaton_state=("task", "omega"),
+                                                              env_reward="true_reward")
+    env = TransformedEnv(base, Compose(transform, reward))
     check_env_specs(env)
     rollout = scripted_rollout(env, torch.tensor([[1, 2], [2, 0]]))
     assert rollout["next", "task", "omega"].tolist() == [[1, 2], [3, 0]]
-    assert "true_reward" in rollout["next"].keys(True)
+    assert rollout["next", "reward"].squeeze(-1).tolist() == [[0.0, 1.0], [-1.0, 0.0]]
+    assert "true_reward" in rollout["next"].keys(True) and "env_reward" not in rollout["next"].keys(True)
     assert ("task", "omega") in env.state_spec.keys(True)
-    transform.set_keys(env_reward=None)
-    assert transform.tensor_keys.env_reward == "env_reward"
+    reward.set_keys(env_reward=None)
+    assert reward.tensor_keys.env_reward == "env_reward"
     with pytest.raises(ValueError, match="not a key of AutomatonTransform"):
         transform.set_keys(observation="obs")
+    with pytest.raises(ValueError, match="not a key of ProductReward"):
+        reward.set_keys(label="symbol")
     with pytest.raises(TypeError, match="str or a tuple"):
         transform.set_keys(label=3)
+    with pytest.raises(TypeError, match="str or a tuple"):
+        reward.set_keys(reward=3)
 
 
 def test_constructor_errors():
     with pytest.raises(TypeError, match="DFA"):
         AutomatonTransform("not a dfa")
+    with pytest.raises(TypeError, match="DFA"):
+        ProductReward("not a dfa", 0.9)
     with pytest.raises(ValueError, match="gamma"):
-        AutomatonTransform(quest_dfa(), gamma=1.5)
+        ProductReward(quest_dfa(), 1.5)
     with pytest.raises(TypeError, match="step_cost"):
-        AutomatonTransform(quest_dfa(), step_cost="0.1")
+        ProductReward(quest_dfa(), 0.9, step_cost="0.1")
+    with pytest.raises(TypeError, match="gamma"):
+        ProductReward(quest_dfa(), True)
+    # the reward options are ProductReward's, not the automaton transform's
+    with pytest.raises(TypeError, match="step_cost"):
+        AutomatonTransform(quest_dfa(), step_cost=0.1)
 
 
 def test_device_move_refreshes_the_tables():
     t = AutomatonTransform(quest_dfa()).to("cpu")
     assert t._tables[0] is t.next_state_table
     assert "AutomatonTransform(states=5" in repr(t)
+    assert "ProductReward(states=5, accept=1.0, dead=-1.0, shaping=True" in repr(ProductReward(quest_dfa(), 0.9))
 
 
 @pytest.mark.parametrize("name", ["step_cost", "accept_reward", "dead_reward", "gamma"])
@@ -581,4 +678,4 @@ def test_device_move_refreshes_the_tables():
 def test_non_finite_reward_coefficients_are_refused(name, value):
     dfa = DFA.from_transitions(2, ("none", "goal"), {(0, 1): 1}, accepting=[1])
     with pytest.raises(ValueError, match=f"{name} must be finite"):
-        AutomatonTransform(dfa, **{name: value})
+        ProductReward(dfa, **({"gamma": 0.9} | {name: value}))

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import pytest
 import torch
-from torchrl.envs import SerialEnv, TransformedEnv
+from torchrl.envs import Compose, SerialEnv, TransformedEnv
 from torchrl.envs.utils import check_env_specs
 
 import torchrl_automaton.envs as envs
-from torchrl_automaton.transforms import AutomatonTransform
+from torchrl_automaton.transforms import AutomatonTransform, ProductReward
 
 ROLES = ("student", "teacher")
 
@@ -17,16 +17,17 @@ ROLES = ("student", "teacher")
 @pytest.mark.parametrize("name", envs.ENV_NAMES)
 def test_check_env_specs_over_every_benchmark_env(name, role):
     base = envs.make_env(name, role=role, batch_size=[4], seed=0)
-    env = TransformedEnv(base, AutomatonTransform(base.task_dfa(), onehot=True, product_reward=True))
+    dfa = base.task_dfa()
+    env = TransformedEnv(base, Compose(AutomatonTransform(dfa, onehot=True), ProductReward(dfa, 0.99)))
     check_env_specs(env)
 
 
 def test_check_env_specs_under_serial_env():
     dfa = envs.make_env("officeworld", batch_size=[1]).task_dfa()
     inside = SerialEnv(2, lambda: TransformedEnv(envs.make_env("officeworld", batch_size=[2]),
-                                                 AutomatonTransform(dfa, product_reward=True)))
+                                                 Compose(AutomatonTransform(dfa), ProductReward(dfa, 0.99))))
     outside = TransformedEnv(SerialEnv(2, lambda: envs.make_env("officeworld", batch_size=[2])),
-                             AutomatonTransform(dfa, product_reward=True))
+                             Compose(AutomatonTransform(dfa), ProductReward(dfa, 0.99)))
     for env in (inside, outside):
         check_env_specs(env)
         env.close()

@@ -16,7 +16,7 @@ from torchrl.envs import Compose, GymEnv, GymWrapper, SerialEnv, TransformedEnv
 from torchrl.envs.utils import check_env_specs, step_mdp
 
 from torchrl_automaton.automata import DFA
-from torchrl_automaton.transforms import AutomatonTransform, LabelingTransform
+from torchrl_automaton.transforms import AutomatonTransform, LabelingTransform, ProductReward
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -67,7 +67,7 @@ def test_frozenlake_offline_labelling_and_relabelling_equal_online():
     stored["next", "reward"] = stored["next"].pop("env_reward")
     labelled = LabelingTransform(frozenlake.label_cells, frozenlake.ALPHABET, events=True)(stored)
     assert torch.equal(labelled["next", "label"], online["next", "label"])
-    relabelled = frozenlake.automaton_transform()(labelled)
+    relabelled = frozenlake.task_transforms()(labelled)
     for key in (("next", "automaton_state"), ("next", "reward"), ("next", "done")):
         assert torch.equal(relabelled[key], online[key]), key
 
@@ -85,7 +85,7 @@ def test_cliffwalking_label_from_the_reward():
 
     env = TransformedEnv(GymEnv("CliffWalking-v1"), Compose(
         LabelingTransform(label, alphabet, in_keys=["observation", "reward"]),
-        AutomatonTransform(dfa, product_reward=True)))
+        AutomatonTransform(dfa), ProductReward(dfa, 0.99)))
     check_env_specs(env)
     up, right, down = torch.eye(4, dtype=torch.long)[[0, 1, 2]]
     fall = env.rollout(3, actions=[right, up, right])

@@ -15,8 +15,14 @@ from torchrl_automaton.data import collect_dataset
 from torchrl_automaton.envs import make_env
 from torchrl_automaton.objectives import planned_experience, value_iteration
 from torchrl_automaton.surrogate import SurrogateEnv, TransitionModel, build_surrogate, success_probability
-from torchrl_automaton.trainers import TeacherFile, TrainConfig, make_agent_env
-from torchrl_automaton.transforms import AutomatonTransform
+from torchrl_automaton.trainers import (
+    TeacherFile,
+    TrainConfig,
+    find_automaton_transform,
+    find_product_reward,
+    make_agent_env,
+)
+from torchrl_automaton.transforms import AutomatonTransform, ProductReward
 
 ALPHABET = ("none", "key", "door")
 
@@ -34,8 +40,8 @@ def corridor() -> tuple[TransitionModel, DFA]:
 
 def test_value_iteration_matches_the_hand_solved_corridor():
     model, dfa = corridor()
-    automaton = AutomatonTransform(dfa, product_reward=True, shaping=False, step_cost=0.1, gamma=0.9)
-    q = value_iteration(model, automaton, gamma=0.9, tolerance=1e-10).double()
+    reward = ProductReward(dfa, 0.9, shaping=False, step_cost=0.1)
+    q = value_iteration(model, AutomatonTransform(dfa), reward, gamma=0.9, tolerance=1e-10).double()
     start, has_key = 0, int(dfa.delta[0, 1])
     # with the key, door from cell 1 accepts (+1); from cell 0 one step costs 0.1 first
     assert q[1, has_key, 1] == pytest.approx(1.0)
@@ -61,10 +67,11 @@ def test_value_iteration_solves_the_bellman_optimality_equation(num_states, num_
         labels=torch.randint(3, (n,), generator=generator), starts=torch.tensor([0]),
         num_states=num_states, num_actions=num_actions, alphabet=ALPHABET)
     _, dfa = corridor()
-    automaton = AutomatonTransform(dfa, product_reward=True, gamma=gamma, step_cost=0.02)
-    q = value_iteration(model, automaton, gamma, tolerance=1e-9).double()
+    automaton, product = AutomatonTransform(dfa), ProductReward(dfa, gamma, step_cost=0.02)
+    q = value_iteration(model, automaton, product, gamma, tolerance=1e-9).double()
     joint = model.probabilities().unsqueeze(-1) * model.label_probabilities()          # [S, A, S', Σ]
-    reward = automaton.reward_table.view(dfa.num_states, 3).double()
+    omega = torch.arange(dfa.num_states).unsqueeze(1).expand(-1, 3)
+    reward = product.reward(omega, dfa.delta).double()                                  # r(ω, δ(ω, σ))
     keep = (~automaton.terminal_table.view(dfa.num_states, 3)).double()
     after = reward + gamma * keep * q.max(-1).values[:, dfa.delta]                      # [S', Q, Σ]
     backup = torch.einsum("xays,yqs->xqa", joint, after)
@@ -77,7 +84,8 @@ def test_the_planned_policy_reaches_the_surrogates_exact_optimum(source):
     data = collect_dataset("dungeon_quest", role, num_episodes=600, batch_size=300, seed=0)
     surrogate = build_surrogate("dungeon_quest", source, dataset=data, seed=0)
     model, dfa = surrogate.model, make_env("dungeon_quest").task_dfa()
-    greedy = value_iteration(model, AutomatonTransform(dfa, product_reward=True, step_cost=0.01), 0.99).argmax(-1)
+    greedy = value_iteration(model, AutomatonTransform(dfa), ProductReward(dfa, 0.99, step_cost=0.01),
+                             0.99).argmax(-1)
     start = model.start_distribution()
     exact = float(start @ success_probability(model, dfa, surrogate.time_limit, greedy)[:, 0])
     optimum = float(start @ success_probability(model, dfa, surrogate.time_limit)[:, 0])
@@ -99,15 +107,31 @@ def test_planned_experience_is_seeded_and_greedy_without_epsilon():
         planned_experience(env, table, 40, epsilon=1.5, seed=3)
 
 
+def test_value_iteration_reads_the_product_envs_transforms():
+    # the planned teacher's call: the teacher env's automaton and product reward
+    model, dfa = corridor()
+    cfg = TrainConfig(algo="qlearning", baseline="no_distill", gamma=0.9)
+    env = make_agent_env(SurrogateEnv(model, time_limit=6, batch_size=[2], seed=0), cfg, dfa, step_cost=0.1,
+                         shaping=False)
+    q = value_iteration(model, find_automaton_transform(env), find_product_reward(env), 0.9, tolerance=1e-10)
+    assert q[1, int(dfa.delta[0, 1]), 1] == pytest.approx(1.0) and q[1, 0, 1] == pytest.approx(-1.0)
+
+
 def test_value_iteration_refuses_bad_inputs():
     model, dfa = corridor()
-    with pytest.raises(ValueError, match="product_reward=True"):
-        value_iteration(model, AutomatonTransform(dfa), 0.9)
+    reward = ProductReward(dfa, 0.9)
+    with pytest.raises(TypeError, match="ProductReward"):
+        value_iteration(model, AutomatonTransform(dfa), 0.9, 0.9)
+    with pytest.raises(TypeError, match="AutomatonTransform"):
+        value_iteration(model, reward, reward, 0.9)
     with pytest.raises(ValueError, match="gamma"):
-        value_iteration(model, AutomatonTransform(dfa, product_reward=True), 1.0)
+        value_iteration(model, AutomatonTransform(dfa), reward, 1.0)
     other = DFA(dfa.delta, dfa.accepting, dfa.dead, ("none", "door", "key"))
     with pytest.raises(ValueError, match="matched by name"):
-        value_iteration(model, AutomatonTransform(other, product_reward=True), 0.9)
+        value_iteration(model, AutomatonTransform(other), ProductReward(other, 0.9), 0.9)
+    with pytest.raises(ValueError, match="same DFA"):
+        value_iteration(model, AutomatonTransform(dfa), ProductReward(DFA(dfa.delta, dfa.dead, dfa.accepting,
+                                                                          ALPHABET), 0.9), 0.9)
 
 
 def test_the_pipelines_planned_teacher_is_at_its_optimum_and_a_learned_one_far_below_is_warned(tmp_path):

@@ -24,6 +24,7 @@ _EXPORTS = {
     "LabelingTransform": "torchrl_automaton.transforms",
     "potential": "torchrl_automaton.transforms",
     "PotentialAdvice": "torchrl_automaton.transforms",
+    "ProductReward": "torchrl_automaton.transforms",
     "OfflineDataset": "torchrl_automaton.data",
     "collect_dataset": "torchrl_automaton.data",
     "BehaviourConfig": "torchrl_automaton.data",

@@ -2,8 +2,9 @@
 
 A tabular surrogate is a known MDP: ``T̂(s, a, s')``, the label law ``L̂(σ | s, a, s')`` and the
 DFA give the product MDP over ``(s, ω)``, and the product reward is a table over ``(ω, σ)`` (the
-student's :class:`~torchrl_automaton.transforms.AutomatonTransform` tables, so the teacher
-optimises exactly what the student is trained on). Value iteration solves it:
+env's :class:`~torchrl_automaton.transforms.AutomatonTransform` transitions and termination and
+its :class:`~torchrl_automaton.transforms.ProductReward`, so the teacher optimises exactly what
+an agent in that env is trained on). Value iteration solves it:
 
     Q(s, ω, a) = Σ_{s', σ} T̂(s, a, s') L̂(σ | s, a, s') · (r(ω, σ) + γ · [ω' not terminal] · max_a' Q(s', ω', a'))
 
@@ -27,19 +28,20 @@ from tensordict import TensorDictBase
 from torchrl.envs import EnvBase
 
 from torchrl_automaton.surrogate import TransitionModel
-from torchrl_automaton.transforms import AutomatonTransform
+from torchrl_automaton.transforms import AutomatonTransform, ProductReward
 
 __all__ = ["planned_experience", "value_iteration"]
 
 
-def value_iteration(model: TransitionModel, automaton: AutomatonTransform, gamma: float, *,
-                    tolerance: float = 1e-6, max_iterations: int = 100_000) -> torch.Tensor:
-    """Optimal ``Q(s, ω, a)`` of surrogate ⊗ DFA under ``automaton``'s product reward: float32 ``[S, Q, A]``.
+def value_iteration(model: TransitionModel, automaton: AutomatonTransform, reward: ProductReward, gamma: float,
+                    *, tolerance: float = 1e-6, max_iterations: int = 100_000) -> torch.Tensor:
+    """Optimal ``Q(s, ω, a)`` of surrogate ⊗ DFA under the product reward ``reward``: float32 ``[S, Q, A]``.
 
     Args:
         model: the surrogate's counts (its smoothed probabilities are used).
-        automaton: an :class:`AutomatonTransform` with ``product_reward=True`` over the model's
-            alphabet: its reward and termination tables define the product reward.
+        automaton: an :class:`AutomatonTransform` over the model's alphabet: its transition and
+            termination tables (e.g. ``find_automaton_transform(env)`` of the teacher's env).
+        reward: the :class:`ProductReward` over the same DFA (e.g. ``find_product_reward(env)``).
         gamma: the discount, in ``[0, 1)``.
         tolerance: stop when no entry changes by more than this (the values are then within
             ``tolerance · γ / (1 − γ)`` of the fixed point).
@@ -49,21 +51,25 @@ def value_iteration(model: TransitionModel, automaton: AutomatonTransform, gamma
         >>> import torch
         >>> from torchrl_automaton.automata import DFA
         >>> from torchrl_automaton.surrogate import TransitionModel
-        >>> from torchrl_automaton.transforms import AutomatonTransform
+        >>> from torchrl_automaton.transforms import AutomatonTransform, ProductReward
         >>> # from 0, action 1 reaches 1 and emits "goal"; action 0 stays
         >>> model = TransitionModel.from_transitions(
         ...     states=torch.tensor([0, 0]), actions=torch.tensor([0, 1]), next_states=torch.tensor([0, 1]),
         ...     labels=torch.tensor([0, 1]), starts=torch.tensor([0]), num_states=2, num_actions=2,
         ...     alphabet=("none", "goal"))
         >>> dfa = DFA.from_transitions(2, ("none", "goal"), {(0, 1): 1}, accepting=[1])
-        >>> automaton = AutomatonTransform(dfa, product_reward=True, shaping=False, step_cost=0.1)
-        >>> value_iteration(model, automaton, gamma=0.9)[0, 0].tolist()  # stay: −0.1 + 0.9·1; go: 1
+        >>> reward = ProductReward(dfa, 0.9, shaping=False, step_cost=0.1)
+        >>> value_iteration(model, AutomatonTransform(dfa), reward, 0.9)[0, 0].tolist()  # stay: −0.1 + 0.9·1; go: 1
         [0.800000011920929, 1.0]
     """
     if not isinstance(model, TransitionModel):
         raise TypeError(f"model must be a TransitionModel, got {type(model).__name__}")
-    if not isinstance(automaton, AutomatonTransform) or not automaton.product_reward:
-        raise ValueError("automaton must be an AutomatonTransform with product_reward=True (its tables are the reward)")
+    if not isinstance(automaton, AutomatonTransform):
+        raise TypeError(f"automaton must be an AutomatonTransform, got {type(automaton).__name__}")
+    if not isinstance(reward, ProductReward):
+        raise TypeError(f"reward must be a ProductReward (e.g. find_product_reward(env)), got {type(reward).__name__}")
+    if reward.dfa != automaton.dfa:
+        raise ValueError("reward and automaton must be over the same DFA")
     if tuple(model.alphabet) != automaton.dfa.alphabet:
         raise ValueError(f"the model's symbols {tuple(model.alphabet)} are not the DFA's {automaton.dfa.alphabet} "
                          "(matched by name)")
@@ -73,12 +79,12 @@ def value_iteration(model: TransitionModel, automaton: AutomatonTransform, gamma
         raise ValueError(f"tolerance must be a finite number > 0, got {tolerance!r}")
     Q, S = automaton.num_states, automaton.num_symbols
     successor = automaton.next_state_table.view(Q, S)
-    reward = automaton.reward_table.view(Q, S).double()
+    reward_of = reward.symbol_table(successor).double()                        # r(ω, δ(ω, σ)) [Q, Σ]
     keep = (~automaton.terminal_table.view(Q, S)).double()
     n, A = model.num_states, model.num_actions
     # joint[s·A + a, s'·Σ + σ] = T̂(s, a, s') · L̂(σ | s, a, s'): one matrix product per sweep
     joint = (model.probabilities().unsqueeze(-1) * model.label_probabilities()).reshape(n * A, n * S)
-    expected_reward = (joint.view(n * A, n, S).sum(1) @ reward.T).view(n, A, Q).transpose(1, 2)  # [S, Q, A]
+    expected_reward = (joint.view(n * A, n, S).sum(1) @ reward_of.T).view(n, A, Q).transpose(1, 2)  # [S, Q, A]
     q = torch.zeros(n, Q, A, dtype=torch.float64)
     for _ in range(max_iterations):
         value = q.max(-1).values                                                   # [S', Q]

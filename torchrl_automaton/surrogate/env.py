@@ -62,8 +62,8 @@ class SurrogateEnv(LabelledEnvBase):
     Keys (as in the grid envs): ``position`` long ``[*B]`` (abstract state), ``observation``
     float ``[*B, H+W]`` (one-hot row ⊕ one-hot column when the model has a ``grid_shape``,
     else one-hot ``[*B, S]``), ``label`` long ``[*B]``, ``elapsed_steps`` long ``[*B]``
-    (state), ``reward`` float ``[*B, 1]`` (always 0: the task reward comes from
-    ``AutomatonTransform(product_reward=True)``), ``done``/``terminated``/``truncated`` bool
+    (state), ``reward`` float ``[*B, 1]`` (always 0: the task reward comes from a
+    :class:`~torchrl_automaton.transforms.ProductReward`), ``done/``terminated``/``truncated`` bool
     ``[*B, 1]`` (``terminated`` is always ``False``). Action: ``Categorical(A)`` index ``[*B]``.
     Resets draw the start state from the data's start distribution (the reset emits label 0).
 
@@ -82,7 +82,8 @@ class SurrogateEnv(LabelledEnvBase):
         >>> from torchrl.envs.utils import check_env_specs
         >>> from torchrl_automaton.data import collect_dataset
         >>> from torchrl_automaton.surrogate import GridCoarsening, SurrogateEnv, TransitionModel
-        >>> from torchrl_automaton.transforms import AutomatonTransform
+        >>> from torchrl.envs import Compose
+        >>> from torchrl_automaton.transforms import AutomatonTransform, ProductReward
         >>> data = collect_dataset("dungeon_quest", num_episodes=100, batch_size=100, seed=0)
         >>> model = TransitionModel.from_dataset(data, GridCoarsening((10, 10), 2))
         >>> env = SurrogateEnv(model, time_limit=50, batch_size=[8], seed=0)
@@ -92,7 +93,7 @@ class SurrogateEnv(LabelledEnvBase):
         (torch.Size([8, 50]), True)
         >>> from torchrl_automaton.automata import rpni
         >>> dfa = rpni(data.traces(), alphabet_size=len(data.alphabet), alphabet=data.alphabet)
-        >>> check_env_specs(TransformedEnv(env, AutomatonTransform(dfa, product_reward=True)))
+        >>> check_env_specs(TransformedEnv(env, Compose(AutomatonTransform(dfa), ProductReward(dfa, 0.99))))
     """
 
     def __init__(

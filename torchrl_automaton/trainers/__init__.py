@@ -22,6 +22,7 @@ from torchrl_automaton.trainers.baselines import (
     AUTOMATON_BASELINES,
     counterfactual_transitions,
     find_automaton_transform,
+    find_product_reward,
     make_agent_env,
 )
 from torchrl_automaton.trainers.builders import (
@@ -52,6 +53,7 @@ __all__ = [
     "counterfactual_transitions",
     "evaluate",
     "find_automaton_transform",
+    "find_product_reward",
     "load_checkpoint",
     "make_agent_env",
     "train",

@@ -16,12 +16,13 @@ from torchrl.envs import Compose, EnvBase, Transform, TransformedEnv
 
 from torchrl_automaton.automata import DFA
 from torchrl_automaton.trainers.config import TrainConfig
-from torchrl_automaton.transforms import AutomatonTransform
+from torchrl_automaton.transforms import AutomatonTransform, ProductReward
 
 __all__ = [
     "AUTOMATON_BASELINES",
     "counterfactual_transitions",
     "find_automaton_transform",
+    "find_product_reward",
     "make_agent_env",
     "reward_transforms_after",
 ]
@@ -29,16 +30,23 @@ __all__ = [
 #: baselines whose agent sees ω and learns from the product reward
 AUTOMATON_BASELINES: tuple[str, ...] = ("distill", "no_distill", "crm")
 
+#: the options of :func:`make_agent_env` that go to its :class:`ProductReward`
+REWARD_OPTIONS: tuple[str, ...] = ("gamma", "step_cost", "shaping", "shaping_scale", "accept_reward", "dead_reward")
+
 
 def make_agent_env(env: EnvBase, cfg: TrainConfig, dfa: DFA | None = None, *, advice: Transform | None = None,
-                   **transform_kwargs: Any) -> EnvBase:
+                   product_reward: bool = True, **options: Any) -> EnvBase:
     """Wrap a benchmark/surrogate env for ``cfg.baseline``.
 
-    Automaton baselines get ``AutomatonTransform(dfa, onehot=True, product_reward=True,
-    gamma=cfg.gamma, **transform_kwargs)``, followed by ``advice`` (a reward transform such as
-    :class:`~torchrl_automaton.transforms.PotentialAdvice`) when given; ``no_automaton`` and
-    ``qas`` get ``env`` unchanged (and refuse a ``dfa`` or ``advice``, which they would
-    silently ignore).
+    Automaton baselines get ``Compose(AutomatonTransform(dfa, onehot=True, ...),
+    ProductReward(dfa, gamma=cfg.gamma, ...))``, followed by ``advice`` (a reward transform such
+    as :class:`~torchrl_automaton.transforms.PotentialAdvice`) when given. ``options`` named in
+    :data:`REWARD_OPTIONS` (``gamma``, ``step_cost``, ``shaping``, ``shaping_scale``,
+    ``accept_reward``, ``dead_reward``) go to the :class:`ProductReward`, the others (``onehot``,
+    ``terminate``, keys, ...) to the :class:`AutomatonTransform`. With ``product_reward=False``
+    there is no :class:`ProductReward`: the agent learns from the env's own reward with ω in
+    its state (reward options are then refused). ``no_automaton`` and ``qas`` get ``env``
+    unchanged (and refuse a ``dfa``, ``advice`` or options, which they would silently ignore).
 
     Example:
         >>> from torchrl_automaton.envs import make_env
@@ -58,10 +66,17 @@ def make_agent_env(env: EnvBase, cfg: TrainConfig, dfa: DFA | None = None, *, ad
         if dfa is None:
             raise ValueError(f"baseline {cfg.baseline!r} needs a dfa (a learned one, or env.task_dfa() for the "
                              "ground truth)")
-        kwargs = {"onehot": True, "product_reward": True, "gamma": cfg.gamma} | transform_kwargs
-        automaton = AutomatonTransform(dfa, **kwargs)
-        return TransformedEnv(env, automaton if advice is None else Compose(automaton, advice))
-    if dfa is not None or advice is not None or transform_kwargs:
+        reward_options = {name: options.pop(name) for name in REWARD_OPTIONS if name in options}
+        if not product_reward and reward_options:
+            raise ValueError(f"product_reward=False uses the env's own reward; got the product reward options "
+                             f"{sorted(reward_options)} it would ignore")
+        transforms = [AutomatonTransform(dfa, **({"onehot": True} | options))]
+        if product_reward:
+            transforms.append(ProductReward(dfa, **({"gamma": cfg.gamma} | reward_options)))
+        if advice is not None:
+            transforms.append(advice)
+        return TransformedEnv(env, transforms[0] if len(transforms) == 1 else Compose(*transforms))
+    if dfa is not None or advice is not None or options:
         raise ValueError(f"baseline {cfg.baseline!r} uses the env's own reward and no automaton; "
                          "got a dfa/transform options it would ignore")
     return env
@@ -77,6 +92,18 @@ def find_automaton_transform(env: EnvBase) -> AutomatonTransform | None:
         8
     """
     return next((t for t in reversed(_transform_chain(env)) if isinstance(t, AutomatonTransform)), None)
+
+
+def find_product_reward(env: EnvBase) -> ProductReward | None:
+    """The (outermost) :class:`ProductReward` of a ``TransformedEnv`` chain, or ``None``.
+
+    Example:
+        >>> from torchrl_automaton.envs import make_env
+        >>> base = make_env("dungeon_quest", role="teacher")
+        >>> find_product_reward(make_agent_env(base, TrainConfig(gamma=0.9), base.task_dfa(), step_cost=0.01))
+        ProductReward(states=8, accept=1.0, dead=-1.0, shaping=True, shaping_scale=1.0, gamma=0.9, step_cost=0.01)
+    """
+    return next((t for t in reversed(_transform_chain(env)) if isinstance(t, ProductReward)), None)
 
 
 def _transform_chain(env: EnvBase) -> list[Transform]:
@@ -95,18 +122,20 @@ def counterfactual_transitions(batch: TensorDictBase, automaton: AutomatonTransf
     """Counterfactual reward-machine experience (CRM, Toro Icarte et al. 2018/2022).
 
     For each of the B real transitions ``(s, ω, a, σ, s')`` of a flat ``batch`` ``[B]``, emit one
-    transition per automaton state ω̃ ∈ Ω: ``ω̃ → δ(ω̃, σ)``, with the product reward of
-    ``(ω̃, σ)`` and its termination, the environment part (``s, a, σ, s'``) unchanged. The
-    result is ``[|Ω|·B]``, ω̃-major (rows ``q·B … q·B + B − 1`` use ω̃ = q), and contains the
-    real transitions themselves (at ω̃ = the real ω).
+    transition per automaton state ω̃ ∈ Ω: ``ω̃ → δ(ω̃, σ)``, with its termination and its
+    reward, the environment part (``s, a, σ, s'``) unchanged. The result is ``[|Ω|·B]``,
+    ω̃-major (rows ``q·B … q·B + B − 1`` use ω̃ = q), and contains the real transitions
+    themselves (at ω̃ = the real ω).
 
-    Reward terms added after the automaton are kept. The ``reward_transforms`` (the
-    transforms after the automaton that write the reward, :func:`reward_transforms_after`;
-    e.g. :class:`~torchrl_automaton.transforms.PotentialAdvice`, whose advice depends on ω) are
-    recomputed on every row by their ``_step``, with the row's ω̃, ``δ(ω̃, σ)`` and termination,
-    in order. Whatever else the real reward holds beyond the product reward of the real
-    ``(ω, σ)`` passed through those transforms (a term added outside the env's transforms) is
-    added to every row unchanged.
+    Rewards: the ``reward_transforms`` (:func:`reward_transforms_after`: the env's
+    :class:`~torchrl_automaton.transforms.ProductReward`, which sets the reward of ``(ω̃,
+    δ(ω̃, σ))``, then the transforms after it that write the reward, e.g.
+    :class:`~torchrl_automaton.transforms.PotentialAdvice`, whose advice depends on ω) are
+    recomputed on every row by their ``_step``, with the row's ω̃, ``δ(ω̃, σ)`` and
+    termination, in order. Whatever else the real reward holds beyond what those transforms
+    give the real transition (a term added outside the env's transforms) is added to every row
+    unchanged. Without ``reward_transforms`` (no product reward: the env's own reward) every
+    row keeps the real reward.
 
     Termination: the automaton's flag of ``(ω̃, σ)`` OR-ed with the *env's own* termination,
     which the product env does not store separately; it is recovered as "terminated although
@@ -117,22 +146,24 @@ def counterfactual_transitions(batch: TensorDictBase, automaton: AutomatonTransf
         batch: transitions with root ``automaton_state`` and ``("next", label / reward /
             terminated / done / automaton_state)`` (and ``automaton_onehot`` if the transform
             writes it), as a collector over env ⊗ ``automaton`` produces them.
-        automaton: the env's :class:`AutomatonTransform` (its reward and termination tables).
-        reward_transforms: transforms to recompute per row, applied in order to the product
-            reward (each is called as ``t._step(rows, rows["next"])``, so it must be a pure
-            function of the transition, as reward transforms are).
+        automaton: the env's :class:`AutomatonTransform` (its transition and termination tables).
+        reward_transforms: transforms to recompute per row, in order, the first a
+            :class:`~torchrl_automaton.transforms.ProductReward` (each is called as
+            ``t._step(rows, rows["next"])``, so it must be a pure function of the transition,
+            as reward transforms are).
 
     Example:
         >>> import torch
         >>> from tensordict import TensorDict
         >>> from torchrl_automaton.automata import DFA
         >>> dfa = DFA.from_transitions(3, ("none", "a", "b"), {(0, 1): 1, (1, 2): 2}, accepting=[2])
-        >>> t = AutomatonTransform(dfa, product_reward=True, shaping=False)
+        >>> from torchrl_automaton.transforms import ProductReward
+        >>> t = AutomatonTransform(dfa)
         >>> real = TensorDict({"automaton_state": torch.tensor([0]), "next": {
         ...     "label": torch.tensor([2]), "automaton_state": torch.tensor([0]),
         ...     "reward": torch.zeros(1, 1), "terminated": torch.zeros(1, 1, dtype=torch.bool),
         ...     "done": torch.zeros(1, 1, dtype=torch.bool)}}, [1])
-        >>> cf = counterfactual_transitions(real, t)
+        >>> cf = counterfactual_transitions(real, t, [ProductReward(dfa, 0.9, shaping=False)])
         >>> cf["automaton_state"].tolist(), cf["next", "automaton_state"].tolist()
         ([0, 1, 2], [0, 2, 2])
         >>> cf["next", "reward"].squeeze(-1).tolist(), cf["next", "terminated"].squeeze(-1).tolist()
@@ -144,12 +175,17 @@ def counterfactual_transitions(batch: TensorDictBase, automaton: AutomatonTransf
         raise ValueError("batch must be a flat TensorDict of transitions [B] (reshape(-1) a collector batch), "
                          f"got {type(batch).__name__} with batch_size "
                          f"{getattr(batch, 'batch_size', None)}")
+    reward_transforms = list(reward_transforms)
+    if reward_transforms and not isinstance(reward_transforms[0], ProductReward):
+        raise TypeError("the first of reward_transforms must be the ProductReward (it sets the reward the "
+                        f"others add to), got {type(reward_transforms[0]).__name__}")
     keys = automaton.tensor_keys
     for key in (keys.automaton_state, ("next", keys.label), ("next", keys.terminated), ("next", keys.done)):
         if key not in batch.keys(True, True):
             raise ValueError(f"counterfactual_transitions needs the entry {key!r} in batch")
-    if automaton.product_reward and ("next", keys.reward) not in batch.keys(True, True):
-        raise ValueError(f"counterfactual_transitions needs ('next', {keys.reward!r}) in batch")
+    reward_key = reward_transforms[0].tensor_keys.reward if reward_transforms else None
+    if reward_key is not None and ("next", reward_key) not in batch.keys(True, True):
+        raise ValueError(f"counterfactual_transitions needs ('next', {reward_key!r}) in batch")
     B, Q, S = batch.shape[0], automaton.num_states, automaton.num_symbols
     sigma = automaton._symbols(batch.get(("next", keys.label)), batch.batch_size)
     omega_real = batch.get(keys.automaton_state).reshape(B).long()
@@ -171,34 +207,35 @@ def counterfactual_transitions(batch: TensorDictBase, automaton: AutomatonTransf
     out.set(("next", keys.terminated), term)
     done = term if truncated is None else term | truncated.repeat(Q, *([1] * (truncated.ndim - 1)))
     out.set(("next", keys.done), done.reshape(out.get(("next", keys.done)).shape))
-    if automaton.product_reward:
-        reward = batch.get(("next", keys.reward))
-        cf_reward = automaton.reward_table[flat].to(reward.dtype).reshape(Q * B, *reward.shape[1:])
-        out.set(("next", keys.reward), cf_reward)
+    if reward_transforms:
+        reward = batch.get(("next", reward_key))
         for transform in reward_transforms:
             transform._step(out, out.get("next"))
         # The real rows recomputed must give the real reward; what they lack is a term added
         # outside these transforms, kept on every row.
+        cf_reward = out.get(("next", reward_key))
         real = torch.arange(B) + omega_real * B
-        added = reward.reshape(B) - out.get(("next", keys.reward)).reshape(Q * B)[real]
-        out.set(("next", keys.reward), out.get(("next", keys.reward)) + added.repeat(Q).reshape(cf_reward.shape))
+        added = reward.reshape(B) - cf_reward.reshape(Q * B)[real]
+        out.set(("next", reward_key), cf_reward + added.repeat(Q).reshape(cf_reward.shape))
     return out
 
 
 def reward_transforms_after(env: EnvBase, automaton: AutomatonTransform) -> list[Transform]:
-    """The transforms after ``automaton`` in ``env``'s chain that write its reward entry, in
-    the order they run (what :func:`counterfactual_transitions` recomputes per row).
+    """The :class:`ProductReward` after ``automaton`` in ``env``'s chain and the transforms after
+    it that write its reward entry, in the order they run (what :func:`counterfactual_transitions`
+    recomputes per row); ``[]`` without a product reward (the env's own reward).
 
     Example:
         >>> import torch
         >>> from torchrl.envs import Compose, TransformedEnv
         >>> from torchrl_automaton.envs import make_env
-        >>> from torchrl_automaton.transforms import PotentialAdvice
+        >>> from torchrl_automaton.transforms import PotentialAdvice, ProductReward
         >>> base = make_env("dungeon_quest", role="teacher")
-        >>> automaton = AutomatonTransform(base.task_dfa(), product_reward=True)
+        >>> automaton = AutomatonTransform(base.task_dfa())
+        >>> reward = ProductReward(base.task_dfa(), 0.99)
         >>> advice = PotentialAdvice(torch.zeros(25, automaton.num_states), 0.99)
-        >>> env = TransformedEnv(base, Compose(automaton, advice))
-        >>> reward_transforms_after(env, automaton) == [advice]
+        >>> env = TransformedEnv(base, Compose(automaton, reward, advice))
+        >>> reward_transforms_after(env, automaton) == [reward, advice]
         True
     """
     chain = _transform_chain(env)
@@ -206,5 +243,9 @@ def reward_transforms_after(env: EnvBase, automaton: AutomatonTransform) -> list
     if position is None:
         raise ValueError("automaton is not one of env's transforms")
     after = chain[position + 1:]
-    reward = automaton.tensor_keys.reward
-    return [t for t in after if reward in t.out_keys]
+    start = next((i for i, t in enumerate(after) if isinstance(t, ProductReward)), None)
+    if start is None:
+        return []
+    product = after[start]
+    key = product.tensor_keys.reward
+    return [product] + [t for t in after[start + 1:] if key in t.out_keys]

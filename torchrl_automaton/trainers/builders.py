@@ -342,8 +342,8 @@ def _check_keys(env: EnvBase, in_keys: Sequence[str], baseline: str) -> Composit
         else env.observation_spec
     missing = [k for k in in_keys if k not in observation_spec.keys(True, True)]
     if missing:
-        hint = (" (wrap the env in AutomatonTransform(dfa, onehot=True, product_reward=True), e.g. with "
-                "make_agent_env)" if any(k.startswith("automaton") for k in missing) else "")
+        hint = (" (wrap the env in AutomatonTransform(dfa, onehot=True), e.g. with make_agent_env)"
+                if any(k.startswith("automaton") for k in missing) else "")
         raise ValueError(f"baseline {baseline!r} reads {list(in_keys)} but the env's observation spec lacks "
                          f"{missing}{hint}")
     return observation_spec

@@ -40,7 +40,7 @@ class TrainConfig:
             (``utd`` is then the number of passes); with ``batch_size=1`` this is online Q-learning.
         utd: gradient steps (or passes, without replay) per collection.
         lr: learning rate (for ``qlearning`` the tabular α).
-        gamma: discount (also the AutomatonTransform shaping γ when the loop builds the env).
+        gamma: discount (also the ProductReward's shaping γ in :func:`make_agent_env`).
         eps_init, eps_end, eps_frames: ε-greedy annealing (discrete) over ``eps_frames`` frames.
         noise: continuous exploration, ``"gaussian"`` (independent per step) or ``"ou"``
             (Ornstein–Uhlenbeck, temporally correlated, reset at every episode start).

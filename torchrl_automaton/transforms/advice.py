@@ -28,7 +28,8 @@ class PotentialAdvice(Transform):
     """Add ``γ·Φ(φ(s'), ω') − Φ(φ(s), ω)`` to the reward; ``Φ`` is a table ``[S_abs, Q]``.
 
     Place it after an :class:`~torchrl_automaton.transforms.AutomatonTransform` (it reads the
-    automaton state ω before and after the step). A terminated step's next potential is 0, so
+    automaton state ω before and after the step) and after the
+    :class:`~torchrl_automaton.transforms.ProductReward` it adds to. A terminated step's next potential is 0, so
     the advice of an episode telescopes whatever state it ends in; a truncated one (time limit)
     keeps ``γ·Φ(s')``, the value a bootstrapping learner continues from. Under CRM
     (``baseline=crm``), :func:`~torchrl_automaton.trainers.counterfactual_transitions` recomputes
@@ -49,11 +50,11 @@ class PotentialAdvice(Transform):
         >>> from torchrl.envs import Compose, TransformedEnv
         >>> from torchrl_automaton.envs import make_env
         >>> from torchrl_automaton.surrogate import GridCoarsening
-        >>> from torchrl_automaton.transforms import AutomatonTransform
+        >>> from torchrl_automaton.transforms import AutomatonTransform, ProductReward
         >>> base = make_env("dungeon_quest", batch_size=[2])
         >>> dfa = base.task_dfa()
         >>> values = torch.rand(25, dfa.num_states)
-        >>> env = TransformedEnv(base, Compose(AutomatonTransform(dfa, product_reward=True),
+        >>> env = TransformedEnv(base, Compose(AutomatonTransform(dfa), ProductReward(dfa, 0.99),
         ...                                    PotentialAdvice(values, 0.99, GridCoarsening((10, 10), 2))))
         >>> td = env.rollout(3)
         >>> td["next", "reward"].shape

@@ -1,4 +1,4 @@
-"""The task automaton as a TorchRL transform: the product MDP ``env ⊗ DFA`` (paper Eq. 4).
+"""The task automaton as a TorchRL transform: the state of the product MDP ``env ⊗ DFA`` (paper Eq. 4).
 
 Everything a step needs is tabulated per ``(ω, σ)`` at construction, so that a step is one
 flat index and a few gathers whatever the batch size (see ``benchmarks/transform.py``).
@@ -7,40 +7,17 @@ flat index and a few gathers whatever the batch size (see ``benchmarks/transform
 from __future__ import annotations
 
 import inspect
-import math
 from dataclasses import dataclass, fields, replace
 
 import torch
 from tensordict import TensorDictBase
 from tensordict.utils import NestedKey, unravel_key
-from torchrl.data import Categorical, Composite, OneHot, Unbounded
+from torchrl.data import Categorical, Composite, OneHot
 from torchrl.envs.transforms import Transform
 
 from torchrl_automaton.automata import DFA
 
-__all__ = ["AutomatonTransform", "potential"]
-
-
-def potential(dfa: DFA) -> torch.Tensor:
-    """Shaping potential ``Φ(ω) = −dist(ω, F) / max_dist`` of every state, float ``[Q]``.
-
-    ``dist`` is :meth:`DFA.distance_to_accept` and ``max_dist`` its largest finite value (at
-    least 1). A state from which no accepting state is reachable (dead states, and neutral
-    states that can only lead to dead ones) gets ``Φ = −1``, the potential of the farthest
-    state that can still succeed, so that shaping never rewards moving into a hopeless state.
-
-    Example:
-        >>> from torchrl_automaton.automata import DFA
-        >>> dfa = DFA.from_transitions(4, ("none", "a", "b"), {(0, 1): 1, (0, 2): 3, (1, 2): 2},
-        ...                            accepting=[2], dead=[3])
-        >>> potential(dfa).tolist()
-        [-1.0, -0.5, 0.0, -1.0]
-    """
-    dist = dfa.distance_to_accept()
-    reachable = dist >= 0
-    max_dist = max(int(dist.max()), 1) if bool(reachable.any()) else 1
-    # + 0.0 turns the accepting states' -0.0 into 0.0.
-    return torch.where(reachable, -dist.float() / max_dist + 0.0, torch.tensor(-1.0))
+__all__ = ["AutomatonTransform"]
 
 
 def _reset_key(done_key: NestedKey) -> NestedKey:
@@ -62,7 +39,7 @@ def _like(values: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
 
 
 class AutomatonTransform(Transform):
-    """Track the task automaton's state ω along an environment, optionally with the product reward.
+    """Track the task automaton's state ω along an environment, and end episodes on accept/dead.
 
     On reset ω is the initial state 0 (the label emitted by the reset itself is ignored: no step
     was taken). On every step ω' = ``dfa.delta[ω, σ]`` with σ the step's label, written under
@@ -76,31 +53,18 @@ class AutomatonTransform(Transform):
     With ``check_labels`` (default) a label outside ``[0, Σ)`` or a malformed one-hot raises
     ``ValueError`` instead of silently indexing another row (negative indices would wrap).
 
-    Product reward (``product_reward=True``, paper Eq. 4). For a step ω →σ→ ω':
-
-    * ``accept_reward`` (+1) if ω' is accepting, ``dead_reward`` (−1) if ω' is dead;
-    * otherwise ``k·(gamma·Φ(ω') − Φ(ω))`` (with ``shaping``, see :func:`potential`; ``k`` is
-      ``shaping_scale``) ``− step_cost``.
-
-    A step that stays in ω earns ``k·(1 − gamma)·|Φ(ω)| − step_cost``. At ``k = 1`` and
-    ``step_cost = 1 − gamma`` that is exactly 0 in the states farthest from acceptance (``Φ = −1``):
-    loitering there is free, a flat value is a Bellman fixed point, and a learner can settle on
-    wandering. With ``step_cost = 1 − gamma`` and ``0 < k < 1`` every step that stays in ω costs
-    between ``(1 − k)(1 − gamma)`` and ``1 − gamma``: loitering always costs, and loitering
-    forever (value above ``−1``) stays better than entering a dead state (``dead_reward = −1``).
-
-    The environment's own reward is moved to ``"env_reward"`` (an observation entry, so that
-    evaluation can read the true task reward) and ``"reward"`` holds the product reward.
     With ``terminate`` (default), entering an accepting or a dead state sets ``"terminated"``
-    and ``"done"`` (OR-ed with the environment's own flags). With ``terminate=False`` every step
-    that *ends* in an accepting (dead) state earns ``accept_reward`` (``dead_reward``).
+    and ``"done"`` (OR-ed with the environment's own flags). The reward is left alone: the
+    product reward of paper Eq. 4 is :class:`~torchrl_automaton.transforms.ProductReward`,
+    placed after this transform (it reads ω before and after the step).
 
     Offline relabelling: calling the transform on a stored trajectory batch ``[..., T]``
-    (see :meth:`forward`) recomputes ω, the one-hot, the product reward and the automaton's
-    termination exactly as the online transform would have written them.
+    (see :meth:`forward`) recomputes ω, the one-hot and the automaton's termination exactly as
+    the online transform would have written them (a ``ProductReward`` called next recomputes
+    the reward).
 
     Keys are set with keyword arguments or :meth:`set_keys` (``label``, ``automaton_state``,
-    ``automaton_onehot``, ``reward``, ``env_reward``, ``done``, ``terminated``).
+    ``automaton_onehot``, ``done``, ``terminated``).
 
     Args:
         dfa: the task automaton.
@@ -108,12 +72,6 @@ class AutomatonTransform(Transform):
 
     Keyword Args:
         onehot: also write ``automaton_onehot``.
-        product_reward: replace the reward by the product reward (the env's goes to ``env_reward``).
-        accept_reward, dead_reward: reward for entering an accepting / a dead state.
-        shaping: add potential-based shaping on non-terminal steps.
-        shaping_scale: ``k``, the factor of the shaping term (a potential ``k·Φ``), > 0.
-        gamma: discount of the shaping term ``gamma·Φ(ω') − Φ(ω)``; use the agent's γ.
-        step_cost: subtracted on every non-terminal step.
         terminate: accepting and dead states end the episode.
         check_labels: validate labels (one reduction per step; turn off only for trusted labels).
 
@@ -130,7 +88,7 @@ class AutomatonTransform(Transform):
         ...     {(0, 1): 1, (1, 2): 2, (0, 2): 3, (0, 3): 3, (1, 3): 3}, accepting=[2], dead=[3])
         >>> env = TransformedEnv(GymEnv("FrozenLake-v1", is_slippery=False), Compose(
         ...     LabelingTransform(lambda obs: symbol_of_cell[obs.argmax(-1)], dfa.alphabet),
-        ...     AutomatonTransform(dfa, product_reward=True, gamma=0.9)))
+        ...     AutomatonTransform(dfa, onehot=True)))
         >>> left, down, right = torch.eye(4, dtype=torch.long)[[0, 1, 2]]
         >>> actions = torch.stack([right] * 3 + [left] + [down] * 3 + [right])  # via cell 3 to 15
         >>> rollout = env.rollout(8, actions=actions)
@@ -138,10 +96,10 @@ class AutomatonTransform(Transform):
         [0, 0, 1, 0, 0, 0, 0, 2]
         >>> rollout["next", "automaton_state"].tolist()
         [0, 0, 1, 1, 1, 1, 1, 2]
-        >>> [round(r, 3) for r in rollout["next", "reward"].squeeze(-1).tolist()]
-        [0.1, 0.1, 0.55, 0.05, 0.05, 0.05, 0.05, 1.0]
-        >>> rollout["next", "env_reward"].squeeze(-1).tolist()  # FrozenLake's own reward
-        [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]
+        >>> rollout["next", "automaton_onehot"][-1].tolist()
+        [0.0, 0.0, 1.0, 0.0]
+        >>> rollout["next", "terminated"].squeeze(-1).tolist()  # the accepting state ends the episode
+        [False, False, False, False, False, False, False, True]
     """
 
     @dataclass
@@ -152,16 +110,12 @@ class AutomatonTransform(Transform):
             label: the step's symbol, read from ``"next"``. Defaults to ``"label"``.
             automaton_state: ω, long ``[*B]``. Defaults to ``"automaton_state"``.
             automaton_onehot: one-hot ω, float ``[*B, Q]``. Defaults to ``"automaton_onehot"``.
-            reward: the reward entry the product reward replaces. Defaults to ``"reward"``.
-            env_reward: where the env's own reward is kept. Defaults to ``"env_reward"``.
             done, terminated: flags set on accept/dead. Default ``"done"``, ``"terminated"``.
         """
 
         label: NestedKey = "label"
         automaton_state: NestedKey = "automaton_state"
         automaton_onehot: NestedKey = "automaton_onehot"
-        reward: NestedKey = "reward"
-        env_reward: NestedKey = "env_reward"
         done: NestedKey = "done"
         terminated: NestedKey = "terminated"
 
@@ -171,62 +125,29 @@ class AutomatonTransform(Transform):
         label_key: NestedKey = "label",
         *,
         onehot: bool = False,
-        product_reward: bool = False,
-        accept_reward: float = 1.0,
-        dead_reward: float = -1.0,
-        shaping: bool = True,
-        shaping_scale: float = 1.0,
-        gamma: float = 0.99,
-        step_cost: float = 0.0,
         terminate: bool = True,
         check_labels: bool = True,
         automaton_state_key: NestedKey = "automaton_state",
         automaton_onehot_key: NestedKey = "automaton_onehot",
-        reward_key: NestedKey = "reward",
-        env_reward_key: NestedKey = "env_reward",
         done_key: NestedKey = "done",
         terminated_key: NestedKey = "terminated",
     ) -> None:
         if not isinstance(dfa, DFA):
             raise TypeError(f"dfa must be a torchrl_automaton DFA, got {type(dfa).__name__}")
-        for name, value in (("accept_reward", accept_reward), ("dead_reward", dead_reward),
-                            ("gamma", gamma), ("step_cost", step_cost), ("shaping_scale", shaping_scale)):
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise TypeError(f"{name} must be a real number, got {type(value).__name__}")
-            if not math.isfinite(value):
-                raise ValueError(f"{name} must be finite, got {value}")
-        if not 0.0 <= gamma <= 1.0:
-            raise ValueError(f"gamma must lie in [0, 1], got {gamma}")
-        if shaping_scale <= 0:
-            raise ValueError(f"shaping_scale must be > 0, got {shaping_scale}")
         super().__init__()
         self.dfa = dfa
         self.onehot = bool(onehot)
-        self.product_reward = bool(product_reward)
-        self.accept_reward = float(accept_reward)
-        self.dead_reward = float(dead_reward)
-        self.shaping = bool(shaping)
-        self.shaping_scale = float(shaping_scale)
-        self.gamma = float(gamma)
-        self.step_cost = float(step_cost)
         self.terminate = bool(terminate)
         self.check_labels = bool(check_labels)
         self.tensor_keys = self._AcceptedKeys()
         self.set_keys(label=label_key, automaton_state=automaton_state_key,
-                      automaton_onehot=automaton_onehot_key, reward=reward_key,
-                      env_reward=env_reward_key, done=done_key, terminated=terminated_key)
+                      automaton_onehot=automaton_onehot_key, done=done_key, terminated=terminated_key)
 
         num_states, num_symbols = dfa.num_states, dfa.alphabet_size
         successor = dfa.delta
-        phi = potential(dfa)
-        shaped = self.shaping_scale * (self.gamma * phi[successor] - phi.unsqueeze(1))
-        otherwise = -self.step_cost + (shaped if self.shaping else 0.0)
-        reward = torch.where(dfa.accepting[successor], self.accept_reward,
-                             torch.where(dfa.dead[successor], self.dead_reward, otherwise))
         terminal = (dfa.accepting | dfa.dead)[successor] & self.terminate
-        # Flat [Q·Σ] tables indexed by ω·Σ + σ: one index computation serves all three gathers.
+        # Flat [Q·Σ] tables indexed by ω·Σ + σ: one index computation serves both gathers.
         self.register_buffer("next_state_table", successor.reshape(-1).clone(), persistent=False)
-        self.register_buffer("reward_table", reward.reshape(-1).float(), persistent=False)
         self.register_buffer("terminal_table", terminal.reshape(-1), persistent=False)
         self.register_buffer("onehot_table", torch.eye(num_states), persistent=False)
         self.num_states, self.num_symbols = num_states, num_symbols
@@ -234,7 +155,7 @@ class AutomatonTransform(Transform):
 
     # ------------------------------------------------------------------ keys
     def set_keys(self, **kwargs: NestedKey) -> AutomatonTransform:
-        """Rename tensordict entries, e.g. ``set_keys(label="symbol", reward=("agent", "reward"))``.
+        """Rename tensordict entries, e.g. ``set_keys(label="symbol", done=("agent", "done"))``.
 
         ``None`` restores a default. Returns the transform. Specs of an env holding the
         transform are rebuilt on next access.
@@ -252,9 +173,8 @@ class AutomatonTransform(Transform):
             updates[name] = unravel_key(value)
         self.tensor_keys = replace(self.tensor_keys, **updates)
         keys = self.tensor_keys
-        self.in_keys = [keys.label] + ([keys.reward] if self.product_reward else [])
+        self.in_keys = [keys.label]
         self.out_keys = ([keys.automaton_state] + ([keys.automaton_onehot] if self.onehot else [])
-                         + ([keys.reward, keys.env_reward] if self.product_reward else [])
                          + ([keys.done, keys.terminated] if self.terminate else []))
         container = self.__dict__.get("_container")
         if container is not None and container() is not None:
@@ -301,14 +221,13 @@ class AutomatonTransform(Transform):
         return out
 
     def _cache_tables(self) -> None:
-        # nn.Module attribute lookup of buffers costs ~1 µs each; a step needs four of them.
-        self.__dict__["_tables"] = (self.next_state_table, self.reward_table, self.terminal_table,
-                                    self.onehot_table)
+        # nn.Module attribute lookup of buffers costs ~1 µs each; a step needs three of them.
+        self.__dict__["_tables"] = (self.next_state_table, self.terminal_table, self.onehot_table)
 
     def _write_state(self, tensordict: TensorDictBase, omega: torch.Tensor) -> None:
         tensordict.set(self.tensor_keys.automaton_state, omega)
         if self.onehot:
-            onehot = self.__dict__["_tables"][3].index_select(0, omega.reshape(-1))
+            onehot = self.__dict__["_tables"][2].index_select(0, omega.reshape(-1))
             tensordict.set(self.tensor_keys.automaton_onehot, onehot.view(*omega.shape, self.num_states))
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
@@ -320,13 +239,6 @@ class AutomatonTransform(Transform):
         if reset is not None and previous is not None:
             omega = torch.where(_as_batch(reset, batch_shape), omega, previous)
         self._write_state(tensordict_reset, omega)
-        if self.product_reward:
-            # Declared as an observation, so it must exist from the reset on; no step, no reward.
-            value = self.parent.full_reward_spec[keys.reward].zero()
-            previous = tensordict.get(keys.env_reward, None) if tensordict is not None else None
-            if reset is not None and previous is not None:
-                value = torch.where(_like(_as_batch(reset, batch_shape), previous), value, previous)
-            tensordict_reset.set(keys.env_reward, value)
         return tensordict_reset
 
     def _reset_on_native_autoreset(self, tensordict: TensorDictBase,
@@ -335,7 +247,7 @@ class AutomatonTransform(Transform):
 
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
         keys = self.tensor_keys
-        next_states, rewards, terminals, _ = self.__dict__["_tables"]
+        next_states, terminals, _ = self.__dict__["_tables"]
         omega = tensordict.get(keys.automaton_state, None)
         if omega is None:
             raise ValueError(f"the step's input has no {keys.automaton_state!r}: reset the env before "
@@ -353,15 +265,6 @@ class AutomatonTransform(Transform):
             if terminal is not None:
                 terminal = terminal & stepped
         self._write_state(next_tensordict, omega_next)
-        if self.product_reward:
-            env_reward = next_tensordict.get(keys.reward, None)
-            if env_reward is None:
-                raise ValueError(f"product_reward needs the env's reward under {keys.reward!r}, not found")
-            next_tensordict.set(keys.env_reward, env_reward)
-            reward = rewards.index_select(0, index)
-            if reward.dtype != env_reward.dtype:
-                reward = reward.to(env_reward.dtype)
-            next_tensordict.set(keys.reward, _like(reward.view(omega.shape), env_reward))
         if terminal is not None:
             for key in (keys.terminated, keys.done):
                 flag = next_tensordict.get(key, None)
@@ -384,17 +287,19 @@ class AutomatonTransform(Transform):
         the next step starts again from ω = 0, as the online env's reset would.
 
         Writes what the online transform writes: root and ``("next", ...)`` ``automaton_state``
-        (and ``automaton_onehot``); with ``product_reward``, ``("next", reward)`` becomes the
-        product reward and the stored reward is first kept under ``("next", env_reward)``
-        unless that entry already exists (data collected through the transform); with
-        ``terminate``, the automaton's termination is OR-ed into ``("next", terminated/done)``.
+        (and ``automaton_onehot``); with ``terminate``, the automaton's termination is OR-ed
+        into ``("next", terminated/done)``. The reward is untouched: a
+        :class:`~torchrl_automaton.transforms.ProductReward` called on the result (e.g. both in a
+        ``Compose``) writes the product reward.
 
         Example:
             >>> import torch
             >>> from tensordict import TensorDict
             >>> from torchrl_automaton.automata import DFA
             >>> dfa = DFA.from_transitions(3, ("none", "a", "b"), {(0, 1): 1, (1, 2): 2}, accepting=[2])
-            >>> t = AutomatonTransform(dfa, product_reward=True, shaping=False)
+            >>> from torchrl.envs import Compose
+            >>> from torchrl_automaton.transforms import ProductReward
+            >>> t = Compose(AutomatonTransform(dfa), ProductReward(dfa, 0.9, shaping=False))
             >>> data = TensorDict({"next": {"label": torch.tensor([[1, 0, 2, 1, 2]]),
             ...                             "reward": torch.zeros(1, 5, 1),
             ...                             "done": torch.zeros(1, 5, 1, dtype=torch.bool)}}, [1, 5])
@@ -441,15 +346,6 @@ class AutomatonTransform(Transform):
         omega_before = torch.stack(before, -1).movedim(-1, time_dim) if horizon else index.clone()
         self._write_state(tensordict, omega_before)
         self._write_state(nxt, self.next_state_table[index])
-        if self.product_reward:
-            stored = nxt.get(keys.env_reward, None)
-            if stored is None:
-                stored = nxt.get(keys.reward, None)
-                if stored is None:
-                    raise ValueError(f"product_reward relabelling needs ('next', {keys.reward!r}) or "
-                                     f"('next', {keys.env_reward!r}) (the env's reward), found neither")
-                nxt.set(keys.env_reward, stored)
-            nxt.set(keys.reward, _like(self.reward_table[index].to(stored.dtype), stored))
         if self.terminate:
             terminal = self.terminal_table[index]
             for key in (keys.terminated, keys.done):
@@ -508,16 +404,6 @@ class AutomatonTransform(Transform):
         output_spec = output_spec.clone()
         observation_spec = output_spec["full_observation_spec"]
         self._check_label_spec(observation_spec)
-        if self.product_reward:
-            reward_spec = output_spec["full_reward_spec"]
-            if keys.reward not in reward_spec.keys(True, True):
-                raise ValueError(f"product_reward replaces {keys.reward!r} but the env's reward spec has "
-                                 f"{list(reward_spec.keys(True, True))}")
-            env_reward = reward_spec[keys.reward].clone()
-            observation_spec[keys.env_reward] = env_reward
-            # The product reward leaves the env's range (e.g. [0, 1] → −1 on a dead state).
-            reward_spec[keys.reward] = Unbounded(shape=env_reward.shape, dtype=env_reward.dtype,
-                                                 device=env_reward.device)
         if self.terminate:
             done_spec = output_spec["full_done_spec"]
             if keys.done not in done_spec.keys(True, True):
@@ -546,10 +432,5 @@ class AutomatonTransform(Transform):
         return input_spec
 
     def __repr__(self) -> str:
-        options = [f"states={self.num_states}", f"alphabet={self.dfa.alphabet}"]
-        if self.product_reward:
-            options.append(f"product_reward(accept={self.accept_reward}, dead={self.dead_reward}, "
-                           f"shaping={self.shaping}, shaping_scale={self.shaping_scale}, gamma={self.gamma}, "
-                           f"step_cost={self.step_cost})")
-        options.append(f"terminate={self.terminate}")
+        options = [f"states={self.num_states}", f"alphabet={self.dfa.alphabet}", f"terminate={self.terminate}"]
         return f"{type(self).__name__}({', '.join(options)})"
