@@ -84,6 +84,7 @@ from torchrl_automaton.trainers import (
     build_agent,
     evaluate,
     find_automaton_transform,
+    find_product_reward,
     make_agent_env,
     train,
 )
@@ -352,7 +353,8 @@ def run_stages(cfg: Config, out: Path) -> dict:
                 agent = build_agent(env, teacher_cfg)
                 with torch.no_grad():
                     agent.policy[0].module.table.copy_(
-                        value_iteration(model, find_automaton_transform(env), teacher_cfg.gamma))
+                        value_iteration(model, find_automaton_transform(env), find_product_reward(env),
+                                        teacher_cfg.gamma))
                 experience = planned_experience(teacher_env(PLANNED_EXPERIENCE_ROWS, teacher_cfg.seed),
                                                 agent.policy[0].module.table.detach(), teacher_cfg.total_frames,
                                                 teacher_cfg.eps_end, teacher_cfg.seed)
