@@ -146,9 +146,9 @@ def make(role: str, batch_size, seed: int | None, time_limit: int = TIME_LIMIT) 
 
 
 def main() -> None:
-    from torchrl.envs import TransformedEnv
+    from torchrl.envs import Compose, TransformedEnv
 
-    from torchrl_automaton.transforms import AutomatonTransform
+    from torchrl_automaton.transforms import AutomatonTransform, ProductReward
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--episodes", type=int, default=20)
@@ -157,7 +157,7 @@ def main() -> None:
     torch.set_num_threads(1)
     torch.manual_seed(args.seed)
     env = TransformedEnv(make("student", batch_size=1, seed=args.seed),
-                         AutomatonTransform(task_dfa(), product_reward=True, gamma=0.99))
+                         Compose(AutomatonTransform(task_dfa()), ProductReward(task_dfa(), gamma=0.99)))
     reached: Counter = Counter()
     for _ in range(args.episodes):
         episode = env.rollout(TIME_LIMIT)  # one episode: the rollout stops when it is done

@@ -54,6 +54,7 @@ from torchrl_automaton.trainers import (
     build_agent,
     evaluate,
     find_automaton_transform,
+    find_product_reward,
     make_agent_env,
     train,
 )
@@ -75,8 +76,11 @@ def env_kwargs(cfg: Config) -> dict[str, Any]:
 
 
 def product_reward(cfg: Config) -> dict[str, Any]:
-    """The product reward's coefficients, the same for the teacher in the surrogate and the student."""
-    return {"step_cost": cfg.reward.step_cost, "shaping": cfg.reward.shaping, "shaping_scale": cfg.reward.shaping_scale}
+    """The product reward's coefficients (``cfg.reward``), the same for the teacher in the
+    surrogate and the student: ``make_agent_env``'s ``ProductReward`` options."""
+    reward = cfg.reward
+    return {"accept_reward": reward.accept, "dead_reward": reward.dead, "step_cost": reward.step_cost,
+            "shaping": reward.shaping, "shaping_scale": reward.shaping_scale}
 
 
 def _behaviour(cfg: Config) -> BehaviourConfig:
@@ -126,7 +130,8 @@ def teacher(cfg: Config, surrogate: Surrogate, dfa: DFA, logger=None) -> Teacher
         env = teacher_env(teacher_cfg.num_envs, teacher_cfg.seed)
         agent = build_agent(env, teacher_cfg)
         with torch.no_grad():
-            agent.policy[0].module.table.copy_(value_iteration(model, find_automaton_transform(env), teacher_cfg.gamma))
+            agent.policy[0].module.table.copy_(value_iteration(model, find_automaton_transform(env),
+                                                               find_product_reward(env), teacher_cfg.gamma))
         experience = planned_experience(teacher_env(PLANNED_EXPERIENCE_ROWS, teacher_cfg.seed),
                                         agent.policy[0].module.table.detach(), teacher_cfg.total_frames,
                                         teacher_cfg.eps_end, teacher_cfg.seed)

@@ -24,6 +24,7 @@ from torchrl_automaton.trainers.baselines import (
     AUTOMATON_BASELINES,
     counterfactual_transitions,
     find_automaton_transform,
+    find_product_reward,
     make_agent_env,
 )
 from torchrl_automaton.trainers.builders import Agent, ConcatMLP, agent_in_keys, build_agent
@@ -62,6 +63,7 @@ __all__ = [
     "counterfactual_transitions",
     "evaluate",
     "find_automaton_transform",
+    "find_product_reward",
     "load_checkpoint",
     "make_agent_env",
     "register_algorithm",

@@ -70,7 +70,7 @@ class TrainConfig:
             (``utd`` is then the number of passes); with ``batch_size=1`` this is online Q-learning.
         utd: gradient steps (or passes, without replay) per collection.
         lr: learning rate (for ``qlearning`` the tabular α).
-        gamma: discount (also the product reward's shaping γ when the loop builds the env).
+        gamma: discount (also the ProductReward's shaping γ in :func:`make_agent_env`).
         target_update: ``"hard"`` (every ``hard_update_period`` gradient steps), ``"soft"``
             (Polyak ``tau``) or ``"none"`` (target = online network; what ``qlearning`` uses).
         eval_every: frames between greedy evaluations (0: only at the end).
