@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pytest
 import torch
+from omegaconf import OmegaConf
 from train_helpers import ROOT, SCRIPT, TINY, compose, error_text, read_csv, run
 
 from torchrl_automaton.automata import DFA
@@ -143,6 +144,23 @@ def test_the_teacher_method_is_part_of_a_runs_identity_only_when_it_distils():
     stored["distill"] = False
     assert same({**stored, "teacher_method": "planning"})     # no teacher: nothing to redo
 
+
+
+def test_a_config_stored_before_the_reward_and_algorithm_nodes_is_the_same_run():
+    # Before: the product reward's coefficients sat in env (no shaping_scale before k existed,
+    # accept/dead fixed at ±1) and every algo node held all 34 TrainConfig fields.
+    current = OmegaConf.to_container(compose(*TINY, "reward.shaping_scale=1.0"), resolve=True)
+    defaults = run_identity(json.loads(json.dumps(dataclasses.asdict(Config()))))
+    reward = current["reward"]
+    stored = {**{k: v for k, v in current.items() if k != "reward"},
+              "env": {**current["env"], "step_cost": reward["step_cost"], "shaping": reward["shaping"]},
+              "algo": {**current["algo"], "noise_sigma_init": 0.5, "double_dqn": False},
+              "teacher": {**current["teacher"], "policy_delay": 2}}
+    assert same_run(run_identity(stored), run_identity(current), defaults)
+    today = OmegaConf.to_container(compose(*TINY), resolve=True)  # k = 0.9: not what the old run had
+    assert not same_run(run_identity(stored), run_identity(today), defaults)
+    changed = {**stored, "algo": {**stored["algo"], "eps_end": 0.5}}  # a field the algorithm reads
+    assert not same_run(run_identity(changed), run_identity(current), defaults)
 
 def test_baselines_skip_the_stages_they_do_not_need(tmp_path):
     run(*TINY, "baseline=qas", "distill=false", f"hydra.run.dir={tmp_path / 'qas'}")
