@@ -457,7 +457,7 @@ MUTANTS: list[Mutant] = [
        "    draws = np.concatenate([s[rng.integers(0, len(s), size=(RESAMPLES, len(s)))] for s in strata], axis=1)",
        "    draws = pooled[rng.integers(0, len(pooled), size=(RESAMPLES, len(pooled)))]",
        "tests/test_report.py"),
-    _m("train.frames-to-90-strict", "experiments/train.py",
+    _m("train.frames-to-90-strict", "torchrl_automaton/pipeline/artifacts.py",
        "first = next((f for f, s in zip(frames, success) if s >= threshold), None)",
        "first = next((f for f, s in zip(frames, success) if s > threshold), None)",
        # the rest of the file runs the whole pipeline in subprocesses (minutes)

@@ -23,6 +23,7 @@ from torchrl_automaton.data import OfflineDataset
 from torchrl_automaton.objectives import AutomatonQ
 from torchrl_automaton.pipeline import code_version, curve_figures, digest, make_logger
 from torchrl_automaton.pipeline.config import Config, check, run_identity, same_run
+from torchrl_automaton.pipeline.run import schema_defaults
 from torchrl_automaton.surrogate import TransitionModel, success_probability
 from torchrl_automaton.trainers import TeacherFile, load_checkpoint
 
@@ -162,6 +163,15 @@ def test_a_config_stored_before_the_reward_and_algorithm_nodes_is_the_same_run()
     changed = {**stored, "algo": {**stored["algo"], "eps_end": 0.5}}  # a field the algorithm reads
     assert not same_run(run_identity(changed), run_identity(current), defaults)
 
+
+def test_a_field_of_the_algorithms_own_node_left_at_its_default_matches_a_run_made_before_it():
+    current = OmegaConf.to_container(compose("env=dungeon_quest_continuous", "algo=td3"), resolve=True)
+    stored = {**current, "algo": {k: v for k, v in current["algo"].items() if k != "ou_theta"}}
+    defaults = run_identity(json.loads(json.dumps(schema_defaults(compose("algo=td3")))))
+    assert same_run(run_identity(stored), run_identity(current), defaults)
+    raised = {**current, "algo": {**current["algo"], "ou_theta": 0.3}}
+    assert not same_run(run_identity(stored), run_identity(raised), defaults)
+
 def test_baselines_skip_the_stages_they_do_not_need(tmp_path):
     run(*TINY, "baseline=qas", "distill=false", f"hydra.run.dir={tmp_path / 'qas'}")
     assert set(json.loads((tmp_path / "qas" / "timings.json").read_text())) == {"student"}
@@ -298,7 +308,6 @@ def test_an_env_algo_pair_specializes_only_itself_and_the_command_line_still_win
     (("baseline=crw", "distill=false"), "baseline must be one of"),
     (("stop_after=student",), "stop_after"),
     (("distill=false", "algo.lr=-1"), "TrainConfig.lr"),
-    (("distill=false", "algo=td3", "algo.double_dqn=true"), "double_dqn"),
     (("baseline=qas", "distill=false", "dfa_source=ground_truth"), "dfa_source"),
     (("env=dungeon_quest", "algo=td3", "env.surrogate_source=teacher_env"), "student_abstracted"),
 ])
@@ -306,6 +315,14 @@ def test_inconsistent_options_are_refused(overrides, message):
     cfg = compose(*overrides)
     with pytest.raises(ValueError, match=message):
         check(cfg)
+
+
+def test_another_algorithms_field_is_refused_when_the_config_is_composed():
+    from hydra.errors import ConfigCompositionException
+
+    with pytest.raises(ConfigCompositionException) as err:
+        compose("distill=false", "algo=td3", "algo.double_dqn=true")  # a DQN field: not in TD3Config
+    assert "double_dqn" in error_text(err.value) and "TD3Config" in error_text(err.value)
 
 
 def test_resume_after_sigkill_counts_every_frame_once(tmp_path):

@@ -154,7 +154,7 @@ def test_method_names_spell_out_ablations():
     assert report.method_name({**dungeon, "teacher": {"lr": 0.5}}) == "distill (teacher α=0.5)"
     assert report.method_name({**dungeon, "teacher": {"lr": 0.1}}) == "distill"
     assert report.method_name({**dungeon, "distill": False, "teacher": {"lr": 0.5}}) == "no_distill"
-    assert report.method_name({**base, "env": {"name": "officeworld", "shaping_scale": 0.9},
+    assert report.method_name({**old, "env": {"name": "officeworld", "shaping_scale": 0.9},
                                "teacher": {"lr": 0.5}}) == "distill"
     # a shaping scale other than the env's (conf/env: 0.9 on the grids, 1 on the plane); runs made
     # before shaping_scale existed had 1
@@ -165,7 +165,10 @@ def test_method_names_spell_out_ablations():
     # today's runs: the reward node, against the option the env yaml chooses (conf/reward/)
     assert report.method_name({**base, "env": {"name": "dungeon_quest_continuous"},
                                "reward": {"shaping_scale": 1.0}}) == "distill"
-    assert report.method_name({**base, "env": {"name": "dungeon_quest_continuous"}}) == "distill (shaping ×0.9)"
+    assert report.method_name({**base, "env": {"name": "dungeon_quest_continuous"},
+                               "reward": {"shaping_scale": 0.9}}) == "distill (shaping ×0.9)"
+    assert report.method_name({**base, "env": {"name": "dungeon_quest"}, "reward": {"shaping_scale": 0.9}}) == \
+        "distill"
     assert report.method_name({**base, "env": {"name": "dungeon_quest"}, "reward": {"shaping_scale": 0.5}}) == \
         "distill (shaping ×0.5)"
     assert report.method_name({**base, "env": {"name": "dungeon_quest"}, "reward": {"shaping": False}}) == \

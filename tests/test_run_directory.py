@@ -48,6 +48,23 @@ def test_resume_of_a_finished_run_refuses_changed_values_and_keeps_its_summary(k
     assert (out / "summary.json").read_bytes() == before
 
 
+def test_resume_reads_a_run_json_of_the_layout_before_the_reward_and_algorithm_nodes(killed, tmp_path):
+    out = tmp_path / "run"
+    shutil.copytree(killed, out)
+    record = RunRecord.load(out / "run.json")
+    config = record.identity["config"]
+    reward = config.pop("reward")  # then: the reward's coefficients in env, every algorithm's fields in algo
+    config["env"] |= {"step_cost": reward["step_cost"], "shaping": reward["shaping"],
+                      "shaping_scale": reward["shaping_scale"]}
+    config["algo"] |= {"noise_sigma_init": 0.5, "policy_delay": 2}
+    record.save(out / "run.json")
+    assert run_pipeline(out, "resume=true")["student"]["frames"] == 2048
+    config["env"]["step_cost"] = 0.5  # a value that differs still refuses
+    record.save(out / "run.json")
+    with pytest.raises(ValueError, match=r"config\.reward\.step_cost: 0\.5 → 0\.01"):
+        run_pipeline(out, "resume=true")
+
+
 def test_resume_reuses_only_the_artifacts_the_run_wrote(killed, tmp_path):
     out = tmp_path / "run"
     shutil.copytree(killed, out)

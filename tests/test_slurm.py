@@ -127,7 +127,7 @@ def test_restart_count_reads_slurms_variable(tmp_path):
 def test_an_exit_inside_torchrls_loss_stays_an_exit():
     # submitit's sys.exit after a timeout requeue can land inside torchrl's DQN loss, in
     # tensordict's to_module context, whose __exit__ turns it into a RuntimeError (tensordict
-    # 0.15): Hydra would then record a failed run. exits_kept (around run_pipeline's stages)
+    # 0.15): Hydra would then record a failed run. exits_kept (around pipeline.run's stages)
     # gives the exit back.
     module = torch.nn.Linear(2, 2)
     params = TensorDictParams(TensorDict.from_module(module))

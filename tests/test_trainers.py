@@ -699,3 +699,25 @@ def test_crm_keeps_the_reward_terms_added_after_the_automaton_on_every_counterfa
     assert torch.allclose(out["next", "reward"].squeeze(-1), expected)
     real = out["automaton_state"] == omega.repeat(3)
     assert torch.allclose(out["next", "reward"][real].squeeze(-1), batch["next", "reward"].squeeze(-1))
+
+
+def test_a_checkpoint_of_the_flat_config_resumes_and_a_changed_field_still_refuses(tmp_path):
+    # Checkpoints written before each algorithm had its own node hold every algorithm's fields.
+    from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+
+    from torchrl_automaton.trainers.checkpoint import load_checkpoint, restore_checkpoint, save_checkpoint
+
+    agent, _, cfg = _round_trip_agent("dqn", False, seed=0)
+    buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(8), batch_size=4)
+    counters = {"frames": 0, "grad_steps": 0, "metrics": [], "last_eval": 0}
+    save_checkpoint(tmp_path / "c.pt", cfg, agent, buffer, counters)
+    state = load_checkpoint(tmp_path / "c.pt")
+    state["config"] |= {"noise_sigma_init": 0.5, "policy_delay": 2, "q_init": 0.0}  # other algorithms' fields
+    restore_checkpoint(state, cfg, agent, buffer)
+    state["config"] |= {"unknown_field": 1}  # not any algorithm's: a real difference
+    with pytest.raises(ValueError, match="unknown_field"):
+        restore_checkpoint(state, cfg, agent, buffer)
+    state["config"].pop("unknown_field")
+    state["config"]["eps_end"] = 0.5
+    with pytest.raises(ValueError, match="eps_end"):
+        restore_checkpoint(state, cfg, agent, buffer)

@@ -9,7 +9,7 @@ imported only when ``gymnasium.make`` builds one), so gymnasium's
 
 from importlib import import_module
 
-from torchrl_automaton._names import register_gym_envs
+from torchrl_automaton.domains import register_gym_envs
 
 __version__ = "0.1.0"
 

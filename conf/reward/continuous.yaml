@@ -1,7 +1,3 @@
 # The product reward on continuous Dungeon Quest (γ = 0.95): a larger step cost, k = 1 (TD3 was
-# measured with it; docs/training.md).
-accept: 1.0
-dead: -1.0
+# measured with it; docs/training.md). Otherwise the schema's defaults (RewardConfig).
 step_cost: 0.05
-shaping: true
-shaping_scale: 1.0

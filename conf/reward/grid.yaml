@@ -1,5 +1,6 @@
-# The product reward (paper Eq. 4) on the grid domains, the same for teacher and student: the
-# schema's defaults, RewardConfig in torchrl_automaton/pipeline/config.py (accept and dead on
-# entering those DFA states, both terminal; otherwise k·(γΦ(ω') − Φ(ω)) − step_cost with
-# Φ(ω) = −dist(ω, F)/max_dist; docs/training.md). Change one with reward.KEY=, e.g.
-# reward.shaping=false for the sparse product reward.
+# The product reward (paper Eq. 4) on the grid domains, the same for teacher and student:
+# +accept on entering an accepting DFA state, dead on entering a dead one (both terminal),
+# otherwise k·(γΦ(ω') − Φ(ω)) − step_cost with Φ(ω) = −dist(ω, F)/max_dist (docs/training.md).
+# The schema's defaults (RewardConfig, pipeline/config.py) but k; reward.shaping=false is the
+# sparse product reward.
+shaping_scale: 0.9        # k: below 1, loitering in ω always costs at step_cost = 1 − γ (docs/training.md)

@@ -32,8 +32,8 @@ from tensordict import TensorDictBase
 from torchrl.data import Bounded
 from torchrl.envs import EnvBase
 
-from torchrl_automaton._names import check_role
 from torchrl_automaton.automata import DFA
+from torchrl_automaton.domains import check_role
 from torchrl_automaton.envs import dungeon_quest
 from torchrl_automaton.envs.grid import GridLayout, GridStep, TaskTableEnv
 from torchrl_automaton.envs.task import TaskTable

@@ -11,8 +11,8 @@ Map legend: ``@`` start, ``#`` obstacle, ``K`` key, ``C`` chest, ``S`` shield, `
 
 from __future__ import annotations
 
-from torchrl_automaton._names import check_role
 from torchrl_automaton.automata import DFA
+from torchrl_automaton.domains import check_role
 from torchrl_automaton.envs.grid import GridEnv, GridLayout
 from torchrl_automaton.envs.task import Outcome, TaskTable
 

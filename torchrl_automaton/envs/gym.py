@@ -32,8 +32,8 @@ from torchrl.data import Bounded, Categorical, Composite
 from torchrl.envs import Compose, DTypeCastTransform, GymEnv, SerialEnv, TransformedEnv
 from torchrl.envs.transforms import Transform
 
-from torchrl_automaton._names import gym_id, register_gym_envs
 from torchrl_automaton.automata import DFA
+from torchrl_automaton.domains import gym_id, register_gym_envs
 from torchrl_automaton.envs.continuous import EXTENT, ContinuousEnv
 from torchrl_automaton.envs.registry import make_env
 from torchrl_automaton.labelled_env import check_batch_size, check_env_protocol, check_time_limit

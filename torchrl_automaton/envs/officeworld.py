@@ -18,8 +18,8 @@ Teacher map: 6 rows × 9 columns, open plan with 6 obstacles (``#``), one coffee
 
 from __future__ import annotations
 
-from torchrl_automaton._names import check_role
 from torchrl_automaton.automata import DFA
+from torchrl_automaton.domains import check_role
 from torchrl_automaton.envs.grid import GridEnv, GridLayout
 from torchrl_automaton.envs.task import Outcome, TaskTable
 

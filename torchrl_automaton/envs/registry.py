@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import torch
 from torchrl.envs import EnvBase
 
-from torchrl_automaton._names import ENV_NAMES, GYM_NAMES, ROLES, check_role
+from torchrl_automaton.domains import ENV_NAMES, GYM_NAMES, ROLES, check_role
 from torchrl_automaton.envs import blind_craftsman, building_bridge, continuous, dungeon_quest, officeworld
 from torchrl_automaton.labelled_env import check_env_protocol
 
@@ -216,7 +216,7 @@ def _describe(factory: EnvFactory) -> str:
 _DOMAINS = {"dungeon_quest": dungeon_quest.make, "dungeon_quest_continuous": continuous.make,
             "blind_craftsman": blind_craftsman.make, "officeworld": officeworld.make,
             "building_bridge": building_bridge.make}
-# ENV_NAMES (the five domains, in this order) and GYM_NAMES live in torchrl_automaton._names, which
+# ENV_NAMES (the five domains, in this order) and GYM_NAMES live in torchrl_automaton.domains, which
 # `import torchrl_automaton` reads to register the gymnasium ids without importing torchrl.
 for _name in ENV_NAMES:
     register_env(_name, _DOMAINS[_name], roles=ROLES)

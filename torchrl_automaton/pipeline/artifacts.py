@@ -86,7 +86,6 @@ class Surrogate:
             raise TypeError(f"model must be a TransitionModel, got {type(self.model).__name__}")
         if isinstance(self.time_limit, bool) or not isinstance(self.time_limit, int) or self.time_limit < 1:
             raise ValueError(f"time_limit must be an int >= 1, got {self.time_limit!r}")
-        self.model.info.update(time_limit=self.time_limit, source=self.source)  # so that the file says them
 
     def env(self, batch_size: int, seed: int) -> SurrogateEnv:
         """A batched :class:`SurrogateEnv` sampling this model."""
@@ -97,8 +96,11 @@ class Surrogate:
                 "transitions": int(self.model.counts.sum()), "time_limit": self.time_limit}
 
     def save(self, path: str | os.PathLike) -> None:
-        """The model's file (its ``info`` records the time limit and source)."""
-        self.model.save(path)
+        """The model's file, its ``info`` recording the time limit and source (on a copy: the
+        caller's model is left as it is)."""
+        model = self.model.with_smoothing()
+        model.info = {**model.info, "time_limit": self.time_limit, "source": self.source}
+        model.save(path)
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> Surrogate:

@@ -42,7 +42,7 @@ from torchrl_automaton.trainers.config import MAX_SEED
 
 __all__ = ["BASELINES", "DFA_SOURCES", "LOGGERS", "STAGES", "STUDENT_REWARDS", "TEACHER_METHODS", "TRANSFERS",
            "Config", "DatasetConfig", "EnvConfig", "RewardConfig", "SurrogateConfig", "check", "override_keys",
-           "register_factory", "run_identity", "same_run", "sample_rho", "unknown_keys"]
+           "register_factory", "run_identity", "same_run", "sample_rho", "starts_from_teacher", "unknown_keys"]
 
 BASELINES = ("automaton", "crm", "no_automaton", "qas")
 TEACHER_METHODS = ("planning", "qlearning")
@@ -80,16 +80,15 @@ class EnvConfig:
 @dataclass
 class RewardConfig:
     """The product reward's coefficients, given to the teacher in the surrogate and to the
-    student alike: these defaults (``conf/reward/grid.yaml``), or the option an env yaml chooses
-    (``conf/reward/``; ``reward=NAME`` or ``reward.KEY=`` on the command line). Unlike the other
-    nodes' defaults these are today's: configs stored before the node existed are read with
-    their own values (:func:`run_identity`)."""
+    student alike: the option an env yaml chooses (``conf/reward/``, e.g.
+    ``- /reward@_global_.reward: grid``; ``reward=NAME`` or ``reward.KEY=`` on the command line).
+    Like the other nodes' defaults, these are what runs made before a field existed had."""
 
     accept: float = 1.0                    # on entering an accepting DFA state (terminal)
     dead: float = -1.0                     # on entering a dead DFA state (terminal)
     step_cost: float = 0.01                # per non-terminal step
     shaping: bool = True                   # potential shaping from the DFA
-    shaping_scale: float = 0.9             # k of k·(γΦ(ω') − Φ(ω)): below 1, loitering in ω always costs
+    shaping_scale: float = 1.0             # k of k·(γΦ(ω') − Φ(ω)) (conf/reward/grid.yaml: 0.9)
 
 
 @dataclass
@@ -142,6 +141,8 @@ class Config:
 
 
 ConfigStore.instance().store(name="train_schema", node=Config)
+for _name in registered_algorithms():  # conf/algo/<name>.yaml's defaults name its node
+    ConfigStore.instance().store(group="algo", name=f"{_name}_schema", node=algorithm(_name).config)
 
 
 def check(cfg: Config, env_group: str | None = None, overrides: Sequence[str] = ()) -> None:
@@ -209,10 +210,8 @@ def check(cfg: Config, env_group: str | None = None, overrides: Sequence[str] = 
         raise ValueError(f"env.surrogate_source=teacher_env collects in the env's teacher map, but env "
                          f"{cfg.env.name!r} has none (its factory builds only the student); use "
                          "env.surrogate_source=student_abstracted")
-    network_prior = cfg.distill and cfg.algo.algo != "qlearning" and (cfg.transfer == "lifted" or (
-        cfg.transfer == "paper" and cfg.distill_init
-        and (cfg.algo.algo != "dqn" or source_role(cfg.env.surrogate_source) == "student")))
-    if network_prior and not hasattr(reference, "dynamics"):
+    student = algorithm(cfg.algo.algo, "algo.algo")
+    if starts_from_teacher(cfg) and not student.tabular and not hasattr(reference, "dynamics"):
         raise ValueError(f"a {cfg.algo.algo} student's prior from the teacher observes dataset positions through the "
                          f"built-in envs' observation tables; env {cfg.env.name!r} has none (use algo=qlearning, or "
                          "distill_init=false with transfer=paper)")
@@ -258,8 +257,10 @@ def check(cfg: Config, env_group: str | None = None, overrides: Sequence[str] = 
                              f"transfer={cfg.transfer!r}")
     if cfg.baseline in ("no_automaton", "qas") and cfg.dfa_source != "learned":
         raise ValueError(f"baseline={cfg.baseline!r} uses no automaton; dfa_source does not apply")
-    if (cfg.distill and cfg.transfer == "paper" and cfg.distill_init and cfg.algo.algo in ("ddpg", "td3")
-            and source_role(cfg.env.surrogate_source) != "student"):
+    # A discrete network student of the paper's transfer then goes without a prior (the main
+    # command on OfficeWorld's teacher map); an actor-critic one would start from noise.
+    if (cfg.distill and cfg.transfer == "paper" and cfg.distill_init and not student.discrete
+            and student.start_reads_phi("paper") and source_role(cfg.env.surrogate_source) != "student"):
         raise ValueError(f"distill_init=true for a {cfg.algo.algo} student fits its critic to the teacher's values "
                          "through φ_s of student states: it needs env.surrogate_source=student_abstracted, got "
                          f"{cfg.env.surrogate_source!r} (or set distill_init=false)")
@@ -276,6 +277,18 @@ def check(cfg: Config, env_group: str | None = None, overrides: Sequence[str] = 
         if total % batch:
             warnings.warn(f"{name}.total_frames={total} is not a multiple of {name}.frames_per_batch={batch}: the "
                           f"collector runs {-(-total // batch) * batch} frames", stacklevel=2)
+
+
+def starts_from_teacher(cfg: Config) -> bool:
+    """Whether the student starts from the teacher's values: ``transfer=lifted``, or
+    ``transfer=paper`` with ``distill_init`` where that start exists (its ``Q_avg`` init for a
+    table; the table lifted through φ_s for a network, which needs a ``student_abstracted``
+    surrogate: a teacher map's states have no φ_s to lift through)."""
+    if not cfg.distill or cfg.transfer == "advice" or (cfg.transfer == "paper" and not cfg.distill_init):
+        return False
+    spec = algorithm(cfg.algo.algo, "algo.algo")
+    return (cfg.transfer == "lifted" or not spec.start_reads_phi("paper")
+            or source_role(cfg.env.surrogate_source) == "student")
 
 
 def register_factory(name: str, path: str) -> None:

@@ -23,9 +23,8 @@ from torchrl_automaton.pipeline.surrogate_data import source_role
 
 __all__ = ["ARTIFACTS", "Plan", "plan"]
 
-#: the stage that makes each reusable artifact, and the config key that names a given one
-ARTIFACTS = {"dataset": ("collect", "dataset_path"), "dfa.json": ("rpni", "dfa_path"),
-             "teacher.pt": ("teacher", "teacher_path")}
+#: each reusable artifact and the config key that names a given one
+ARTIFACTS = {"dataset": "dataset_path", "dfa.json": "dfa_path", "teacher.pt": "teacher_path"}
 
 
 @dataclass(frozen=True)
@@ -51,7 +50,7 @@ def plan(cfg, out: Path | None = None, resumable: Collection[str] = ()) -> Plan:
                   "teacher": cfg.distill, "student": True}
         stages = tuple(stage for stage in STAGES if needed[stage])
     reused = {}
-    for name, (_, key) in ARTIFACTS.items():
+    for name, key in ARTIFACTS.items():
         given = getattr(cfg, key)
         if given is not None:
             reused[name] = Path(given)

@@ -30,7 +30,7 @@ from torchrl_automaton.pipeline.config import Config, check, run_identity, same_
 from torchrl_automaton.pipeline.planner import plan
 from torchrl_automaton.pipeline.restart import exits_kept, resume_on_restart
 from torchrl_automaton.pipeline.run_dir import RunDirectory, RunRecord, differences, digest, provenance
-from torchrl_automaton.trainers import TeacherFile
+from torchrl_automaton.trainers import QLearningConfig, TeacherFile, algorithm
 from torchrl_automaton.trainers.curves import plot_runs
 
 __all__ = ["code_version", "load_dfa", "make_logger", "report_paragraph", "run"]
@@ -87,6 +87,13 @@ def load_dfa(path: str | Path, env) -> DFA:
         raise ValueError(f"dfa_path={str(path)!r}: {err}") from err
 
 
+def schema_defaults(cfg: Config) -> dict[str, Any]:
+    """The schema's defaults for ``cfg``'s run: its algorithm's node (``Config``'s ``algo`` is
+    the shared fields alone) and the teacher's."""
+    return {**dataclasses.asdict(Config()), "algo": dataclasses.asdict(algorithm(cfg.algo.algo).config()),
+            "teacher": dataclasses.asdict(QLearningConfig())}
+
+
 def run(cfg: Config, out: str | Path, env_group: str | None = None, overrides: Sequence[str] = ()) -> Summary:
     """Validate ``cfg`` whole, take the run directory ``out`` (one process at a time) and run the
     stages; returns the summary. ``env_group`` and ``overrides``: Hydra's ``env=`` choice and the
@@ -114,7 +121,7 @@ def _run(cfg: Config, out: Path) -> Summary:
         summary["inputs"] = inputs
     if cfg.skip_done and (out / "summary.json").exists():
         done = Summary.load(out / "summary.json")
-        defaults = json.loads(json.dumps(dataclasses.asdict(Config())))  # as JSON would store them
+        defaults = json.loads(json.dumps(schema_defaults(cfg)))  # as JSON would store them
         if (same_run(run_identity(done.get("config")), run_identity(summary["config"]), run_identity(defaults))
                 and done.get("inputs", {}) == inputs):
             print(f"skip_done: {out} already holds this configuration's summary.json")
@@ -127,7 +134,9 @@ def _run(cfg: Config, out: Path) -> Summary:
     record_path, resumable = out / "run.json", set()
     if cfg.resume and record_path.exists():
         record = RunRecord.load(record_path)
-        changed = differences(record.identity, identity)
+        # a run.json written before the reward and per-algorithm nodes: read in today's layout
+        stored = {**record.identity, "config": run_identity(record.identity.get("config"))}
+        changed = differences(stored, identity)
         if changed:
             raise ValueError(f"cannot resume {out}: the configuration differs from the interrupted run's "
                              f"({'; '.join(changed)})")
@@ -153,7 +162,7 @@ def _run(cfg: Config, out: Path) -> Summary:
     given_dfa = load_dfa(reused["dfa.json"], reference) if "dfa.json" in reused else None
     given_teacher = TeacherFile.load(reused["teacher.pt"]) if "teacher.pt" in reused else None
     if given_teacher is not None and given_teacher.dfa.alphabet != reference.alphabet:
-        raise ValueError(f"teacher_path={cfg.teacher_path!r} was trained over the symbols "
+        raise ValueError(f"{reused['teacher.pt']} was trained over the symbols "
                          f"{given_teacher.dfa.alphabet}, but {cfg.env.name!r} labels steps with {reference.alphabet}")
 
     # 1. offline data from the student env
@@ -220,7 +229,9 @@ def _run(cfg: Config, out: Path) -> Summary:
                                  f"{teacher.table.shape[2]} actions, but this run's surrogate has "
                                  f"{model.num_states} × {model.num_actions}")
         else:
-            teacher = stage.teacher(cfg, surrogate, dfa, logger=make_logger(cfg.logger, out, "teacher"))
+            learned = cfg.teacher_method == "qlearning"  # a planned teacher logs nothing
+            teacher = stage.teacher(cfg, surrogate, dfa, logger=make_logger(cfg.logger, out, "teacher") if learned
+                                    else None)
             teacher.save(out / "teacher.pt")
             wrote("teacher.pt")
         teacher.automaton_q.save(out / "automaton_q.pt")
@@ -235,6 +246,7 @@ def _run(cfg: Config, out: Path) -> Summary:
             summary["teacher"]["success_exact"] = round(teacher.success["exact"], 4)
             summary["teacher"]["success_optimal"] = round(teacher.success["optimal"], 4)
             exact = f" (exactly {teacher.success['exact']:.1%}; the surrogate allows {teacher.success['optimal']:.1%})"
+            stage.warn_teacher_gap(cfg, teacher.success)  # a reused teacher too
         seconds["teacher"] = time.perf_counter() - start
         print(f"[teacher] greedy success in the surrogate {teacher.metrics[-1]['success_rate']:.0%}{exact}\n"
               f"{teacher.automaton_q}")

@@ -31,26 +31,15 @@ from omegaconf import OmegaConf
 from torchrl_automaton.automata import DFA, rpni
 from torchrl_automaton.data import BehaviourConfig, OfflineDataset, collect_dataset
 from torchrl_automaton.envs import make_env
-from torchrl_automaton.objectives import (
-    AutomatonQ,
-    DistillationDDPGLoss,
-    DistillationDQNLoss,
-    DistillationTD3Loss,
-    fit_actor_prior,
-    fit_critic_prior,
-    fit_q_prior,
-    init_table_from_automaton_q,
-    lift_teacher_table,
-    planned_experience,
-    teacher_state_values,
-    value_iteration,
-)
+from torchrl_automaton.objectives import AutomatonQ, planned_experience, teacher_state_values, value_iteration
 from torchrl_automaton.pipeline.artifacts import Student, Surrogate
-from torchrl_automaton.pipeline.config import Config, sample_rho
+from torchrl_automaton.pipeline.config import Config, sample_rho, starts_from_teacher
 from torchrl_automaton.pipeline.surrogate_data import build_surrogate, source_role
 from torchrl_automaton.surrogate import success_probability
 from torchrl_automaton.trainers import (
     TeacherFile,
+    TeacherStart,
+    algorithm,
     build_agent,
     evaluate,
     find_automaton_transform,
@@ -60,14 +49,12 @@ from torchrl_automaton.trainers import (
 )
 from torchrl_automaton.transforms import PotentialAdvice
 
-__all__ = ["collect", "learn_automaton", "student", "surrogate", "teacher"]
+__all__ = ["collect", "learn_automaton", "student", "surrogate", "teacher", "warn_teacher_gap"]
 
 # The planned teacher's experience runs this many surrogate episodes side by side: 20k frames in
 # 79 batched steps (16 rows took 3 s of TorchRL step overhead), ~2 episodes per row at the
 # surrogates' time limits.
 PLANNED_EXPERIENCE_ROWS = 256
-DISTILLATION_LOSSES = {"qlearning": DistillationDQNLoss, "dqn": DistillationDQNLoss,
-                       "ddpg": DistillationDDPGLoss, "td3": DistillationTD3Loss}
 
 
 def env_kwargs(cfg: Config) -> dict[str, Any]:
@@ -115,8 +102,8 @@ def surrogate(cfg: Config, dataset: OfflineDataset | None) -> Surrogate:
 def teacher(cfg: Config, surrogate: Surrogate, dfa: DFA, logger=None) -> TeacherFile:
     """Stage 4: a tabular teacher in surrogate ⊗ DFA, planned by value iteration
     (``teacher_method=planning``) or learned by Q-learning (``qlearning``, the paper's), with the
-    ``AutomatonQ`` of its experience and its exact success in the surrogate. Warns when that
-    success is more than ``teacher_gap_warning`` below the surrogate's optimum."""
+    ``AutomatonQ`` of its experience and its exact success in the surrogate (see
+    :func:`warn_teacher_gap`)."""
     model = surrogate.model
     teacher_cfg = dataclasses.replace(OmegaConf.to_object(cfg.teacher), baseline="no_distill", seed=cfg.seed,
                                       progress=cfg.progress)
@@ -146,16 +133,21 @@ def teacher(cfg: Config, surrogate: Surrogate, dfa: DFA, logger=None) -> Teacher
     success = {
         "exact": float(start_law @ success_probability(model, dfa, surrogate.time_limit, table.argmax(-1))[:, 0]),
         "optimal": float(start_law @ success_probability(model, dfa, surrogate.time_limit)[:, 0])}
-    gap = success["optimal"] - success["exact"]
-    if gap > cfg.teacher_gap_warning:
-        warnings.warn(f"the teacher's greedy success in the surrogate, {success['exact']:.1%}, is {gap:.1%} below "
-                      f"the surrogate's optimum {success['optimal']:.1%} (more than teacher_gap_warning="
-                      f"{cfg.teacher_gap_warning}): distillation can only pass on what the teacher knows", stacklevel=2)
     return TeacherFile(
         table=table, dfa=dfa, metrics=metrics, success=success, loss=agent.loss.state_dict(),
         automaton_q=AutomatonQ.from_experience(experience, agent.policy[0], dfa.num_states, dfa.alphabet_size,
                                                alphabet=dfa.alphabet),
         config={"method": cfg.teacher_method, **dataclasses.asdict(teacher_cfg)})
+
+
+def warn_teacher_gap(cfg: Config, success: dict[str, float]) -> None:
+    """Warn when the teacher's exact success is more than ``teacher_gap_warning`` below the
+    surrogate's optimum: the transfer can only pass on what the teacher knows."""
+    gap = success["optimal"] - success["exact"]
+    if gap > cfg.teacher_gap_warning:
+        warnings.warn(f"the teacher's greedy success in the surrogate, {success['exact']:.1%}, is {gap:.1%} below "
+                      f"the surrogate's optimum {success['optimal']:.1%} (more than teacher_gap_warning="
+                      f"{cfg.teacher_gap_warning}): distillation can only pass on what the teacher knows", stacklevel=3)
 
 
 def student(cfg: Config, dfa: DFA | None, *, teacher: TeacherFile | None = None,
@@ -170,11 +162,12 @@ def student(cfg: Config, dfa: DFA | None, *, teacher: TeacherFile | None = None,
     paper = cfg.distill and cfg.transfer == "paper"
     if cfg.distill and (teacher is None or surrogate is None):
         raise ValueError("distill=true needs the teacher and its surrogate")
+    spec = algorithm(cfg.algo.algo)
+    prior = starts_from_teacher(cfg)
+    if prior and not spec.tabular and dataset is None:
+        raise ValueError(f"a {spec.name} student's start from the teacher is fitted on the dataset's states: pass "
+                         "the collected dataset")
     trainer_baseline = {"automaton": "distill" if paper else "no_distill"}.get(cfg.baseline, cfg.baseline)
-    # A teacher_env surrogate's states are another map's cells: no φ_s to fit a DQN prior through.
-    liftable = cfg.algo.algo != "dqn" or source_role(cfg.env.surrogate_source) == "student"
-    lifted = cfg.distill and cfg.transfer == "lifted"
-    prior = lifted or (paper and cfg.distill_init and liftable)
     # A student that starts from the teacher's values may explore less (transfer_epsilon).
     exploration = {"eps_init": cfg.transfer_epsilon} if prior and cfg.transfer_epsilon is not None else {}
     student_cfg = dataclasses.replace(OmegaConf.to_object(cfg.algo), baseline=trainer_baseline, seed=cfg.seed,
@@ -199,21 +192,16 @@ def student(cfg: Config, dfa: DFA | None, *, teacher: TeacherFile | None = None,
 
     loss_cls, loss_kwargs = None, None
     if paper:
-        loss_cls = DISTILLATION_LOSSES[student_cfg.algo]
+        loss_cls = spec.distillation_loss
         loss_kwargs = {"automaton_q": teacher.automaton_q,
                        "rho": sample_rho(cfg.distill_rho, cfg.distill_rho_per, student_cfg)}
     torch.manual_seed(student_cfg.seed)
     # Only the training rows start anywhere; evaluation (seed + 1) starts at the map's start.
     env = student_env(student_cfg.num_envs, student_cfg.seed, cfg.env.random_start)
     agent = build_agent(env, student_cfg, loss_cls=loss_cls, loss_kwargs=loss_kwargs)
-    if lifted and student_cfg.algo == "qlearning":
-        # The teacher's table through φ_s: Q[s, ω, a] = Q_T[φ_s(s), ω, a].
-        lift_teacher_table(agent.policy[0].module, teacher.table, surrogate.model.state_abstraction())
-    elif paper and cfg.distill_init and student_cfg.algo == "qlearning":
-        # Paper §4.3: the student's Q-table starts from the teacher's automaton-level values.
-        init_table_from_automaton_q(agent.policy[0].module, teacher.automaton_q)
-    elif prior and student_cfg.algo != "qlearning":
-        figures.update(_fit_network_prior(cfg, agent, env, teacher, surrogate, dataset, dfa))
+    if prior:
+        figures.update(spec.start_from_teacher(cfg.transfer, agent, _teacher_start(cfg, spec, teacher, surrogate,
+                                                                                   dataset), env))
     trained = train(env, student_cfg, eval_env=student_env(student_cfg.eval_episodes, student_cfg.seed + 1, False),
                     agent=agent, logger=logger, description="student", checkpoint_path=checkpoint_path,
                     checkpoint_every=cfg.checkpoint_every if checkpoint_path is not None else 0, resume=resume)
@@ -221,23 +209,17 @@ def student(cfg: Config, dfa: DFA | None, *, teacher: TeacherFile | None = None,
                    metrics=trained.metrics, figures=figures)
 
 
-def _fit_network_prior(cfg: Config, agent, env, teacher: TeacherFile, surrogate: Surrogate,
-                       dataset: OfflineDataset, dfa: DFA) -> dict[str, dict[str, float]]:
-    """The network students start from the teacher's table lifted through φ_s (and φ_a): a DQN
-    network fitted to it, an actor-critic's critic fitted to it and its actor greedy on that,
-    over the dataset's positions as the env observes them."""
+def _teacher_start(cfg: Config, spec, teacher: TeacherFile, surrogate: Surrogate,
+                   dataset: OfflineDataset | None) -> TeacherStart:
+    """What the student's start reads: the teacher's tables and the surrogate's φ_s, φ_a and, for
+    a network student, the dataset's positions as the env observes them."""
     model = surrogate.model
-    positions = dataset.steps["position"]
-    observation = make_env(cfg.env.name, **env_kwargs(cfg)).dynamics.observe(positions)
-    cells = model.state_abstraction()(positions)
-    if cfg.algo.algo == "dqn":
-        mse = fit_q_prior(agent.loss, observation, cells, teacher.table,
-                          action_abstraction=model.action_abstraction(), seed=cfg.seed)
-        print(f"[student] Q-network prior fitted to the teacher's lifted table (MSE {mse:.2g})")
-        return {"q_prior": {"mse": round(mse, 6), "states": positions.shape[0]}}
-    mse = fit_critic_prior(agent.loss, observation, cells, teacher.table, env.action_spec_unbatched,
-                           action_abstraction=model.action_abstraction(), seed=cfg.seed)
-    actor_q = fit_actor_prior(agent.loss, observation, cells, dfa.num_states, seed=cfg.seed)
-    print(f"[student] critic prior fitted to the teacher's lifted table (MSE {mse:.2g}); actor greedy on it "
-          f"(mean Q {actor_q:.3f})")
-    return {"critic_prior": {"mse": round(mse, 6), "states": positions.shape[0], "actor_q": round(actor_q, 4)}}
+    observation = cells = None
+    if not spec.tabular:
+        positions = dataset.steps["position"]
+        # seeded: observe() is deterministic, and an unseeded env would draw from torch's RNG
+        observation = make_env(cfg.env.name, seed=cfg.seed, **env_kwargs(cfg)).dynamics.observe(positions)
+        cells = model.state_abstraction()(positions)
+    return TeacherStart(table=teacher.table, automaton_q=teacher.automaton_q,
+                        state_abstraction=model.state_abstraction(), action_abstraction=model.action_abstraction(),
+                        observation=observation, cells=cells, seed=cfg.seed)

@@ -63,7 +63,7 @@ class SurrogateEnv(LabelledEnvBase):
     float ``[*B, H+W]`` (one-hot row ⊕ one-hot column when the model has a ``grid_shape``,
     else one-hot ``[*B, S]``), ``label`` long ``[*B]``, ``elapsed_steps`` long ``[*B]``
     (state), ``reward`` float ``[*B, 1]`` (always 0: the task reward comes from a
-    :class:`~torchrl_automaton.transforms.ProductReward`), ``done/``terminated``/``truncated`` bool
+    :class:`~torchrl_automaton.transforms.ProductReward`), ``done``/``terminated``/``truncated`` bool
     ``[*B, 1]`` (``terminated`` is always ``False``). Action: ``Categorical(A)`` index ``[*B]``.
     Resets draw the start state from the data's start distribution (the reset emits label 0).
 

@@ -58,7 +58,7 @@ def agent_in_keys(algo: str, baseline: str) -> tuple[str, ...]:
         >>> agent_in_keys("qlearning", "no_distill"), agent_in_keys("dqn", "qas")
         (('position', 'automaton_state'), ('observation', 'task_flags'))
     """
-    tabular = algo == "qlearning"
+    tabular = algorithm(algo).tabular
     if baseline == "no_automaton":
         return ("position",) if tabular else ("observation",)
     if baseline == "qas":

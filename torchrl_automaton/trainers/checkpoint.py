@@ -10,7 +10,7 @@ the previous checkpoint intact) and refuses to resume a run with a different con
 from __future__ import annotations
 
 import os
-from dataclasses import asdict
+from dataclasses import asdict, fields
 from typing import Any
 
 import torch
@@ -19,6 +19,7 @@ from torchrl.data import TensorDictReplayBuffer
 from torchrl_automaton._atomic import torch_load_safe, torch_save_atomic
 from torchrl_automaton.trainers.builders import Agent
 from torchrl_automaton.trainers.config import TrainConfig
+from torchrl_automaton.trainers.registry import algorithm, registered_algorithms
 
 __all__ = ["load_checkpoint", "restore_checkpoint", "save_checkpoint"]
 
@@ -82,7 +83,10 @@ def restore_checkpoint(state: dict[str, Any], cfg: TrainConfig, agent: Agent,
     Raises ``ValueError`` naming the fields if ``cfg`` differs from the checkpoint's
     configuration (a resumed run must be the run that was interrupted).
     """
-    saved, current = state["config"], _config_dict(cfg)
+    current = _config_dict(cfg)
+    # a checkpoint written before each algorithm had its own node holds every algorithm's fields
+    every_algorithms = {f.name for name in registered_algorithms() for f in fields(algorithm(name).config)}
+    saved = {k: v for k, v in state["config"].items() if k in current or k not in every_algorithms}
     changed = sorted(k for k in saved.keys() | current.keys() if saved.get(k) != current.get(k))
     if changed:
         detail = ", ".join(f"{k}: {saved.get(k)!r} → {current.get(k)!r}" for k in changed)

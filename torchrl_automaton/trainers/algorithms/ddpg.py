@@ -127,5 +127,5 @@ def lifted_start(agent: Agent, start: TeacherStart, env) -> dict:
                              "actor_q": round(actor_q, 4)}}
 
 
-register_algorithm(Algorithm(name="ddpg", config=DDPGConfig, discrete=False, build=build,
+register_algorithm(Algorithm(name="ddpg", config=DDPGConfig, discrete=False, tabular=False, build=build,
                              distillation_loss=DistillationDDPGLoss, lifted_start=lifted_start))

@@ -55,5 +55,5 @@ def lifted_start(agent: Agent, start: TeacherStart, env) -> dict:
     return {"q_prior": {"mse": round(mse, 6), "states": start.observation.shape[0]}}
 
 
-register_algorithm(Algorithm(name="dqn", config=DQNConfig, discrete=True, build=build,
+register_algorithm(Algorithm(name="dqn", config=DQNConfig, discrete=True, tabular=False, build=build,
                              distillation_loss=DistillationDQNLoss, lifted_start=lifted_start))

@@ -281,6 +281,6 @@ def paper_start(agent: TableAgent, start: TeacherStart, env) -> dict:
     return {}
 
 
-register_algorithm(Algorithm(name="qlearning", config=QLearningConfig, discrete=True, build=build,
+register_algorithm(Algorithm(name="qlearning", config=QLearningConfig, discrete=True, tabular=True, build=build,
                              distillation_loss=DistillationDQNLoss, lifted_start=lifted_start,
-                             paper_start=paper_start, needs_observations=False))
+                             paper_start=paper_start))

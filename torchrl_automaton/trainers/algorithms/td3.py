@@ -53,5 +53,5 @@ def build(env: EnvBase, cfg: TD3Config, in_keys: Sequence[str], observation_spec
     return build_actor_critic(env, cfg, in_keys, action_spec, make)
 
 
-register_algorithm(Algorithm(name="td3", config=TD3Config, discrete=False, build=build,
+register_algorithm(Algorithm(name="td3", config=TD3Config, discrete=False, tabular=False, build=build,
                              distillation_loss=DistillationTD3Loss, lifted_start=lifted_start))
