@@ -14,12 +14,14 @@ the automaton-level ``Q_avg`` averages away.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass
 
 import torch
 from tensordict import TensorDictBase
-from tensordict.utils import NestedKey, unravel_key
+from tensordict.utils import NestedKey
 from torchrl.envs.transforms import Transform
+
+from torchrl_automaton.transforms.keys import renamed_keys
 
 __all__ = ["PotentialAdvice"]
 
@@ -93,11 +95,7 @@ class PotentialAdvice(Transform):
 
     def set_keys(self, **kwargs: NestedKey) -> PotentialAdvice:
         """Rename the entries read, e.g. ``set_keys(position="cell")``; returns the transform."""
-        accepted = {f.name for f in fields(self._AcceptedKeys)}
-        for name in kwargs:
-            if name not in accepted:
-                raise ValueError(f"{name!r} is not a key of PotentialAdvice; expected one of {sorted(accepted)}")
-        self.tensor_keys = replace(self.tensor_keys, **{k: unravel_key(v) for k, v in kwargs.items()})
+        self.tensor_keys = renamed_keys(self, kwargs)
         keys = self.tensor_keys
         self.in_keys = [keys.position, keys.automaton_state, keys.reward]
         self.out_keys = [keys.reward]

@@ -7,15 +7,16 @@ flat index and a few gathers whatever the batch size (see ``benchmarks/transform
 from __future__ import annotations
 
 import inspect
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass
 
 import torch
 from tensordict import TensorDictBase
-from tensordict.utils import NestedKey, unravel_key
+from tensordict.utils import NestedKey
 from torchrl.data import Categorical, Composite, OneHot
 from torchrl.envs.transforms import Transform
 
 from torchrl_automaton.automata import DFA
+from torchrl_automaton.transforms.keys import renamed_keys, specs_changed
 
 __all__ = ["AutomatonTransform"]
 
@@ -160,25 +161,12 @@ class AutomatonTransform(Transform):
         ``None`` restores a default. Returns the transform. Specs of an env holding the
         transform are rebuilt on next access.
         """
-        accepted = {f.name for f in fields(self._AcceptedKeys)}
-        updates = {}
-        for name, value in kwargs.items():
-            if name not in accepted:
-                raise ValueError(f"{name!r} is not a key of AutomatonTransform; expected one of {sorted(accepted)}")
-            if value is None:
-                value = getattr(self._AcceptedKeys(), name)
-            str_tuple = isinstance(value, tuple) and all(isinstance(v, str) for v in value)
-            if not (isinstance(value, str) or str_tuple):
-                raise TypeError(f"key {name!r} must be a str or a tuple of str, got {value!r}")
-            updates[name] = unravel_key(value)
-        self.tensor_keys = replace(self.tensor_keys, **updates)
+        self.tensor_keys = renamed_keys(self, kwargs)
         keys = self.tensor_keys
         self.in_keys = [keys.label]
         self.out_keys = ([keys.automaton_state] + ([keys.automaton_onehot] if self.onehot else [])
                          + ([keys.done, keys.terminated] if self.terminate else []))
-        container = self.__dict__.get("_container")
-        if container is not None and container() is not None:
-            container().empty_cache()
+        specs_changed(self)
         return self
 
     # ------------------------------------------------------------------ labels
