@@ -162,7 +162,8 @@ def _run(cfg: Config, out: Path) -> Summary:
     given_dfa = load_dfa(reused["dfa.json"], reference) if "dfa.json" in reused else None
     given_teacher = TeacherFile.load(reused["teacher.pt"]) if "teacher.pt" in reused else None
     if given_teacher is not None and given_teacher.dfa.alphabet != reference.alphabet:
-        raise ValueError(f"{reused['teacher.pt']} was trained over the symbols "
+        where = f"teacher_path={cfg.teacher_path!r}" if cfg.teacher_path is not None else str(reused["teacher.pt"])
+        raise ValueError(f"{where} was trained over the symbols "
                          f"{given_teacher.dfa.alphabet}, but {cfg.env.name!r} labels steps with {reference.alphabet}")
 
     # 1. offline data from the student env
