@@ -37,6 +37,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from torchrl_automaton._atomic import write_atomic
 from torchrl_automaton.pipeline import source_role
+from torchrl_automaton.pipeline.artifacts import read_csv
 from torchrl_automaton.pipeline.config import Config, run_identity
 from torchrl_automaton.trainers.curves import ROWS, plot_bands
 
@@ -74,12 +75,17 @@ def train_schema():
     return OmegaConf.structured(Config)
 
 
-@functools.lru_cache(maxsize=None)  # one file read per env and key, not per run
+@functools.lru_cache(maxsize=None)  # one file read per env, not per run
+def env_yaml(env: str):
+    """An env's config file as written (``None``: no such file, e.g. a user env's)."""
+    path = ENV_CONF / f"{env}.yaml"
+    return OmegaConf.load(path) if path.exists() else None
+
+
 def env_setting(env: str, key: str) -> float:
     """The value an env's config sets for ``key`` (``EnvConfig``'s default where it sets none)."""
     default = getattr(train_schema().env, key)
-    path = ENV_CONF / f"{env}.yaml"
-    return float(OmegaConf.load(path).get(key, default)) if path.exists() else default
+    return default if env_yaml(env) is None else float(env_yaml(env).get(key, default))
 
 
 @functools.lru_cache(maxsize=None)
@@ -87,9 +93,8 @@ def env_reward_setting(env: str, key: str) -> float:
     """The product-reward coefficient ``key`` of the reward option an env's config chooses
     (``RewardConfig``'s default where it chooses none or the option sets none)."""
     default = getattr(train_schema().reward, key)
-    path = ENV_CONF / f"{env}.yaml"
-    choices = [entry[REWARD_DEFAULT] for entry in (OmegaConf.load(path).get("defaults", []) if path.exists() else [])
-               if isinstance(entry, DictConfig) and REWARD_DEFAULT in entry]
+    defaults = [] if env_yaml(env) is None else env_yaml(env).get("defaults", [])
+    choices = [entry[REWARD_DEFAULT] for entry in defaults if isinstance(entry, DictConfig) and REWARD_DEFAULT in entry]
     if not choices:
         return default
     option = OmegaConf.load(ENV_CONF.parent / "reward" / f"{choices[0]}.yaml") or {}
@@ -156,9 +161,7 @@ def load_runs(roots: list[Path]) -> list[dict]:
             summary = json.loads(path.read_text())
             if "student" not in summary:
                 continue  # a stop_after run
-            metrics_path = path.parent / "student_metrics.csv"
-            with open(metrics_path, newline="") as f:
-                curve = [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
+            curve = read_csv(path.parent / "student_metrics.csv")
             timings = path.parent / "timings.json"
             config = summary["config"]
             student, teacher = summary["student"], summary.get("teacher", {})

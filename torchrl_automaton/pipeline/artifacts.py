@@ -27,7 +27,7 @@ import torch
 from torchrl_automaton._atomic import torch_load_safe, torch_save_atomic, write_atomic
 from torchrl_automaton.surrogate import SurrogateEnv, TransitionModel
 
-__all__ = ["Student", "Summary", "Surrogate", "curve_figures", "write_csv", "write_json"]
+__all__ = ["Student", "Summary", "Surrogate", "curve_figures", "read_csv", "write_csv", "write_json"]
 
 
 def write_json(path: str | os.PathLike, data: dict) -> None:
@@ -42,6 +42,12 @@ def write_csv(path: str | os.PathLike, rows: list[dict[str, float]]) -> None:
     writer.writeheader()
     writer.writerows(rows)
     write_atomic(path, stream.getvalue().encode())
+
+
+def read_csv(path: str | os.PathLike) -> list[dict[str, float]]:
+    """The rows :func:`write_csv` wrote, every value a float."""
+    with open(path, newline="") as f:
+        return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
 
 
 def curve_figures(metrics: list[dict[str, float]], threshold: float = 0.9) -> dict[str, float | None]:
@@ -141,9 +147,8 @@ class Student:
         data = torch_load_safe(os.path.join(directory, "student.pt"), "student file")
         if not isinstance(data, dict) or not isinstance(data.get("loss"), dict):
             raise ValueError(f"{os.path.join(directory, 'student.pt')!r}: expected a dict with a 'loss' state dict")
-        with open(os.path.join(directory, "student_metrics.csv"), newline="") as f:
-            metrics = [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
-        return cls(loss=data["loss"], config=data.get("config", {}), metrics=metrics)
+        return cls(loss=data["loss"], config=data.get("config", {}),
+                   metrics=read_csv(os.path.join(directory, "student_metrics.csv")))
 
 
 class Summary(dict):

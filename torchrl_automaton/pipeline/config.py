@@ -236,7 +236,7 @@ def check(cfg: Config, env_group: str | None = None, overrides: Sequence[str] = 
     if cfg.transfer_epsilon is not None and not (math.isfinite(cfg.transfer_epsilon)
                                                  and 0.0 <= cfg.transfer_epsilon <= 1.0):
         raise ValueError(f"transfer_epsilon must be null or a number in [0, 1], got {cfg.transfer_epsilon}")
-    if cfg.transfer_epsilon is not None and not algorithm(cfg.algo.algo).discrete:
+    if cfg.transfer_epsilon is not None and not student.discrete:
         raise ValueError(f"transfer_epsilon sets a discrete student's starting ε; algo={cfg.algo.algo!r} explores "
                          "with action noise (algo.noise_sigma_init)")
     if cfg.distill and cfg.transfer != "paper":

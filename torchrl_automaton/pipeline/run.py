@@ -27,7 +27,7 @@ from torchrl_automaton.labelled_env import ground_truth_dfa
 from torchrl_automaton.pipeline import stages as stage
 from torchrl_automaton.pipeline.artifacts import Summary, curve_figures, write_csv, write_json
 from torchrl_automaton.pipeline.config import Config, check, run_identity, same_run
-from torchrl_automaton.pipeline.planner import plan
+from torchrl_automaton.pipeline.planner import ARTIFACTS, plan
 from torchrl_automaton.pipeline.restart import exits_kept, resume_on_restart
 from torchrl_automaton.pipeline.run_dir import RunDirectory, RunRecord, differences, digest, provenance
 from torchrl_automaton.trainers import QLearningConfig, TeacherFile, algorithm
@@ -111,7 +111,7 @@ def _run(cfg: Config, out: Path) -> Summary:
     for key in UNRECORDED:
         summary["config"].pop(key)
     inputs = {}
-    for key in ("dataset_path", "dfa_path", "teacher_path"):
+    for key in ARTIFACTS.values():
         path = getattr(cfg, key)
         if path is not None:
             if not Path(path).exists():
@@ -140,8 +140,8 @@ def _run(cfg: Config, out: Path) -> Summary:
         if changed:
             raise ValueError(f"cannot resume {out}: the configuration differs from the interrupted run's "
                              f"({'; '.join(changed)})")
-        resumable = {name for name in ("dataset", "dfa.json", "teacher.pt") if record.verified(out, name)}
-    elif cfg.resume and any((out / name).exists() for name in ("dataset", "dfa.json", "teacher.pt", CHECKPOINT)):
+        resumable = {name for name in ARTIFACTS if record.verified(out, name)}
+    elif cfg.resume and any((out / name).exists() for name in (*ARTIFACTS, CHECKPOINT)):
         raise ValueError(f"cannot resume {out}: it holds artifacts but no run.json, so nothing says which run wrote "
                          "them; start afresh without resume=true")
     else:
@@ -212,11 +212,10 @@ def _run(cfg: Config, out: Path) -> Summary:
         start = time.perf_counter()
         surrogate = stage.surrogate(cfg, dataset)
         surrogate.save(out / "surrogate_model.pt")
-        summary["surrogate"] = surrogate.summary()
+        counted = summary["surrogate"] = surrogate.summary()
         seconds["surrogate"] = time.perf_counter() - start
-        model = surrogate.model
-        print(f"[surrogate] {surrogate.source}: {model.num_states} abstract states × {model.num_actions} actions, "
-              f"{int(model.counts.sum()):,} transitions counted")
+        print(f"[surrogate] {counted['source']}: {counted['states']} abstract states × {counted['actions']} actions, "
+              f"{counted['transitions']:,} transitions counted")
 
     # 4. the teacher in surrogate ⊗ DFA, and its automaton-level Q table
     teacher = None

@@ -214,12 +214,13 @@ def _teacher_start(cfg: Config, spec, teacher: TeacherFile, surrogate: Surrogate
     """What the student's start reads: the teacher's tables and the surrogate's φ_s, φ_a and, for
     a network student, the dataset's positions as the env observes them."""
     model = surrogate.model
+    phi_s = model.state_abstraction()
     observation = cells = None
     if not spec.tabular:
         positions = dataset.steps["position"]
         # seeded: observe() is deterministic, and an unseeded env would draw from torch's RNG
         observation = make_env(cfg.env.name, seed=cfg.seed, **env_kwargs(cfg)).dynamics.observe(positions)
-        cells = model.state_abstraction()(positions)
-    return TeacherStart(table=teacher.table, automaton_q=teacher.automaton_q,
-                        state_abstraction=model.state_abstraction(), action_abstraction=model.action_abstraction(),
-                        observation=observation, cells=cells, seed=cfg.seed)
+        cells = phi_s(positions)
+    return TeacherStart(table=teacher.table, automaton_q=teacher.automaton_q, state_abstraction=phi_s,
+                        action_abstraction=model.action_abstraction(), observation=observation, cells=cells,
+                        seed=cfg.seed)
