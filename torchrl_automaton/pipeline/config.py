@@ -239,6 +239,10 @@ def check(cfg: Config, env_group: str | None = None, overrides: Sequence[str] = 
     if cfg.transfer_epsilon is not None and not student.discrete:
         raise ValueError(f"transfer_epsilon sets a discrete student's starting ε; algo={cfg.algo.algo!r} explores "
                          "with action noise (algo.noise_sigma_init)")
+    if cfg.transfer_epsilon is not None and cfg.transfer_epsilon < cfg.algo.eps_end:
+        # ε anneals from the start down to algo.eps_end; it never rises
+        raise ValueError(f"transfer_epsilon ({cfg.transfer_epsilon}) must be at least algo.eps_end "
+                         f"({cfg.algo.eps_end}): ε anneals down from it")
     if cfg.distill and cfg.transfer != "paper":
         paper_only = [k for k in override_keys(overrides) if k in ("distill_rho", "distill_rho_per", "distill_init")]
         if paper_only:
