@@ -11,8 +11,10 @@ defaults:
 seed: 0
 baseline: automaton       # automaton (env ⊗ DFA) | crm | no_automaton | qas
 distill: true             # transfer the teacher's knowledge to the student (baseline=automaton or crm)
-transfer: paper           # paper (§4.3: Q_avg blend + init) | lifted (teacher table through φ_s as the start) | advice (Φ = V_T(φ_s(s), ω) in the reward); lifted/advice need env.surrogate_source=student_abstracted
-transfer_epsilon: null    # ε at the start of a student that starts from the teacher's values (null: algo.eps_init)
+transfer: lifted           # lifted (the teacher's table through φ_s as the student's start) | advice (Φ = V_T(φ_s(s), ω) in the reward) | paper (§4.3: Q_avg blend + init); lifted/advice read the student-abstracted surrogate (conf/env)
+# ε at the start of a discrete student that starts from the teacher's values (null: algo.eps_init):
+# the state-level transfers start at algo.eps_end, the paper's at algo.eps_init
+transfer_epsilon: ${per_transfer:${transfer},null,${oc.select:algo.eps_end,null}}
 student_reward: product   # product (the DFA product reward: reward.*) | env (the env's own reward, ω in the state; transfer=paper)
 distill_rho: 0.99         # transfer=paper: β = ρ^η, the teacher's weight decays with the student's visits of (ω, σ)
 distill_rho_per: sample   # transfer=paper: ρ decays β per sampled replay entry (the reference's) | visit (per env frame: ρ^(1/samples per frame) per sample)

@@ -94,6 +94,20 @@ def test_bad_transfer_settings_are_refused(overrides, message):
         check(cfg, overrides=list(overrides))
 
 
+@pytest.mark.parametrize("env", ["officeworld", "blind_craftsman", "building_bridge", "dungeon_quest"])
+def test_a_state_level_transfer_gets_the_student_abstracted_surrogate(env):
+    own = compose(f"env={env}", "transfer=paper").env.surrogate_source
+    assert own == ("student_abstracted" if env == "dungeon_quest" else "teacher_env")
+    for transfer in ("lifted", "advice"):
+        cfg = compose(f"env={env}", f"transfer={transfer}")
+        assert cfg.env.surrogate_source == "student_abstracted"
+        check(cfg, overrides=[f"transfer={transfer}"])
+    # an explicit choice wins over the transfer's, and a teacher map is refused for φ_s
+    cfg = compose(f"env={env}", "transfer=lifted", "env.surrogate_source=teacher_env")
+    with pytest.raises(ValueError, match="needs env.surrogate_source=student_abstracted"):
+        check(cfg, overrides=["transfer=lifted", "env.surrogate_source=teacher_env"])
+
+
 @pytest.mark.parametrize("option", ["distill_rho=0.5", "distill_init=false"])
 def test_paper_options_are_refused_with_another_transfer(option):
     cfg = compose(*TINY, "transfer=lifted", option)

@@ -3,9 +3,11 @@ defaults:
   - /reward@_global_.reward: grid   # the product reward's coefficients (conf/reward/; reward=NAME)
   - _self_
 name: blind_craftsman
-# where the surrogate teacher's data comes from: student_abstracted (student data through φ_s)
-# or teacher_env (the small teacher map)
-surrogate_source: teacher_env
+# The surrogate (paper §4.2): transfer=paper reads the small teacher map, which has no φ_s;
+# the state-level transfers (lifted, advice) read the student's own observed states, Ŝ ⊆ S
+# (φ_s the identity: factor 1), so the planned teacher is optimal in the data's own model
+surrogate_source: ${per_transfer:${transfer},teacher_env,student_abstracted}
+factor: ${per_transfer:${transfer},2,1}
 teacher_lr: 0.5           # its α: the teacher map is deterministic
 frames:                   # student env frames per algo
   qlearning: 100000

@@ -2,10 +2,10 @@
 (``conf/``), its validation before any stage runs, and what makes two runs the same run.
 
 The dataclasses are the structured schema (``ConfigStore`` name ``train_schema``; importing this
-module registers it and the ``fraction`` and ``transfer_tag`` resolvers ``conf/`` uses). Their
-defaults are the methods of runs made before a field existed, so that ``skip_done`` matches a
-stored config without the field only at that default; ``conf/train.yaml`` and ``conf/env/`` set
-today's.
+module registers it and the ``fraction``, ``transfer_tag`` and ``per_transfer`` resolvers
+``conf/`` uses). Their defaults are the methods of runs made before a field existed, so that
+``skip_done`` matches a stored config without the field only at that default; ``conf/train.yaml``
+and ``conf/env/`` set today's.
 
 Example:
     >>> from hydra import compose, initialize_config_dir
@@ -61,6 +61,12 @@ OmegaConf.register_new_resolver("fraction", lambda total, share: int(total * sha
 # The run directory names the transfer mode only where there is a teacher.
 OmegaConf.register_new_resolver("transfer_tag", lambda distill, transfer: f"-{transfer}" if distill else "",
                                 replace=True)
+# `factor: ${per_transfer:${transfer},2,1}` in conf/env/: one value for the paper's transfer and
+# one for the state-level ones (lifted, advice), which read φ_s and so need a surrogate over the
+# student's own states.
+OmegaConf.register_new_resolver(
+    "per_transfer", lambda transfer, paper, state_level: paper if transfer == "paper" else state_level,
+    replace=True)
 
 
 @dataclass
@@ -373,8 +379,8 @@ def run_identity(config: Any) -> Any:
     """``config`` without ``env.frames``, for ``same_run``: it holds every algo's budget, and this
     run's own is already resolved into ``algo.total_frames``; another algo's budget changes
     nothing here (a DQN budget raised once made a sweep redo finished tabular runs). Without
-    distillation there is no surrogate and no teacher, so their settings (and the transfer's)
-    change nothing either; nor does an unset ``env.factory`` (a built-in domain), nor, in the
+    distillation there is no surrogate and no teacher, so their settings (φ_s included) and the
+    transfer's change nothing either; nor does an unset ``env.factory`` (a built-in domain), nor, in the
     ``algo`` and ``teacher`` nodes, a field of another algorithm. A config stored before the
     ``reward`` node existed has its coefficients moved there from ``env``."""
     if not isinstance(config, dict) or not isinstance(config.get("env"), dict):
@@ -387,7 +393,8 @@ def run_identity(config: Any) -> Any:
                                                       if k not in REWARD_KEYS_BEFORE}}
     teacherless = config.get("distill") is False
     skip = {"teacher_method", "transfer", "transfer_epsilon", "teacher", "surrogate"} if teacherless else set()
-    skip_env = {"frames"} | ({"surrogate_source", "teacher_frames", "teacher_lr"} if teacherless else set())
+    skip_env = {"frames"} | ({"surrogate_source", "factor", "grid_shape", "teacher_frames", "teacher_lr"}
+                             if teacherless else set())
     if config["env"].get("factory") is None:  # a built-in domain: the same run as before env.factory existed
         skip_env.add("factory")
     identity = {**{k: v for k, v in config.items() if k not in skip},
