@@ -33,6 +33,7 @@ from collections import Counter, defaultdict
 from pathlib import Path
 
 import numpy as np
+from hydra import compose, initialize_config_dir
 from omegaconf import DictConfig, OmegaConf
 
 from torchrl_automaton._atomic import write_atomic
@@ -73,6 +74,16 @@ ENV_CONF = Path(__file__).resolve().parents[1] / "conf" / "env"
 def train_schema():
     """The pipeline's structured config defaults, so a default is stated once (``Config``)."""
     return OmegaConf.structured(Config)
+
+
+@functools.lru_cache(maxsize=None)  # one composition per setting, not per run
+def today(env: str | None, algo: str, transfer: str):
+    """Today's composed config of an env, algo and transfer (``None`` for an env ``conf/`` lacks):
+    the settings that follow the transfer (its surrogate's φ_s, its starting ε)."""
+    if env is None or env_yaml(env) is None:
+        return None
+    with initialize_config_dir(config_dir=str(ENV_CONF.parent), version_base="1.3"):
+        return compose("train", overrides=[f"env={env}", f"algo={algo}", f"transfer={transfer}"])
 
 
 @functools.lru_cache(maxsize=None)  # one file read per env, not per run
@@ -135,8 +146,17 @@ def method_name(config: dict) -> str:
         variants.append("teacher map")
     if config.get("student_reward", defaults.student_reward) == "env":
         variants.append("env reward")
-    if config["distill"] and config.get("transfer_epsilon") is not None:
-        variants.append(f"ε₀={config['transfer_epsilon']}")
+    if config["distill"]:
+        usual = today(config["env"].get("name"), config["algo"]["algo"], transfer)
+        # a grid surrogate's coarsening where it is not today's for this transfer
+        factor = config["env"].get("factor")
+        if lifted and usual is not None and factor is not None and factor != usual.env.factor:
+            variants.append(f"φ_s {factor}×{factor}")
+        # the starting ε of a student with a start from the teacher (advice has none) where it is
+        # not today's for this transfer
+        epsilon = config.get("transfer_epsilon")
+        if transfer != "advice" and epsilon != (None if usual is None else usual.transfer_epsilon):
+            variants.append(f"ε₀={config['algo'].get('eps_init', 1.0) if epsilon is None else epsilon}")
     # the reward node (runs stored before it: the env node's coefficients, k = 1 before it existed)
     reward = {**OmegaConf.to_container(defaults.reward), **run_identity(config)["reward"]}
     if not reward["shaping"]:

@@ -200,6 +200,24 @@ def test_method_names_say_the_transfer_mode_and_its_setting():
     assert report.method_name({k: v for k, v in base.items() if k != "teacher_method"}) == "distill"
 
 
+def test_method_names_say_a_phi_s_or_starting_epsilon_that_is_not_todays():
+    # today's lifted start on a grid: the student's own states (factor 1), ε from algo.eps_end
+    today = {"baseline": "automaton", "distill": True, "dfa_source": "learned", "teacher_method": "planning",
+             "algo": {"algo": "qlearning", "eps_init": 1.0, "eps_end": 0.1}, "transfer": "lifted",
+             "transfer_epsilon": 0.1, "reward": {"shaping": True, "shaping_scale": 0.9},
+             "env": {"name": "officeworld", "surrogate_source": "student_abstracted", "factor": 1}}
+    assert report.method_name(today) == "lifted (planned teacher)"
+    before = {**today, "transfer_epsilon": None, "env": {**today["env"], "factor": 2}}
+    assert report.method_name(before) == "lifted (planned teacher, φ_s 2×2, ε₀=1.0)"
+    # advice has no start from the teacher, so no starting ε to name
+    assert report.method_name({**before, "transfer": "advice"}) == "advice (planned teacher, φ_s 2×2)"
+    # the paper's transfer on Dungeon Quest reads its 2×2 surrogate and the full ε schedule today
+    paper = {**today, "transfer": "paper", "transfer_epsilon": None,
+             "env": {"name": "dungeon_quest", "surrogate_source": "student_abstracted", "factor": 2}}
+    assert report.method_name(paper) == "distill (planned teacher)"
+    assert report.method_name({**paper, "env": {**paper["env"], "factor": 1}}) == "distill (planned teacher, φ_s 1×1)"
+
+
 def test_offline_frames_add_the_teacher_maps_frames_and_only_those():
     dataset = {"dataset": {"steps": 5000}}
     teacher_map = {"surrogate": {"source": "teacher_env", "transitions": 700}}
