@@ -16,7 +16,8 @@ interquartile mean (IQM) over seeds with a 95% percentile-bootstrap confidence i
 The aggregate over envs (per algo and method) uses the stratified bootstrap: seeds are
 resampled within each env. Beside the student's frames the table gives the offline frames
 (the student env's dataset and, for a ``teacher_env`` surrogate, the teacher map's), which a
-fair comparison counts too. Every run's row goes to ``runs.csv`` next to
+fair comparison counts too, and their sum with the student's frames to 90% (per run, then
+the IQM). Every run's row goes to ``runs.csv`` next to
 ``--out``; one figure per env and algo (``<env>_<algo>.png``) shows the IQM of each evaluation
 metric with its 95% band.
 """
@@ -215,12 +216,14 @@ def tables(runs: list[dict]) -> str:
     groups: dict[tuple, list[dict]] = defaultdict(list)
     for run in runs:
         groups[(run["env"], run["algo"], run["method"])].append(run)
-    lines = ["| env | algo | method | seeds | frames to 90% (IQM, 95% CI) | reached | final success | AUC | "
-             "offline frames | DFA states (= truth) | teachers ≥ 90% | student s |",
-             "|---|---|---|---:|---|---:|---|---|---:|---|---:|---:|"]
+    lines = ["| env | algo | method | seeds | frames to 90% (IQM, 95% CI) | offline + student frames to 90% | "
+             "reached | final success | AUC | offline frames | DFA states (= truth) | teachers ≥ 90% | student s |",
+             "|---|---|---|---:|---|---|---:|---|---|---:|---|---:|---:|"]
     for (env, algo, method), group in sorted(groups.items()):
         group.sort(key=lambda r: r["seed"])
         col = {k: np.array([r[k] for r in group], dtype=float) for k in ("frames_to_90", "final_success", "auc")}
+        # what a method costs in env frames: the offline data it was built from and the student's
+        total = col["frames_to_90"] + np.array([r["offline_frames"] for r in group], dtype=float)
         dfa = [r for r in group if r["dfa_states"] is not None]
         equivalent = sum(bool(r["dfa_equivalent"]) for r in dfa)
         dfa_text = (f"{sorted({r['dfa_states'] for r in dfa})} ({equivalent}/{len(dfa)})"
@@ -230,7 +233,7 @@ def tables(runs: list[dict]) -> str:
         seconds = np.median([r["seconds"].get("student", float("nan")) for r in group])
         lines.append(
             f"| {env} | {algo} | {method} | {len(group)} | {fmt(*bootstrap_ci([col['frames_to_90']]), thousands=True)} "
-            f"| {sum(r['reached'] for r in group)}/{len(group)} | {fmt(*bootstrap_ci([col['final_success']]))} "
+            f"| {fmt(*bootstrap_ci([total]), thousands=True)} | {sum(r['reached'] for r in group)}/{len(group)} | {fmt(*bootstrap_ci([col['final_success']]))} "
             f"| {fmt(*bootstrap_ci([col['auc']]))} | {int(np.median([r['offline_frames'] for r in group])):,} "
             f"| {dfa_text} | {teachers} | {seconds:.0f} |")
     # Across envs: stratified bootstrap over each env's seeds.

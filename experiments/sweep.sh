@@ -31,22 +31,24 @@ multirun() {  # multirun PART OVERRIDES...: one Hydra multirun into $SWEEPS/PART
 
 methods() {  # methods PART ENV ALGO SEEDS: the methods of the comparison
     local part=$1 env=$2 algo=$3 seeds=$4
-    # distill=true is the paper's method as written (the default transfer=paper, the Q-learning
-    # teacher, the domain's surrogate of conf/env)
-    multirun "$part/automaton" env="$env" algo="$algo" seed="$seeds" distill=true,false
+    # distill=true is the default transfer (lifted: the planned teacher's table over the student's
+    # own states as its start); automaton/ keeps the paper's runs made when it was the default
+    multirun "$part/default" env="$env" algo="$algo" seed="$seeds" distill=true
+    multirun "$part/automaton" env="$env" algo="$algo" seed="$seeds" distill=false
+    # the paper's method as written (§4.3, the domain's own surrogate), in the product reward and
+    # in its own student setting, the env's reward with ω in the state (as the reference code)
+    multirun "$part/paper" env="$env" algo="$algo" seed="$seeds" distill=true transfer=paper \
+        student_reward=product,env
     multirun "$part/baselines" env="$env" algo="$algo" seed="$seeds" distill=false baseline=qas,crm
     multirun "$part/true_dfa" env="$env" algo="$algo" seed="$seeds" distill=true dfa_source=ground_truth
 }
 
 transfers() {  # transfers PART ENV ALGO SEEDS: the state-level transfer modes, into PART's folder
     local part=$1 env=$2 algo=$3 seeds=$4
-    # The planned teacher in the student-abstracted surrogate, alone and with CRM.
-    multirun "$part/transfer" env="$env" algo="$algo" seed="$seeds" distill=true transfer=lifted,advice \
-        teacher_method=planning env.surrogate_source=student_abstracted
+    # The state-level modes beside the default (lifted), alone and with CRM, at today's settings.
+    multirun "$part/transfer" env="$env" algo="$algo" seed="$seeds" distill=true transfer=advice
     multirun "$part/crm_transfer" env="$env" algo="$algo" seed="$seeds" distill=true baseline=crm \
-        transfer=lifted,advice teacher_method=planning env.surrogate_source=student_abstracted
-    # The paper's student setting: the env's own reward with ω in the state (as the reference code).
-    multirun "$part/paper_env_reward" env="$env" algo="$algo" seed="$seeds" distill=true student_reward=env
+        transfer=lifted,advice
 }
 
 part() {

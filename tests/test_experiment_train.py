@@ -205,14 +205,15 @@ def test_dqn_student_starts_from_the_lifted_table_only_when_asked(tmp_path):
     summary = json.loads((tmp_path / "dq" / "summary.json").read_text())
     assert summary["q_prior"]["states"] == summary["dataset"]["steps"]
     assert 0.0 <= summary["q_prior"]["mse"] < 0.05
-    run("env=dungeon_quest", *TINY_DQN, "distill_init=false", f"hydra.run.dir={tmp_path / 'dq_noinit'}")
+    run("env=dungeon_quest", *TINY_DQN, "transfer=paper", "distill_init=false",
+        f"hydra.run.dir={tmp_path / 'dq_noinit'}")
     assert "q_prior" not in json.loads((tmp_path / "dq_noinit" / "summary.json").read_text())
 
 
 @pytest.mark.slow  # two more DQN pipelines: ~1 minute
 def test_a_dqn_student_has_no_prior_without_phi_s_and_none_with_advice(tmp_path):
     # OfficeWorld's surrogate is its teacher map, another map: no φ_s from the student's states to lift through
-    run("env=officeworld", *TINY_DQN, f"hydra.run.dir={tmp_path / 'ow'}")
+    run("env=officeworld", *TINY_DQN, "transfer=paper", f"hydra.run.dir={tmp_path / 'ow'}")
     assert "q_prior" not in json.loads((tmp_path / "ow" / "summary.json").read_text())
     # the advice student starts from its initialisation and gets the teacher's values as a potential
     run("env=dungeon_quest", *TINY_DQN, "transfer=advice", f"hydra.run.dir={tmp_path / 'dq_advice'}")
@@ -377,9 +378,9 @@ def test_multirun_sweeps(launcher, tmp_path):
         assert "| dungeon_quest | qlearning | no_distill (true DFA) | 2 |" in table
 
 
-@pytest.mark.slow  # five runs and a relaunch: ~2 minutes
+@pytest.mark.slow  # seven runs and a relaunch: ~3 minutes
 def test_results_sweep_part_then_report_then_resume(tmp_path):
-    # experiments/sweep.sh: one part (5 methods, one seed, tiny budgets), the report, and a
+    # experiments/sweep.sh: one part (7 methods, one seed, tiny budgets), the report, and a
     # second launch that finds every run done.
     env = {**os.environ, "SWEEPS": str(tmp_path / "sweeps"), "DOCS": str(tmp_path / "docs"), "TEN": "0",
            "JOBS": "2", "EXTRA": " ".join(o for o in TINY if o != "progress=false")}
@@ -389,7 +390,8 @@ def test_results_sweep_part_then_report_then_resume(tmp_path):
     assert first.returncode == 0, first.stderr[-3000:]
     with open(tmp_path / "docs" / "results" / "runs.csv", newline="") as f:
         methods = sorted(row["method"] for row in csv.DictReader(f))
-    assert methods == ["crm", "distill (planned teacher)", "distill (true DFA, planned teacher)", "no_distill", "qas"]
+    assert methods == ["crm", "distill (planned teacher)", "distill (planned teacher, env reward)",
+                       "lifted (planned teacher)", "lifted (true DFA, planned teacher)", "no_distill", "qas"]
     assert (tmp_path / "docs" / "img" / "results" / "dungeon_quest_qlearning.png").is_file()
     summaries = sorted((tmp_path / "sweeps").rglob("summary.json"))
     before = [p.stat().st_mtime_ns for p in summaries]

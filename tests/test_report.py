@@ -114,7 +114,8 @@ def test_report_tables_figures_and_per_seed_csv(tmp_path, capsys):
     assert text == capsys.readouterr().out.rstrip("\n") + "\n"
     distill_row = next(line for line in text.splitlines() if "| distill |" in line)
     plain_row = next(line for line in text.splitlines() if "| no_distill |" in line)
-    assert "| 1k [1k, 1k] | 3/3 |" in distill_row
+    assert "| 1k [1k, 1k] | 6k [6k, 6k] | 3/3 |" in distill_row  # with the dataset's 5,000 offline frames
+    assert "| 2k [2k, 2k] | 7k [7k, 7k] | 2/3 |" in plain_row  # a run that never gets there: its budget
     assert "| 2/3 |" in plain_row and "[8] (2/3)" in plain_row  # seed 2's DFA differs from the truth
     assert distill_row.endswith("| 2/3 | 13 |") and plain_row.endswith("| — | 13 |")  # teachers ≥ 90%, student s
     with open(out.with_name("runs.csv"), newline="") as fh:
