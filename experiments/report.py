@@ -80,7 +80,7 @@ def train_schema():
 @functools.lru_cache(maxsize=None)  # one composition per setting, not per run
 def today(env: str | None, algo: str, transfer: str):
     """Today's composed config of an env, algo and transfer (``None`` for an env ``conf/`` lacks):
-    the settings that follow the transfer (its surrogate's φ_s, its starting ε)."""
+    the settings that follow the transfer (its surrogate's φ_s)."""
     if env is None or env_yaml(env) is None:
         return None
     with initialize_config_dir(config_dir=str(ENV_CONF.parent), version_base="1.3"):
@@ -148,15 +148,16 @@ def method_name(config: dict) -> str:
     if config.get("student_reward", defaults.student_reward) == "env":
         variants.append("env reward")
     if config["distill"]:
-        usual = today(config["env"].get("name"), config["algo"]["algo"], transfer)
         # a grid surrogate's coarsening where it is not today's for this transfer
+        usual = today(config["env"].get("name"), config["algo"]["algo"], transfer)
         factor = config["env"].get("factor")
         if lifted and usual is not None and factor is not None and factor != usual.env.factor:
             variants.append(f"φ_s {factor}×{factor}")
         # the starting ε of a student with a start from the teacher (advice has none) where it is
-        # not today's for this transfer
+        # not today's default for this transfer: the run's own algo.eps_end for a state-level one
         epsilon = config.get("transfer_epsilon")
-        if transfer != "advice" and epsilon != (None if usual is None else usual.transfer_epsilon):
+        expected = None if transfer == "paper" else config["algo"].get("eps_end")
+        if transfer != "advice" and epsilon != expected:
             variants.append(f"ε₀={config['algo'].get('eps_init', 1.0) if epsilon is None else epsilon}")
     # the reward node (runs stored before it: the env node's coefficients, k = 1 before it existed)
     reward = {**OmegaConf.to_container(defaults.reward), **run_identity(config)["reward"]}

@@ -40,7 +40,8 @@ methods() {  # methods PART ENV ALGO SEEDS: the methods of the comparison
     multirun "$part/paper" env="$env" algo="$algo" seed="$seeds" distill=true transfer=paper \
         student_reward=product,env
     multirun "$part/baselines" env="$env" algo="$algo" seed="$seeds" distill=false baseline=qas,crm
-    multirun "$part/true_dfa" env="$env" algo="$algo" seed="$seeds" distill=true dfa_source=ground_truth
+    # true_dfa/ keeps the paper's runs made when it was the default
+    multirun "$part/true_dfa_default" env="$env" algo="$algo" seed="$seeds" distill=true dfa_source=ground_truth
 }
 
 transfers() {  # transfers PART ENV ALGO SEEDS: the state-level transfer modes, into PART's folder
@@ -63,21 +64,28 @@ part() {
         bb_dqn) methods "$1" building_bridge dqn "$FIVE" ;;
         continuous_td3) methods "$1" dungeon_quest_continuous td3 "$FIVE" ;;
         continuous_ddpg) methods "$1" dungeon_quest_continuous ddpg "$FIVE" ;;
-        ablations)  # why distillation helps or not: teacher quality, reward shaping, β schedule, the prior
-            multirun "$1/teacher_alpha" env=dungeon_quest algo=qlearning seed="$TEN" distill=true env.teacher_lr=0.5
+        ablations)  # why the paper's transfer helps or not: teacher quality, reward shaping, β schedule, the prior
+            P="transfer=paper"  # what these ablate is the paper's method (§4.3), as in the committed runs
+            multirun "$1/teacher_alpha" env=dungeon_quest algo=qlearning seed="$TEN" distill=true $P \
+                teacher_method=qlearning env.teacher_lr=0.5
             multirun "$1/sparse" env=dungeon_quest,officeworld algo=qlearning seed="$TEN" reward.shaping=false \
-                distill=true,false
+                distill=false
+            multirun "$1/sparse" env=dungeon_quest,officeworld algo=qlearning seed="$TEN" reward.shaping=false \
+                distill=true $P
             multirun "$1/sparse_5" env=blind_craftsman,building_bridge algo=qlearning seed="$FIVE" \
-                reward.shaping=false distill=true,false
+                reward.shaping=false distill=false
+            multirun "$1/sparse_5" env=blind_craftsman,building_bridge algo=qlearning seed="$FIVE" \
+                reward.shaping=false distill=true $P
             multirun "$1/sparse_noinit" env=dungeon_quest algo=qlearning seed="$TEN" reward.shaping=false \
-                distill=true distill_init=false
-            multirun "$1/rho" env=dungeon_quest algo=qlearning seed="$TEN" distill=true distill_rho=0.9,0.999
-            multirun "$1/noinit" env=dungeon_quest algo=qlearning seed="$TEN" distill=true distill_init=false
-            multirun "$1/no_prior" env=dungeon_quest_continuous algo=td3 seed="$FIVE" distill=true distill_init=false
-            multirun "$1/no_prior_ddpg" env=dungeon_quest_continuous algo=ddpg seed="$FIVE" distill=true \
+                distill=true $P distill_init=false
+            multirun "$1/rho" env=dungeon_quest algo=qlearning seed="$TEN" distill=true $P distill_rho=0.9,0.999
+            multirun "$1/noinit" env=dungeon_quest algo=qlearning seed="$TEN" distill=true $P distill_init=false
+            multirun "$1/no_prior" env=dungeon_quest_continuous algo=td3 seed="$FIVE" distill=true $P \
                 distill_init=false
-            multirun "$1/teacher_alpha_td3" env=dungeon_quest_continuous algo=td3 seed="$FIVE" distill=true \
-                env.teacher_lr=0.5 ;;
+            multirun "$1/no_prior_ddpg" env=dungeon_quest_continuous algo=ddpg seed="$FIVE" distill=true $P \
+                distill_init=false
+            multirun "$1/teacher_alpha_td3" env=dungeon_quest_continuous algo=td3 seed="$FIVE" distill=true $P \
+                teacher_method=qlearning env.teacher_lr=0.5 ;;
         report)
             python experiments/report.py "$SWEEPS" --out "$DOCS/results/tables.md" --figures "$DOCS/img/results" ;;
         dq_transfer) transfers dq_qlearning dungeon_quest qlearning "$TEN" ;;

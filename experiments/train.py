@@ -18,11 +18,11 @@ Stages, each writing its artifact into the Hydra run directory
    ``teacher.pt``, ``teacher_metrics.csv`` (and a learned teacher's ``teacher_curves.png``); its
    experience → ``automaton_q.pt`` and ``automaton_q.txt``;
 5. the student in env ⊗ DFA, with the teacher's knowledge when ``distill=true`` by the
-   ``transfer`` mode: ``lifted`` (the teacher's table through φ_s as the start: the tabular
-   student's table, a DQN network or a DDPG/TD3 critic fitted to it), ``advice`` (potential-based
-   advice Φ = V_T(φ_s(s), ω) added to the reward) or ``paper`` (the default: the
-   DistillationEstimator's ``Q_avg`` blend + init, §4.3) → ``student.pt``, ``student_metrics.csv``, ``curves.png``, the
-   resumable ``student_checkpoint.pt``;
+   ``transfer`` mode: ``lifted`` (the default: the teacher's table through φ_s as the start, the
+   tabular student's table, a DQN network or a DDPG/TD3 critic fitted to it), ``advice``
+   (potential-based advice Φ = V_T(φ_s(s), ω) added to the reward) or ``paper`` (the
+   DistillationEstimator's ``Q_avg`` blend + init, §4.3) → ``student.pt``, ``student_metrics.csv``,
+   ``curves.png``, the resumable ``student_checkpoint.pt``;
 6. ``summary.json`` (final figures and the code's git commit; same code, config and seed ⇒ identical file) and
    ``timings.json`` (wall clock per stage), plus the torchrl logger's files under ``logs/``.
 

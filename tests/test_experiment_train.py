@@ -48,7 +48,8 @@ def test_whole_pipeline_writes_every_artifact_and_is_reproducible(tiny_run, tmp_
     assert summary["dfa"] == {"states": dfa.num_states, "true_states": 8, "equivalent_to_truth": True,
                               "counterexample": None}
     assert (out / "dfa.dot").read_text().startswith("digraph")
-    assert TransitionModel.load(out / "surrogate_model.pt").num_states == 25  # 10×10 coarsened by 2
+    # the default transfer (lifted) reads the student's own 10×10 cells: φ_s the identity
+    assert TransitionModel.load(out / "surrogate_model.pt").num_states == 100
     teacher = TeacherFile.load(out / "teacher.pt")
     automaton_q = AutomatonQ.load(out / "automaton_q.pt")
     assert torch.equal(teacher.automaton_q.q_avg, automaton_q.q_avg) and teacher.dfa == dfa
@@ -62,8 +63,10 @@ def test_whole_pipeline_writes_every_artifact_and_is_reproducible(tiny_run, tmp_
     assert summary["teacher"]["success_exact"] == round(exact, 4) == round(teacher.success["exact"], 4)
     assert 0.0 <= summary["teacher"]["success_exact"] <= summary["teacher"]["success_optimal"] <= 1.0
     student = torch.load(out / "student.pt", weights_only=True)
-    assert student["config"]["baseline"] == "distill" and student["config"]["algo"] == "qlearning"
-    assert summary["config"]["transfer"] == "paper" and summary["config"]["teacher_method"] == "planning"
+    # lifted: the plain loss from the teacher's start, at ε = eps_end
+    assert student["config"]["baseline"] == "no_distill" and student["config"]["algo"] == "qlearning"
+    assert student["config"]["eps_init"] == student["config"]["eps_end"] == summary["config"]["transfer_epsilon"]
+    assert summary["config"]["transfer"] == "lifted" and summary["config"]["teacher_method"] == "planning"
     # the planned teacher (the default) has one greedy evaluation, the student a curve
     for name, last in (("teacher_metrics.csv", 0), ("student_metrics.csv", 2048)):
         rows = read_csv(out / name)

@@ -217,6 +217,11 @@ def test_method_names_say_a_phi_s_or_starting_epsilon_that_is_not_todays():
              "env": {"name": "dungeon_quest", "surrogate_source": "student_abstracted", "factor": 2}}
     assert report.method_name(paper) == "distill (planned teacher)"
     assert report.method_name({**paper, "env": {**paper["env"], "factor": 1}}) == "distill (planned teacher, φ_s 1×1)"
+    # a user env (no conf/env yaml): its lifted start at its own eps_end is today's default too
+    user = {**today, "env": {"name": "doorkey", "surrogate_source": "student_abstracted", "factor": 2},
+            "reward": {"shaping": True, "shaping_scale": 1.0}}  # the schema's k: a user env's yaml is not read
+    assert report.method_name(user) == "lifted (planned teacher)"
+    assert report.method_name({**user, "transfer_epsilon": 0.5}) == "lifted (planned teacher, ε₀=0.5)"
 
 
 def test_offline_frames_add_the_teacher_maps_frames_and_only_those():
