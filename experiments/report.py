@@ -234,7 +234,8 @@ def tables(runs: list[dict]) -> str:
         seconds = np.median([r["seconds"].get("student", float("nan")) for r in group])
         lines.append(
             f"| {env} | {algo} | {method} | {len(group)} | {fmt(*bootstrap_ci([col['frames_to_90']]), thousands=True)} "
-            f"| {fmt(*bootstrap_ci([total]), thousands=True)} | {sum(r['reached'] for r in group)}/{len(group)} | {fmt(*bootstrap_ci([col['final_success']]))} "
+            f"| {fmt(*bootstrap_ci([total]), thousands=True)} | {sum(r['reached'] for r in group)}/{len(group)} "
+            f"| {fmt(*bootstrap_ci([col['final_success']]))} "
             f"| {fmt(*bootstrap_ci([col['auc']]))} | {int(np.median([r['offline_frames'] for r in group])):,} "
             f"| {dfa_text} | {teachers} | {seconds:.0f} |")
     # Across envs: stratified bootstrap over each env's seeds.
