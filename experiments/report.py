@@ -77,14 +77,14 @@ def train_schema():
     return OmegaConf.structured(Config)
 
 
-@functools.lru_cache(maxsize=None)  # one composition per setting, not per run
-def today(env: str | None, algo: str, transfer: str):
-    """Today's composed config of an env, algo and transfer (``None`` for an env ``conf/`` lacks):
-    the settings that follow the transfer (its surrogate's φ_s)."""
+@functools.lru_cache(maxsize=None)  # one composition per env and transfer, not per run
+def todays_factor(env: str | None, transfer: str) -> int | None:
+    """The grid coarsening an env's config gives a transfer today (it follows the transfer through
+    ``per_transfer``, so the yaml is composed, not read); ``None`` for an env ``conf/`` lacks."""
     if env is None or env_yaml(env) is None:
         return None
     with initialize_config_dir(config_dir=str(ENV_CONF.parent), version_base="1.3"):
-        return compose("train", overrides=[f"env={env}", f"algo={algo}", f"transfer={transfer}"])
+        return compose("train", overrides=[f"env={env}", f"transfer={transfer}"]).env.factor
 
 
 @functools.lru_cache(maxsize=None)  # one file read per env, not per run
@@ -149,9 +149,9 @@ def method_name(config: dict) -> str:
         variants.append("env reward")
     if config["distill"]:
         # a grid surrogate's coarsening where it is not today's for this transfer
-        usual = today(config["env"].get("name"), config["algo"]["algo"], transfer)
+        usual = todays_factor(config["env"].get("name"), transfer)
         factor = config["env"].get("factor")
-        if lifted and usual is not None and factor is not None and factor != usual.env.factor:
+        if lifted and usual is not None and factor is not None and factor != usual:
             variants.append(f"φ_s {factor}×{factor}")
         # the starting ε of a student with a start from the teacher (advice has none) where it is
         # not today's default for this transfer: the run's own algo.eps_end for a state-level one
