@@ -9,6 +9,7 @@ defaults:
   - _self_
 
 seed: 0
+seeds: null               # e.g. '[0,1,2]': these seeds in one process, each into seed<N>/ under the run dir (tabular students train as one batch)
 baseline: automaton       # automaton (env ⊗ DFA) | crm | no_automaton | qas
 distill: true             # transfer the teacher's knowledge to the student (baseline=automaton or crm)
 transfer: lifted           # lifted (the teacher's table through φ_s as the student's start) | advice (Φ = V_T(φ_s(s), ω) in the reward) | paper (§4.3: Q_avg blend + init); lifted/advice read the student-abstracted surrogate (conf/env)
@@ -59,7 +60,7 @@ progress: true            # tqdm bar per training stage
 
 hydra:
   run:
-    dir: outputs/train/${env.name}/${algo.algo}-${baseline}-distill_${distill}${transfer_tag:${distill},${transfer}}-${dfa_source}/seed${seed}
+    dir: outputs/train/${env.name}/${algo.algo}-${baseline}-distill_${distill}${transfer_tag:${distill},${transfer}}-${dfa_source}/${seed_tag:${seed},${seeds}}
   sweep:
     dir: multirun/train
     subdir: ${hydra.job.override_dirname}

@@ -279,7 +279,7 @@ def stage_seconds(groups: dict[tuple, list[dict]]) -> str:
         for stage in STAGES:
             times = [r["seconds"][stage] for r in group if stage in r["seconds"]]
             cells.append(f"{np.median(times):.1f}" if times else "—")
-        total = np.median([sum(r["seconds"].values()) for r in group])
+        total = np.median([sum(r["seconds"].get(s, 0.0) for s in STAGES) for r in group])
         lines.append(f"| {env} | {algo} | {method} | " + " | ".join(cells) + f" | {total:.0f} |")
     return "\n".join(lines)
 

@@ -48,7 +48,7 @@ import hydra
 import torch
 from hydra.core.hydra_config import HydraConfig
 
-from torchrl_automaton.pipeline import Summary, run
+from torchrl_automaton.pipeline import Summary, run, run_seeds
 from torchrl_automaton.pipeline.config import Config
 
 
@@ -56,8 +56,10 @@ from torchrl_automaton.pipeline.config import Config
 def main(cfg: Config) -> Summary:
     torch.set_num_threads(1)  # batched envs on 2 cores: ~15× faster than the default threads
     hydra_cfg = HydraConfig.get()
-    return run(cfg, Path(hydra_cfg.runtime.output_dir), env_group=hydra_cfg.runtime.choices.get("env"),
-               overrides=list(hydra_cfg.overrides.task))
+    # seeds=[...]: every seed in this process, one run directory each (seed<N>/ under this one)
+    runner = run if cfg.seeds is None else run_seeds
+    return runner(cfg, Path(hydra_cfg.runtime.output_dir), env_group=hydra_cfg.runtime.choices.get("env"),
+                  overrides=list(hydra_cfg.overrides.task))
 
 
 if __name__ == "__main__":

@@ -1,6 +1,8 @@
 """The method as library calls (DESIGN.md, "The pipeline").
 
 * :func:`run` — ``run(cfg, out) -> Summary``: the whole method in one run directory;
+  :func:`run_seeds` — ``cfg.seeds`` in one process, one run directory each, the tabular
+  students as one seed batch;
 * :mod:`~torchrl_automaton.pipeline.stages` — one function per stage (``collect``,
   ``learn_automaton``, ``surrogate``, ``teacher``, ``student``), each returning a typed artifact
   (:mod:`~torchrl_automaton.pipeline.artifacts`) with ``save``/``load`` in a safe format;
@@ -30,10 +32,11 @@ Example:
 from torchrl_automaton.pipeline.artifacts import Student, Summary, Surrogate, curve_figures
 from torchrl_automaton.pipeline.planner import Plan, plan
 from torchrl_automaton.pipeline.restart import exits_kept, restart_count, resume_on_restart
-from torchrl_automaton.pipeline.run import code_version, make_logger, run
+from torchrl_automaton.pipeline.run import code_version, make_logger, run, run_seeds, seed_dir
 from torchrl_automaton.pipeline.run_dir import RunDirectory, RunRecord, differences, digest, provenance
 from torchrl_automaton.pipeline.surrogate_data import SOURCES, build_surrogate, default_abstractions, source_role
 
 __all__ = ["SOURCES", "Plan", "RunDirectory", "RunRecord", "Student", "Summary", "Surrogate", "build_surrogate",
            "code_version", "curve_figures", "default_abstractions", "differences", "digest", "exits_kept",
-           "make_logger", "plan", "provenance", "restart_count", "resume_on_restart", "run", "source_role"]
+           "make_logger", "plan", "provenance", "restart_count", "resume_on_restart", "run", "run_seeds", "seed_dir",
+           "source_role"]

@@ -64,6 +64,9 @@ OmegaConf.register_new_resolver("transfer_tag", lambda distill, transfer: f"-{tr
 # `factor: ${per_transfer:${transfer},2,1}` in conf/env/: one value for the paper's transfer and
 # one for the state-level ones (lifted, advice), which read φ_s and so need a surrogate over the
 # student's own states.
+# The run directory of seed N is seedN; that of a seed batch (seeds=[...]) is seeds/, which holds seedN/.
+OmegaConf.register_new_resolver("seed_tag", lambda seed, seeds: f"seed{seed}" if seeds is None else "seeds",
+                                replace=True)
 OmegaConf.register_new_resolver(
     "per_transfer", lambda transfer, paper, state_level: paper if transfer == "paper" else state_level,
     replace=True)
@@ -119,6 +122,7 @@ class Config:
     algo: TrainConfig = field(default_factory=TrainConfig)  # an algorithm's node: conf/algo/<name>.yaml
     teacher: QLearningConfig = field(default_factory=QLearningConfig)
     seed: int = 0
+    seeds: list[int] | None = None  # several seeds in one process (run_seeds), one run directory each
     baseline: str = "automaton"
     distill: bool = True
     distill_rho: float = 0.99
@@ -185,6 +189,14 @@ def check(cfg: Config, env_group: str | None = None, overrides: Sequence[str] = 
             raise ValueError(f"{name} must be an int >= {low}, got {value!r}")
     if cfg.seed > MAX_SEED:
         raise ValueError(f"seed must be at most {MAX_SEED}, got {cfg.seed}")
+    if cfg.seeds is not None:
+        seeds = list(cfg.seeds)
+        if (not seeds or len(set(seeds)) != len(seeds)
+                or any(isinstance(s, bool) or not isinstance(s, int) or not 0 <= s <= MAX_SEED for s in seeds)):
+            raise ValueError(f"seeds must be null or a non-empty list of distinct ints in [0, {MAX_SEED}], got {seeds}")
+        if "seed" in override_keys(overrides):
+            raise ValueError("seed= and seeds= are both given: seeds=[...] runs each of its seeds (seed is then "
+                             "unused)")
     if len(cfg.env.grid_shape) != 2:
         raise ValueError(f"env.grid_shape must be two cell counts [rows, columns], got {list(cfg.env.grid_shape)}")
     for name, value, low, high in (("distill_rho", cfg.distill_rho, 0.0, 1.0),

@@ -9,6 +9,7 @@ and ``timings.json`` close the run. Nothing loaded from disk runs code.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import subprocess
@@ -33,13 +34,13 @@ from torchrl_automaton.pipeline.run_dir import RunDirectory, RunRecord, differen
 from torchrl_automaton.trainers import QLearningConfig, TeacherFile, algorithm
 from torchrl_automaton.trainers.curves import plot_runs
 
-__all__ = ["code_version", "load_dfa", "make_logger", "report_paragraph", "run"]
+__all__ = ["code_version", "load_dfa", "make_logger", "report_paragraph", "run", "run_seeds", "seed_dir"]
 
 # summary["dfa"]["equivalent_to_truth"] in words; None: the env has no ground-truth DFA
 VERDICTS = {True: "equivalent to the true one", False: "different from the true one", None: "no true one to compare"}
 # where artifacts come from and how runs are logged change no number: not in summary["config"]
 UNRECORDED = ("dataset_path", "dfa_path", "teacher_path", "resume", "progress", "checkpoint_every", "logger",
-              "skip_done")
+              "skip_done", "seeds")
 CHECKPOINT = "student_checkpoint.pt"
 
 
@@ -100,12 +101,74 @@ def run(cfg: Config, out: str | Path, env_group: str | None = None, overrides: S
     command line's overrides, which the validation checks where a caller knows them."""
     out = Path(out)
     check(cfg, env_group, overrides)
+    if cfg.seeds is not None:
+        raise ValueError(f"seeds={list(cfg.seeds)} runs several seeds: call run_seeds")
     cfg.resume = resume_on_restart(cfg.resume, out)  # a restarted SLURM job continues its run
     with RunDirectory(out), exits_kept():  # submitit's exit after a timeout requeue stays an exit
-        return _run(cfg, out)
+        stages = _stages(cfg, out)
+        try:
+            request = next(stages)
+            start = time.perf_counter()
+            (answer,), _ = stage.students([request])
+            stages.send((answer, time.perf_counter() - start, None))
+        except StopIteration as finished:
+            return finished.value
+        raise RuntimeError("the run's stages asked for a second student")  # pragma: no cover
 
 
-def _run(cfg: Config, out: Path) -> Summary:
+def seed_dir(out: str | Path, seed: int) -> Path:
+    """Where :func:`run_seeds` writes seed ``seed``'s run under ``out``: ``out/seed<seed>``."""
+    return Path(out) / f"seed{seed}"
+
+
+def run_seeds(cfg: Config, out: str | Path, env_group: str | None = None,
+              overrides: Sequence[str] = ()) -> list[Summary]:
+    """:func:`run` for each seed of ``cfg.seeds``, in one process, into :func:`seed_dir`
+    ``(out, seed)``: every seed's stages up to the teacher run in turn, then their students train
+    as one seed batch where they can (:func:`~torchrl_automaton.pipeline.stages.students`: a
+    tabular student, one learned DFA for all, no per-seed reward), else one after the other.
+    Each run directory is then what ``run`` with ``seed=<seed>`` writes (its ``summary.json``
+    identical; a batched student keeps no checkpoint). Returns the summaries in seed order."""
+    out = Path(out)
+    check(cfg, env_group, overrides)
+    if cfg.seeds is None:
+        raise ValueError("run_seeds needs cfg.seeds, a list of seeds")
+    configs = []
+    for seed in cfg.seeds:
+        one = cfg.copy()
+        one.seed, one.seeds = int(seed), None
+        one.resume = resume_on_restart(cfg.resume, seed_dir(out, seed))
+        configs.append(one)
+    with contextlib.ExitStack() as held, exits_kept():
+        for one in configs:
+            held.enter_context(RunDirectory(seed_dir(out, one.seed)))
+        runs = [_stages(one, seed_dir(out, one.seed)) for one in configs]
+        summaries: list[Summary | None] = [None] * len(runs)
+        waiting = {}
+        for i, stages in enumerate(runs):
+            try:
+                waiting[i] = next(stages)
+            except StopIteration as finished:
+                summaries[i] = finished.value
+        if waiting:
+            start = time.perf_counter()
+            students, why = stage.students(list(waiting.values()))
+            share = (time.perf_counter() - start) / len(waiting)
+            print(f"[students] seeds {[configs[i].seed for i in waiting]}: "
+                  + ("one seed batch" if why is None else f"one after the other ({why})"))
+            for i, answer in zip(waiting, students):
+                try:
+                    runs[i].send((answer, share, len(waiting) if why is None else None))
+                except StopIteration as finished:
+                    summaries[i] = finished.value
+    return summaries
+
+
+def _stages(cfg: Config, out: Path):
+    """The stages of one run in ``out``, as a generator: it yields the student stage's
+    :class:`~torchrl_automaton.pipeline.stages.StudentRequest` and is sent back ``(Student,
+    seconds, batch)`` (``batch``: the seed batch's size, ``None`` when the student trained
+    alone); the summary is its return value."""
     seconds: dict[str, float] = {}
     summary = Summary(config=OmegaConf.to_container(cfg, resolve=True))
     for key in UNRECORDED:
@@ -253,22 +316,22 @@ def _run(cfg: Config, out: Path) -> Summary:
 
     # 5. the student in the real env
     if "student" in the_plan.stages:
-        start = time.perf_counter()
-        student = stage.student(cfg, dfa, teacher=teacher, surrogate=surrogate, dataset=dataset,
-                                logger=make_logger(cfg.logger, out, "student"), checkpoint_path=out / CHECKPOINT,
-                                resume=cfg.resume)
+        student, seconds["student"], batch = yield stage.StudentRequest(
+            cfg, dfa, teacher=teacher, surrogate=surrogate, dataset=dataset,
+            logger=make_logger(cfg.logger, out, "student"), checkpoint_path=out / CHECKPOINT, resume=cfg.resume)
         summary.update(student.figures)
         student.save(out)
         label = f"{cfg.algo.algo} {cfg.baseline}" + (f" + {cfg.transfer} transfer" if cfg.distill else "")
         plot_runs({label: student.metrics}, out / "curves.png", f"{cfg.env.name}: student")
         summary["student"] = curve_figures(student.metrics)
-        seconds["student"] = time.perf_counter() - start
         final = student.metrics[-1]
         print(f"[student] {final['success_rate']:.0%} greedy success after {int(final['frames']):,} frames, "
               f"{final['steps_per_episode']:.1f} steps per episode")
 
     summary.save(out / "summary.json")
-    write_json(out / "timings.json", {k: round(v, 3) for k, v in seconds.items()})
+    # A batched student's seconds are its share of the batch's, which timings.json names.
+    batched = {"student_seed_batch": batch} if "student" in the_plan.stages and batch is not None else {}
+    write_json(out / "timings.json", {**{k: round(v, 3) for k, v in seconds.items()}, **batched})
     print(report_paragraph(cfg, summary, seconds, out))
     return summary
 

@@ -23,6 +23,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import warnings
+from collections.abc import Sequence
 from typing import Any
 
 import torch
@@ -45,11 +46,14 @@ from torchrl_automaton.trainers import (
     find_automaton_transform,
     find_product_reward,
     make_agent_env,
+    seed_batch_refusal,
     train,
+    train_seeds,
 )
 from torchrl_automaton.transforms import PotentialAdvice
 
-__all__ = ["collect", "learn_automaton", "student", "surrogate", "teacher", "warn_teacher_gap"]
+__all__ = ["StudentRequest", "collect", "learn_automaton", "student", "students", "surrogate", "teacher",
+           "warn_teacher_gap"]
 
 # The planned teacher's experience runs this many surrogate episodes side by side: 20k frames in
 # 79 batched steps (16 rows took 3 s of TorchRL step overhead), ~2 episodes per row at the
@@ -150,6 +154,29 @@ def warn_teacher_gap(cfg: Config, success: dict[str, float]) -> None:
                       f"{cfg.teacher_gap_warning}): distillation can only pass on what the teacher knows", stacklevel=3)
 
 
+@dataclasses.dataclass
+class StudentRequest:
+    """What stage 5 of one run reads: :func:`student`'s arguments (for :func:`students`)."""
+
+    cfg: Config
+    dfa: DFA | None
+    teacher: TeacherFile | None = None
+    surrogate: Surrogate | None = None
+    dataset: OfflineDataset | None = None
+    logger: Any = None
+    checkpoint_path: str | os.PathLike | None = None
+    resume: bool = False
+
+
+@dataclasses.dataclass
+class _StudentSetup:
+    cfg: Any  # the student's TrainConfig
+    env_fn: Any  # env_fn(batch_size, seed, start_anywhere)
+    env: Any  # the training env the agent was built on
+    agent: Any
+    figures: dict[str, dict[str, float]]
+
+
 def student(cfg: Config, dfa: DFA | None, *, teacher: TeacherFile | None = None,
             surrogate: Surrogate | None = None, dataset: OfflineDataset | None = None, logger=None,
             checkpoint_path: str | os.PathLike | None = None, resume: bool = False) -> Student:
@@ -158,6 +185,61 @@ def student(cfg: Config, dfa: DFA | None, *, teacher: TeacherFile | None = None,
     DistillationEstimator's ``Q_avg`` blend + init), ``lifted`` (the teacher's table through φ_s
     as the start) or ``advice`` (Φ = V_T(φ_s(s), ω) in the reward). A network student's prior is
     fitted on the ``dataset``'s positions. ``checkpoint_path``/``resume``: a resumable run."""
+    setup = _student_setup(cfg, dfa, teacher, surrogate, dataset)
+    student_cfg = setup.cfg
+    eval_env = setup.env_fn(student_cfg.eval_episodes, student_cfg.seed + 1, False)
+    trained = train(setup.env, student_cfg, eval_env=eval_env, agent=setup.agent, logger=logger,
+                    description="student", checkpoint_path=checkpoint_path, checkpoint_every=cfg.checkpoint_every if checkpoint_path is not None else 0, resume=resume)
+    return Student(loss=trained.agent.loss.state_dict(), config=dataclasses.asdict(student_cfg),
+                   metrics=trained.metrics, figures=setup.figures)
+
+
+def students(requests: Sequence[StudentRequest]) -> tuple[list[Student], str | None]:
+    """Stage 5 of several seeds of one configuration (``run_seeds``): one
+    :func:`~torchrl_automaton.trainers.train_seeds` batch when every seed can join it, else
+    :func:`student` for each in turn. Either way each seed's ``Student`` is its single run's.
+
+    Returns the students, in order, and ``None`` if they trained as one batch, else why not.
+    """
+    requests = list(requests)
+    why = _batch_refusal(requests)
+    setups = []
+    if why is None:
+        setups = [_student_setup(r.cfg, r.dfa, r.teacher, r.surrogate, r.dataset) for r in requests]
+        why = next((f"seed {r.cfg.seed}: {reason}" for r, s in zip(requests, setups)
+                    for reason in [seed_batch_refusal(s.cfg, s.agent, s.env)]
+                    if reason is not None), None)
+    if why is not None:
+        return [student(r.cfg, r.dfa, teacher=r.teacher, surrogate=r.surrogate, dataset=r.dataset, logger=r.logger,
+                        checkpoint_path=r.checkpoint_path, resume=r.resume) for r in requests], why
+    first = setups[0]
+    trained = train_seeds(lambda n, seed: first.env_fn(n, seed, False), first.cfg, [s.cfg.seed for s in setups],
+                          [s.agent for s in setups], loggers=[r.logger for r in requests], description="students")
+    return [Student(loss=s.agent.loss.state_dict(), config=dataclasses.asdict(s.cfg), metrics=t.metrics,
+                    figures=s.figures) for s, t in zip(setups, trained)], None
+
+
+def _batch_refusal(requests: Sequence[StudentRequest]) -> str | None:
+    """Why these runs' students cannot share one seed batch (checked before any is built)."""
+    if len(requests) < 2:
+        return "a single seed"
+    cfg = requests[0].cfg
+    if not algorithm(cfg.algo.algo).tabular:
+        return f"algo={cfg.algo.algo} is not tabular"
+    if cfg.env.random_start:
+        return "env.random_start=true: the training rows draw their starts"
+    if cfg.distill and cfg.transfer == "advice":
+        return "transfer=advice puts each seed's own teacher into its env's reward"
+    if any(r.dfa != requests[0].dfa for r in requests):
+        return "the seeds learned different automata (one env ⊗ DFA serves a batch)"
+    if any(r.resume and r.checkpoint_path is not None and os.path.exists(r.checkpoint_path) for r in requests):
+        return "a seed resumes from its checkpoint"
+    return None
+
+
+def _student_setup(cfg: Config, dfa: DFA | None, teacher: TeacherFile | None, surrogate: Surrogate | None,
+                   dataset: OfflineDataset | None) -> _StudentSetup:
+    """The student's config, env factory and agent, started from the teacher if the run transfers."""
     automaton_method = cfg.baseline in ("automaton", "crm")
     paper = cfg.distill and cfg.transfer == "paper"
     if cfg.distill and (teacher is None or surrogate is None):
@@ -202,11 +284,7 @@ def student(cfg: Config, dfa: DFA | None, *, teacher: TeacherFile | None = None,
     if prior:
         figures.update(spec.start_from_teacher(cfg.transfer, agent, _teacher_start(cfg, spec, teacher, surrogate,
                                                                                    dataset), env))
-    trained = train(env, student_cfg, eval_env=student_env(student_cfg.eval_episodes, student_cfg.seed + 1, False),
-                    agent=agent, logger=logger, description="student", checkpoint_path=checkpoint_path,
-                    checkpoint_every=cfg.checkpoint_every if checkpoint_path is not None else 0, resume=resume)
-    return Student(loss=trained.agent.loss.state_dict(), config=dataclasses.asdict(student_cfg),
-                   metrics=trained.metrics, figures=figures)
+    return _StudentSetup(student_cfg, student_env, env, agent, figures)
 
 
 def _teacher_start(cfg: Config, spec, teacher: TeacherFile, surrogate: Surrogate,

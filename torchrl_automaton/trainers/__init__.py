@@ -30,7 +30,7 @@ from torchrl_automaton.trainers.baselines import (
 from torchrl_automaton.trainers.builders import Agent, ConcatMLP, agent_in_keys, build_agent
 from torchrl_automaton.trainers.checkpoint import load_checkpoint
 from torchrl_automaton.trainers.config import BASELINES, EpsilonGreedyConfig, TrainConfig
-from torchrl_automaton.trainers.loop import EVAL_METRICS, TrainResult, evaluate, train
+from torchrl_automaton.trainers.loop import EVAL_METRICS, TrainResult, evaluate, evaluate_blocks, train
 from torchrl_automaton.trainers.registry import (
     Algorithm,
     TeacherStart,
@@ -38,6 +38,7 @@ from torchrl_automaton.trainers.registry import (
     register_algorithm,
     registered_algorithms,
 )
+from torchrl_automaton.trainers.seed_batch import seed_batch_refusal, train_seeds
 from torchrl_automaton.trainers.teacher_file import TeacherFile
 
 __all__ = [
@@ -62,11 +63,14 @@ __all__ = [
     "build_agent",
     "counterfactual_transitions",
     "evaluate",
+    "evaluate_blocks",
     "find_automaton_transform",
     "find_product_reward",
     "load_checkpoint",
     "make_agent_env",
     "register_algorithm",
     "registered_algorithms",
+    "seed_batch_refusal",
     "train",
+    "train_seeds",
 ]

@@ -32,7 +32,7 @@ from torchrl_automaton.trainers.builders import Agent, build_agent
 from torchrl_automaton.trainers.checkpoint import load_checkpoint, restore_checkpoint, save_checkpoint
 from torchrl_automaton.trainers.config import TrainConfig
 
-__all__ = ["EVAL_METRICS", "TrainResult", "evaluate", "train"]
+__all__ = ["EVAL_METRICS", "TrainResult", "evaluate", "evaluate_blocks", "train"]
 
 #: the entries of an evaluation record (besides ``frames`` and ``grad_steps``)
 EVAL_METRICS: tuple[str, ...] = ("success_rate", "reward_per_episode", "steps_per_episode", "reward_per_step")
@@ -136,9 +136,22 @@ def evaluate(env: EnvBase, policy: TensorDictModuleBase | Callable[[TensorDictBa
         >>> evaluate(env, up)
         {'success_rate': 0.0, 'reward_per_episode': 0.0, 'steps_per_episode': 50.0, 'reward_per_step': 0.0}
     """
+    return evaluate_blocks(env, policy, 1, max_steps, reward_key)[0]
+
+
+@torch.no_grad()
+def evaluate_blocks(env: EnvBase, policy: TensorDictModuleBase | Callable[[TensorDictBase], TensorDictBase],
+                    blocks: int, max_steps: int | None = None, reward_key: str | None = None) -> list[dict[str, float]]:
+    """:func:`evaluate` of each of ``blocks`` equal blocks of rows (a seed batch's seeds), in order.
+
+    Each block's figures are computed from its own rows exactly as :func:`evaluate` computes
+    them on an env of those rows alone.
+    """
     if not isinstance(env, EnvBase) or env.batch_dims != 1:
         raise ValueError(f"evaluate needs a batched EnvBase with batch_size [M], got "
                          f"{getattr(env, 'batch_size', type(env).__name__)}")
+    if isinstance(blocks, bool) or not isinstance(blocks, int) or blocks < 1 or env.batch_size[0] % blocks:
+        raise ValueError(f"blocks must be a positive int dividing the env's {env.batch_size[0]} rows, got {blocks!r}")
     max_steps = _time_limit(env) if max_steps is None else max_steps
     if not isinstance(max_steps, int) or max_steps < 1:
         raise ValueError(f"max_steps must be a positive int (the env has no time_limit attribute), got {max_steps!r}")
@@ -168,12 +181,12 @@ def evaluate(env: EnvBase, policy: TensorDictModuleBase | Callable[[TensorDictBa
         succeeded = torch.zeros(M, dtype=torch.bool)
     else:
         succeeded = (success.reshape(M, -1) & done & in_episode).any(1)
-    return {
-        "success_rate": float(succeeded.double().mean()),
-        "reward_per_episode": float(returns.mean()),
-        "steps_per_episode": float(steps.mean()),
-        "reward_per_step": float((returns / steps).mean()),
-    }
+    per_step = returns / steps
+    rows = M // blocks
+    # One contiguous [M / blocks] slice per block: the same reductions as on that block alone.
+    return [{"success_rate": float(succeeded[b].double().mean()), "reward_per_episode": float(returns[b].mean()),
+             "steps_per_episode": float(steps[b].mean()), "reward_per_step": float(per_step[b].mean())}
+            for b in (slice(k * rows, (k + 1) * rows) for k in range(blocks))]
 
 
 def train(
@@ -283,72 +296,99 @@ def train(
     # AutomatonQ.from_experience), only never sampled.
     buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(cfg.buffer_size * copies), batch_size=cfg.batch_size)
     result = TrainResult(agent=agent, replay_buffer=buffer)
-    last_eval = last_checkpoint = 0
-    resumed = resume and os.path.exists(checkpoint_path)
-    if resumed:
+    counters = None
+    if resume and os.path.exists(checkpoint_path):
         counters = restore_checkpoint(load_checkpoint(checkpoint_path), cfg, agent, buffer)
         result.frames, result.grad_steps = counters["frames"], counters["grad_steps"]
         result.metrics = list(counters["metrics"])
-        last_eval, last_checkpoint = counters["last_eval"], result.frames
         env.set_seed(cfg.seed + result.frames)
 
-    def record() -> None:
-        row = {"frames": result.frames, "grad_steps": result.grad_steps,
-               **evaluate(eval_env, agent.policy, reward_key=eval_reward_key)}
-        result.metrics.append(row)
-        if logger is not None:
-            for name, value in row.items():
-                if name != "frames":
-                    logger.log_scalar(name, value, step=result.frames)
-        if bar is not None:
-            bar.set_postfix(success=f"{row['success_rate']:.2f}", loss=f"{loss_ema:.3g}", refresh=False)
-
-    def save() -> None:
+    def save(last_eval: int) -> None:
         save_checkpoint(checkpoint_path, cfg, agent, buffer, {
             "frames": result.frames, "grad_steps": result.grad_steps, "metrics": result.metrics,
             "last_eval": last_eval})
 
-    remaining = cfg.total_frames - result.frames
+    _learn(env, eval_env, cfg, agent, [result], automaton, crm_rewards, copies, buffer=buffer, loggers=[logger],
+           eval_reward_key=eval_reward_key, description=description,
+           last_eval=counters["last_eval"] if counters is not None else None,
+           save=save if checkpoint_path is not None else None, checkpoint_every=checkpoint_every)
+    return result
+
+
+def _learn(env: EnvBase, eval_env: EnvBase, cfg: TrainConfig, agent: Agent, results: list[TrainResult],
+           automaton, crm_rewards, copies: int, *, buffer: TensorDictReplayBuffer | None, loggers: list,
+           eval_reward_key: str | None, description: str | None, last_eval: int | None,
+           save: Callable[[int], None] | None, checkpoint_every: int) -> None:
+    """Collect, learn and evaluate until ``cfg.total_frames``: the loop of :func:`train` and of
+    :func:`~torchrl_automaton.trainers.train_seeds`, whose env rows, evaluation rows and
+    ``results`` are ``len(results)`` blocks, one per seed (frames, gradient steps and
+    evaluations are counted per seed). ``last_eval``: the resumed run's last evaluation
+    (``None``: a fresh run, evaluated before training); ``save(last_eval)`` writes the checkpoint."""
+    blocks = len(results)
+    first = results[0]
+    remaining = cfg.total_frames - first.frames
+    resumed = last_eval is not None
+    last_eval = last_eval or 0
+    last_checkpoint = first.frames
     bar = None
     loss_ema = float("nan")
+
+    def record() -> None:
+        rows = evaluate_blocks(eval_env, agent.policy, blocks, reward_key=eval_reward_key)
+        for result, row, logger in zip(results, rows, loggers):
+            row = {"frames": result.frames, "grad_steps": result.grad_steps, **row}
+            result.metrics.append(row)
+            if logger is not None:
+                for name, value in row.items():
+                    if name != "frames":
+                        logger.log_scalar(name, value, step=result.frames)
+        if bar is not None:
+            success = sum(row["success_rate"] for row in rows) / blocks
+            bar.set_postfix(success=f"{success:.2f}", loss=f"{loss_ema:.3g}", refresh=False)
+
     if cfg.progress:
         from tqdm.auto import tqdm
 
-        bar = tqdm(total=cfg.total_frames, initial=result.frames, unit="frame", desc=description)
+        bar = tqdm(total=cfg.total_frames, initial=first.frames, unit="frame", desc=description)
     start = time.perf_counter()
     if not resumed:
         record()
     collector = None
     if remaining > 0:
-        collector = Collector(env, agent.exploration_policy, frames_per_batch=cfg.frames_per_batch,
-                              total_frames=remaining,
-                              init_random_frames=max(cfg.init_random_frames - result.frames, 0),
+        collector = Collector(env, agent.exploration_policy, frames_per_batch=cfg.frames_per_batch * blocks,
+                              total_frames=remaining * blocks,
+                              init_random_frames=max(cfg.init_random_frames - first.frames, 0),
                               # The policies are stateless: they need no InitTracker on the env.
                               auto_register_policy_transforms=False)
     try:
         for data in collector or ():
-            frames = data.numel()
-            result.frames += frames
+            frames = data.numel() // blocks
+            for result in results:
+                result.frames += frames
             flat = data.reshape(-1)
             if cfg.baseline == "crm":
                 flat = counterfactual_transitions(flat, automaton, crm_rewards)
-            learning = result.frames > cfg.init_random_frames
-            buffer.extend(flat)
+            learning = first.frames > cfg.init_random_frames
+            if buffer is not None:
+                buffer.extend(flat)
             losses = []
             if cfg.replay:
                 if learning and len(buffer) >= cfg.batch_size:
                     for _ in range(cfg.utd):
-                        losses.append(agent.update(buffer.sample(), result.grad_steps))
-                        result.grad_steps += 1
+                        losses.append(agent.update(buffer.sample(), first.grad_steps))
+                        first.grad_steps += 1
             elif learning:
                 # Chunks in collection order: with batch_size=1 this is online Q-learning. CRM's
                 # |Ω| copies of a real transition touch distinct (s, ω̃, a) entries, so they share
                 # a chunk: with the tabular summed loss, one synchronous update per real transition.
                 online = flat if copies == 1 else flat.reshape(copies, -1).transpose(0, 1).reshape(-1)
+                # A seed batch: chunk c of every seed in one update (the seeds' entries are disjoint).
+                chunks = [chunk.reshape(-1) for chunk in online.reshape(blocks, -1).split(cfg.batch_size * copies, 1)]
                 for _ in range(cfg.utd):
-                    for chunk in online.split(cfg.batch_size * copies):
-                        losses.append(agent.update(chunk, result.grad_steps))
-                        result.grad_steps += 1
+                    for chunk in chunks:
+                        losses.append(agent.update(chunk, first.grad_steps))
+                        for result in results:
+                            result.grad_steps += 1
             if losses:
                 mean = sum(losses) / len(losses)
                 loss_ema = mean if loss_ema != loss_ema else 0.9 * loss_ema + 0.1 * mean
@@ -356,20 +396,21 @@ def train(
             collector.update_policy_weights_()
             if bar is not None:
                 bar.update(frames)
-            if cfg.eval_every and result.frames - last_eval >= cfg.eval_every:
-                last_eval = result.frames
+            if cfg.eval_every and first.frames - last_eval >= cfg.eval_every:
+                last_eval = first.frames
                 record()
-            if checkpoint_every and result.frames - last_checkpoint >= checkpoint_every:
-                last_checkpoint = result.frames
-                save()
+            if save is not None and checkpoint_every and first.frames - last_checkpoint >= checkpoint_every:
+                last_checkpoint = first.frames
+                save(last_eval)
     finally:
         if collector is not None:
             collector.shutdown()
         if bar is not None:
             bar.close()
-    if result.metrics[-1]["frames"] != result.frames:
+    if first.metrics[-1]["frames"] != first.frames:
         record()
-    if checkpoint_path is not None:
-        save()
-    result.seconds = time.perf_counter() - start
-    return result
+    if save is not None:
+        save(last_eval)
+    seconds = time.perf_counter() - start
+    for result in results:
+        result.seconds = seconds

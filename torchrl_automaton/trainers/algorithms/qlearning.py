@@ -171,18 +171,48 @@ class TableExplorationPolicy(TensorDictModuleBase):
     (tested), without the TensorDict plumbing of three modules: it takes about half the time
     of the chain, which at 16 envs was a quarter of an env step. Categorical action specs only.
 
+    With ``generators`` (a seed batch, :func:`~torchrl_automaton.trainers.train_seeds`) the rows
+    are K equal blocks and block k draws its coins, then its random actions, from
+    ``generators[k]``: the very numbers a single run of that seed draws from torch's global
+    generator.
+
     Args:
         value: the ``TensorDictModule`` around the :class:`TabularQ` (``policy[0]``).
         exploration: the ``EGreedyModule`` whose ``eps`` is annealed.
+        generators: one ``torch.Generator`` per block of rows (``None``: torch's global one).
     """
 
-    def __init__(self, value: TensorDictModule, exploration: EGreedyModule) -> None:
+    def __init__(self, value: TensorDictModule, exploration: EGreedyModule,
+                 generators: Sequence[torch.Generator] | None = None) -> None:
         super().__init__()
         self.value = value
         self.exploration = exploration
         self.in_keys = list(value.in_keys)
         self.out_keys = ["action_value", "action", "chosen_action_value"]
         self._action_spec = exploration.spec["action"]
+        if generators is not None and (not generators or not all(isinstance(g, torch.Generator)
+                                                                 for g in generators)):
+            raise TypeError("generators must be a non-empty sequence of torch.Generator (one per block of rows)")
+        if generators is not None and getattr(self._action_spec, "mask", None) is not None:
+            raise ValueError("a seed batch's exploration draws uniform random actions: a masked action spec "
+                             "is not supported")
+        self.generators = None if generators is None else list(generators)
+
+    def _random_draws(self, shape: torch.Size, device) -> tuple[torch.Tensor, torch.Tensor]:
+        """Every row's coin ``U[0, 1)`` and random action, in EGreedyModule's order per block."""
+        spec = self._action_spec
+        if self.generators is None:
+            return torch.rand(shape, device=device), spec.rand(shape)
+        blocks = len(self.generators)
+        if len(shape) != 1 or shape[0] % blocks:
+            raise ValueError(f"a seed batch of {blocks} blocks needs [K·N] rows, got {list(shape)}")
+        rows = shape[0] // blocks
+        coins, actions = [], []
+        for generator in self.generators:
+            coins.append(torch.rand(rows, generator=generator, device=device))
+            actions.append(torch.randint(0, spec.space.n, (rows, *spec.shape), generator=generator,
+                                         device=spec.device, dtype=spec.dtype))
+        return torch.cat(coins), torch.cat(actions)
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         values = self.value.module(*(tensordict.get(k) for k in self.in_keys))
@@ -190,8 +220,8 @@ class TableExplorationPolicy(TensorDictModuleBase):
         chosen = values.gather(-1, action.unsqueeze(-1))
         if exploration_type() in (ExplorationType.RANDOM, None):
             # EGreedyModule's draws: the coin of every row first, then the random actions.
-            explore = torch.rand(tensordict.shape, device=values.device) < self.exploration.eps
-            action = torch.where(explore, self._action_spec.rand(tensordict.shape), action)
+            coin, random = self._random_draws(tensordict.shape, values.device)
+            action = torch.where(coin < self.exploration.eps, random, action)
         tensordict.set("action_value", values)
         tensordict.set("action", action)
         tensordict.set("chosen_action_value", chosen)

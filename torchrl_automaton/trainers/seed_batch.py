@@ -1,0 +1,152 @@
+"""K seeds of one tabular configuration in one loop: ``train_seeds``.
+
+The K seeds share one env of ``K·N`` training rows and one of ``K·M`` evaluation rows (a
+:class:`~torchrl_automaton.transforms.SeedBlock` tells each row's seed), and one table
+``[K, S, Ω, A]`` (the ``seed_block`` entry is its first index), so a step of the env, of the
+policy and of the table update serves all K at the cost of about one. Each seed's results are
+those of its own single run, bit for bit (tested), because nothing random is shared:
+
+* seed k's exploration draws its coins and random actions from its own ``torch.Generator``,
+  seeded with k as :func:`~torchrl_automaton.trainers.train` seeds torch's global one;
+* the env must draw no random numbers (a grid with its fixed start: checked before training);
+* seed k's transitions only touch block k of the table, and the table update of a chunk holds
+  chunk c of every seed, which is what each single run updates at that point.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import torch
+from torchrl.envs import EnvBase, TransformedEnv
+from torchrl.objectives import DQNLoss
+
+from torchrl_automaton.labelled_env import LabelledEnv
+from torchrl_automaton.trainers.algorithms.qlearning import QLearningConfig, TableAgent, TableExplorationPolicy
+from torchrl_automaton.trainers.baselines import find_automaton_transform, reward_transforms_after
+from torchrl_automaton.trainers.builders import check_keys
+from torchrl_automaton.trainers.loop import TrainResult, _learn
+from torchrl_automaton.trainers.registry import algorithm
+from torchrl_automaton.transforms import SeedBlock
+
+__all__ = ["seed_batch_refusal", "train_seeds"]
+
+SEED_KEY = "seed_block"
+
+
+def seed_batch_refusal(cfg: QLearningConfig, agent, env: EnvBase | None = None) -> str | None:
+    """Why ``agent`` (built for ``cfg``) cannot train in a seed batch, or ``None`` if it can.
+    With ``env``, also whether that env draws random numbers (a reset and a step are taken)."""
+    if not isinstance(cfg, QLearningConfig) or not isinstance(agent, TableAgent):
+        return "only tabular Q-learning runs as a seed batch"
+    if type(agent.loss) is not DQNLoss:
+        return f"its loss is a {type(agent.loss).__name__} (the paper's distillation counts η per run)"
+    if cfg.replay:
+        return "replay=true samples from one shared buffer"
+    if cfg.target_update != "none":
+        return f"target_update={cfg.target_update!r} keeps a target copy per run"
+    if cfg.init_random_frames:
+        return "init_random_frames draws from torch's global generator"
+    if not isinstance(agent.exploration_policy, TableExplorationPolicy):
+        return "a one-hot action space explores through EGreedyModule"
+    if env is not None and not _draws_nothing(env):
+        return "its env draws random numbers (its seeds would share one stream)"
+    return None
+
+
+def _draws_nothing(env: EnvBase) -> bool:
+    """Whether a reset and a step of ``env`` leave its base env's generator untouched."""
+    base = env
+    while isinstance(base, TransformedEnv):
+        base = base.base_env
+    if not isinstance(base, LabelledEnv):
+        return False
+    before = base._rng.get_state()
+    td = env.reset()
+    action = env.action_spec.zero()
+    env.step(td.set("action", action))
+    return torch.equal(before, base._rng.get_state())
+
+
+def train_seeds(env_fn: Callable[[int, int], EnvBase], cfg: QLearningConfig, seeds: Sequence[int],
+                agents: Sequence[TableAgent], *, loggers: Sequence | None = None,
+                eval_reward_key: str | None = None, description: str | None = None) -> list[TrainResult]:
+    """Train ``agents[k]`` (built for ``cfg`` with ``seed=seeds[k]``, and already started from a
+    teacher if wanted) as :func:`~torchrl_automaton.trainers.train` would, all in one loop.
+
+    Args:
+        env_fn: ``env_fn(batch_size, seed) -> EnvBase``, the agents' env (the same for every
+            seed: one DFA, no per-seed transform), drawing no random numbers.
+        cfg: the shared configuration; its ``seed`` is ignored (each seed's is ``seeds[k]``).
+        seeds: K distinct seeds.
+        agents: one :class:`TableAgent` per seed, which :func:`seed_batch_refusal` accepts;
+            their tables are trained in place.
+        loggers: one torchrl logger (or ``None``) per seed.
+        eval_reward_key, description: as for :func:`~torchrl_automaton.trainers.train`.
+
+    Returns:
+        one :class:`TrainResult` per seed, in order, whose metrics equal that seed's single run.
+        Its ``replay_buffer`` is ``None`` (a batch keeps no experience), and there is no
+        checkpoint: an interrupted batch starts again.
+
+    Example:
+        >>> from torchrl_automaton.envs import make_env
+        >>> from torchrl_automaton.trainers import QLearningConfig, build_agent, make_agent_env, train_seeds
+        >>> cfg = QLearningConfig(target_update="none", replay=False, batch_size=16, lr=0.5,
+        ...                       total_frames=64, frames_per_batch=16, num_envs=4, eval_episodes=2)
+        >>> dfa = make_env("dungeon_quest").task_dfa()
+        >>> env_fn = lambda n, seed: make_agent_env(
+        ...     make_env("dungeon_quest", role="teacher", batch_size=[n], seed=seed), cfg, dfa)
+        >>> agents = [build_agent(env_fn(4, seed), cfg) for seed in (0, 1)]
+        >>> [r.frames for r in train_seeds(env_fn, cfg, [0, 1], agents)]
+        [64, 64]
+    """
+    if not isinstance(cfg, QLearningConfig):
+        raise TypeError(f"cfg must be a QLearningConfig (seed batches are tabular), got {type(cfg).__name__}")
+    cfg.validate()
+    seeds = list(seeds)
+    if not seeds or not all(isinstance(s, int) and not isinstance(s, bool) for s in seeds) \
+            or len(set(seeds)) != len(seeds):
+        raise ValueError(f"seeds must be distinct ints, got {seeds!r}")
+    if len(agents) != len(seeds):
+        raise ValueError(f"one agent per seed: got {len(agents)} agents for {len(seeds)} seeds")
+    loggers = [None] * len(seeds) if loggers is None else list(loggers)
+    if len(loggers) != len(seeds):
+        raise ValueError(f"one logger (or None) per seed: got {len(loggers)} for {len(seeds)} seeds")
+    for seed, agent in zip(seeds, agents):
+        refusal = seed_batch_refusal(cfg, agent)
+        if refusal is not None:
+            raise ValueError(f"the agent of seed {seed} cannot train in a seed batch: {refusal}")
+    shapes = {tuple(agent.table.table.shape) for agent in agents}
+    in_keys = {agent.in_keys for agent in agents}
+    if len(shapes) != 1 or len(in_keys) != 1:
+        raise ValueError(f"the agents must have one table shape and one set of inputs, got {sorted(shapes)} over "
+                         f"{sorted(in_keys)}")
+    K = len(seeds)
+    env = TransformedEnv(env_fn(K * cfg.num_envs, seeds[0]), SeedBlock(K, SEED_KEY))
+    eval_env = TransformedEnv(env_fn(K * cfg.eval_episodes, seeds[0] + 1), SeedBlock(K, SEED_KEY))
+    if not (_draws_nothing(env) and _draws_nothing(eval_env)):
+        raise ValueError("a seed batch needs an env that draws no random numbers (e.g. a grid from its fixed "
+                         "start, not random_start=True): its K seeds would share one stream")
+    automaton = find_automaton_transform(env)
+    if cfg.baseline == "crm" and automaton is None:
+        raise ValueError("baseline 'crm' needs an env wrapped in AutomatonTransform (see make_agent_env)")
+    crm_rewards = reward_transforms_after(env, automaton) if cfg.baseline == "crm" else []
+    copies = automaton.num_states if cfg.baseline == "crm" else 1
+
+    keys = (SEED_KEY, *agents[0].in_keys)
+    batch = algorithm(cfg.algo).build(env, cfg, keys, check_keys(env, keys, cfg.baseline), env.action_spec_unbatched,
+                                      None, None)
+    with torch.no_grad():
+        for k, agent in enumerate(agents):
+            batch.table.table[k].copy_(agent.table.table)
+    generators = [torch.Generator().manual_seed(seed) for seed in seeds]
+    batch.exploration_policy = TableExplorationPolicy(batch.policy[0], batch.exploration, generators)
+    results = [TrainResult(agent=agent) for agent in agents]
+    _learn(env, eval_env, cfg, batch, results, automaton, crm_rewards, copies, buffer=None, loggers=loggers,
+           eval_reward_key=eval_reward_key, description=description, last_eval=None, save=None, checkpoint_every=0)
+    with torch.no_grad():
+        for k, agent in enumerate(agents):
+            agent.table.table.copy_(batch.table.table[k])
+            agent.exploration.eps.copy_(batch.exploration.eps)
+    return results
