@@ -38,7 +38,7 @@ teacher:                  # tabular Q-learning in surrogate ⊗ DFA (planning us
   total_frames: ${env.teacher_frames}
   target_update: none
   replay: false
-  batch_size: 1
+  batch_size: 64          # one table update per collected batch; 1: online
   buffer_size: ${env.teacher_frames}   # its whole experience feeds AutomatonQ
   lr: ${env.teacher_lr}
   gamma: ${algo.gamma}

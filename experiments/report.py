@@ -87,6 +87,13 @@ def todays_factor(env: str | None, transfer: str) -> int | None:
         return compose("train", overrides=[f"env={env}", f"transfer={transfer}"]).env.factor
 
 
+@functools.lru_cache(maxsize=None)  # one file read per algorithm, not per run
+def todays_batch_size(algo: str) -> int | None:
+    """The update batch an algorithm's config file sets today (``None``: no such file or key)."""
+    path = ENV_CONF.parent / "algo" / f"{algo}.yaml"
+    return OmegaConf.load(path).get("batch_size") if path.exists() else None
+
+
 @functools.lru_cache(maxsize=None)  # one file read per env, not per run
 def env_yaml(env: str):
     """An env's config file as written (``None``: no such file, e.g. a user env's)."""
@@ -124,6 +131,10 @@ def method_name(config: dict) -> str:
     elif transfer is not None:
         name = f"{name} + {transfer}"
     variants = []
+    # the tabular table's update batch where it is not today's (runs before 2026-12-20: online, batch 1)
+    batch = config["algo"].get("batch_size")
+    if config["algo"]["algo"] == "qlearning" and batch != todays_batch_size("qlearning"):
+        variants.append("online updates" if batch == 1 else f"update batch {batch}")
     if config["baseline"] in ("automaton", "crm") and config["dfa_source"] == "ground_truth":
         variants.append("true DFA")
     # runs made before teacher_method existed had the Q-learning teacher (the schema's default)

@@ -29,26 +29,33 @@ multirun() {  # multirun PART OVERRIDES...: one Hydra multirun into $SWEEPS/PART
         hydra/launcher=joblib hydra.launcher.n_jobs="$JOBS" hydra.sweep.dir="$SWEEPS/$part"
 }
 
+seeds_of() {  # seeds_of ALGO SEEDS: a tabular algo's seeds as one seed batch per run (one process,
+    # seed<N>/ per seed), a deep one's as a Hydra sweep of seed= (a job per seed)
+    if [ "$1" = qlearning ]; then echo "seeds=[$2]"; else echo "seed=$2"; fi
+}
+
 methods() {  # methods PART ENV ALGO SEEDS: the methods of the comparison
-    local part=$1 env=$2 algo=$3 seeds=$4
+    local part=$1 env=$2 algo=$3 seeds
+    seeds=$(seeds_of "$3" "$4")
     # distill=true is the default transfer (lifted: the planned teacher's table over the student's
     # own states as its start); automaton/ keeps the paper's runs made when it was the default
-    multirun "$part/default" env="$env" algo="$algo" seed="$seeds" distill=true
-    multirun "$part/automaton" env="$env" algo="$algo" seed="$seeds" distill=false
+    multirun "$part/default" env="$env" algo="$algo" "$seeds" distill=true
+    multirun "$part/automaton" env="$env" algo="$algo" "$seeds" distill=false
     # the paper's method as written (§4.3, the domain's own surrogate), in the product reward and
     # in its own student setting, the env's reward with ω in the state (as the reference code)
-    multirun "$part/paper" env="$env" algo="$algo" seed="$seeds" distill=true transfer=paper \
+    multirun "$part/paper" env="$env" algo="$algo" "$seeds" distill=true transfer=paper \
         student_reward=product,env
-    multirun "$part/baselines" env="$env" algo="$algo" seed="$seeds" distill=false baseline=qas,crm
+    multirun "$part/baselines" env="$env" algo="$algo" "$seeds" distill=false baseline=qas,crm
     # true_dfa/ keeps the paper's runs made when it was the default
-    multirun "$part/true_dfa_default" env="$env" algo="$algo" seed="$seeds" distill=true dfa_source=ground_truth
+    multirun "$part/true_dfa_default" env="$env" algo="$algo" "$seeds" distill=true dfa_source=ground_truth
 }
 
 transfers() {  # transfers PART ENV ALGO SEEDS: the state-level transfer modes, into PART's folder
-    local part=$1 env=$2 algo=$3 seeds=$4
+    local part=$1 env=$2 algo=$3 seeds
+    seeds=$(seeds_of "$3" "$4")
     # The state-level modes beside the default (lifted), alone and with CRM, at today's settings.
-    multirun "$part/transfer" env="$env" algo="$algo" seed="$seeds" distill=true transfer=advice
-    multirun "$part/crm_transfer" env="$env" algo="$algo" seed="$seeds" distill=true baseline=crm \
+    multirun "$part/transfer" env="$env" algo="$algo" "$seeds" distill=true transfer=advice
+    multirun "$part/crm_transfer" env="$env" algo="$algo" "$seeds" distill=true baseline=crm \
         transfer=lifted,advice
 }
 
@@ -66,20 +73,20 @@ part() {
         continuous_ddpg) methods "$1" dungeon_quest_continuous ddpg "$FIVE" ;;
         ablations)  # why the paper's transfer helps or not: teacher quality, reward shaping, β schedule, the prior
             P="transfer=paper"  # what these ablate is the paper's method (§4.3), as in the committed runs
-            multirun "$1/teacher_alpha" env=dungeon_quest algo=qlearning seed="$TEN" distill=true $P \
+            multirun "$1/teacher_alpha" env=dungeon_quest algo=qlearning "seeds=[$TEN]" distill=true $P \
                 teacher_method=qlearning env.teacher_lr=0.5
-            multirun "$1/sparse" env=dungeon_quest,officeworld algo=qlearning seed="$TEN" reward.shaping=false \
+            multirun "$1/sparse" env=dungeon_quest,officeworld algo=qlearning "seeds=[$TEN]" reward.shaping=false \
                 distill=false
-            multirun "$1/sparse" env=dungeon_quest,officeworld algo=qlearning seed="$TEN" reward.shaping=false \
+            multirun "$1/sparse" env=dungeon_quest,officeworld algo=qlearning "seeds=[$TEN]" reward.shaping=false \
                 distill=true $P
-            multirun "$1/sparse_5" env=blind_craftsman,building_bridge algo=qlearning seed="$FIVE" \
+            multirun "$1/sparse_5" env=blind_craftsman,building_bridge algo=qlearning "seeds=[$FIVE]" \
                 reward.shaping=false distill=false
-            multirun "$1/sparse_5" env=blind_craftsman,building_bridge algo=qlearning seed="$FIVE" \
+            multirun "$1/sparse_5" env=blind_craftsman,building_bridge algo=qlearning "seeds=[$FIVE]" \
                 reward.shaping=false distill=true $P
-            multirun "$1/sparse_noinit" env=dungeon_quest algo=qlearning seed="$TEN" reward.shaping=false \
+            multirun "$1/sparse_noinit" env=dungeon_quest algo=qlearning "seeds=[$TEN]" reward.shaping=false \
                 distill=true $P distill_init=false
-            multirun "$1/rho" env=dungeon_quest algo=qlearning seed="$TEN" distill=true $P distill_rho=0.9,0.999
-            multirun "$1/noinit" env=dungeon_quest algo=qlearning seed="$TEN" distill=true $P distill_init=false
+            multirun "$1/rho" env=dungeon_quest algo=qlearning "seeds=[$TEN]" distill=true $P distill_rho=0.9,0.999
+            multirun "$1/noinit" env=dungeon_quest algo=qlearning "seeds=[$TEN]" distill=true $P distill_init=false
             multirun "$1/no_prior" env=dungeon_quest_continuous algo=td3 seed="$FIVE" distill=true $P \
                 distill_init=false
             multirun "$1/no_prior_ddpg" env=dungeon_quest_continuous algo=ddpg seed="$FIVE" distill=true $P \

@@ -1,4 +1,4 @@
-# Tabular Q-learning over (position, ω): DQNLoss with a table, SGD at lr = α, online updates.
+# Tabular Q-learning over (position, ω): DQNLoss's targets, the table written with step α = lr.
 defaults:
   - qlearning_schema   # its config node: qlearning's fields only (trainers/algorithms/qlearning.py)
   - _self_
@@ -6,7 +6,7 @@ algo: qlearning
 total_frames: ${env.frames.qlearning}
 target_update: none
 replay: false
-batch_size: 1
+batch_size: 64            # one table update per collected batch (= frames_per_batch); 1: online Q-learning
 lr: 0.5
 gamma: 0.99
 frames_per_batch: 64
