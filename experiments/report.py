@@ -133,7 +133,7 @@ def method_name(config: dict) -> str:
     variants = []
     # the tabular table's update batch where it is not today's (runs before 2026-12-20: online, batch 1)
     batch = config["algo"].get("batch_size")
-    if config["algo"]["algo"] == "qlearning" and batch != todays_batch_size("qlearning"):
+    if config["algo"]["algo"] == "qlearning" and batch is not None and batch != todays_batch_size("qlearning"):
         variants.append("online updates" if batch == 1 else f"update batch {batch}")
     if config["baseline"] in ("automaton", "crm") and config["dfa_source"] == "ground_truth":
         variants.append("true DFA")

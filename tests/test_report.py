@@ -199,6 +199,12 @@ def test_method_names_say_the_transfer_mode_and_its_setting():
         "lifted (planned teacher, ε₀=0.3)"
     # a run made before transfer existed is the paper's method
     assert report.method_name({k: v for k, v in base.items() if k != "teacher_method"}) == "distill"
+    # the tabular update batch where it is not conf/algo/qlearning.yaml's (64): the online runs before it
+    online = {**base, "transfer": "lifted", "algo": {"algo": "qlearning", "batch_size": 1}}
+    assert report.method_name(online) == "lifted (online updates, planned teacher)"
+    assert report.method_name({**online, "algo": {"algo": "qlearning", "batch_size": 64}}) == "lifted (planned teacher)"
+    assert report.method_name({**online, "algo": {"algo": "qlearning", "batch_size": 8}}) == \
+        "lifted (update batch 8, planned teacher)"
 
 
 def test_method_names_say_a_phi_s_or_starting_epsilon_that_is_not_todays():

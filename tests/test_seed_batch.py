@@ -46,11 +46,21 @@ def _env_fn(cfg, **options):
     return env_fn
 
 
+def _teacher(seed):
+    """A teacher's automaton-level table, a different one per seed (some pairs never seen)."""
+    generator = torch.Generator().manual_seed(seed)
+    shape = (DFA.num_states, DFA.alphabet_size)
+    counts = torch.randint(0, 3, shape, generator=generator)
+    return AutomatonQ(torch.rand(shape, generator=generator) * (counts > 0), counts)
+
+
 def _agents(cfg, seeds, start=None):
     agents = []
     for seed in seeds:
         torch.manual_seed(seed)
-        agent = build_agent(_env_fn(cfg)(cfg.num_envs, seed), dataclasses.replace(cfg, seed=seed))
+        distill = {"loss_cls": DistillationDQNLoss, "loss_kwargs": {"automaton_q": _teacher(seed), "rho": 0.9}} \
+            if cfg.baseline == "distill" else {}
+        agent = build_agent(_env_fn(cfg)(cfg.num_envs, seed), dataclasses.replace(cfg, seed=seed), **distill)
         if start is not None:  # a start from a teacher: any table, one per seed
             with torch.no_grad():
                 agent.table.table.copy_(torch.rand(agent.table.table.shape, generator=start.manual_seed(seed)))
@@ -63,6 +73,7 @@ def _agents(cfg, seeds, start=None):
     ({"batch_size": 1, "total_frames": 640}, False),       # online: 64 updates per batch, each of K rows
     ({"baseline": "crm", "batch_size": 16}, False),        # counterfactual rows, chunks of 16 real steps
     ({"batch_size": 32}, True),                            # started from a (teacher's) table
+    ({"baseline": "distill", "batch_size": 16}, True),     # the paper's: each seed's Q_avg blend and η
 ])
 def test_each_seed_of_a_batch_is_its_single_run_bit_for_bit(changes, started):
     cfg = _cfg(**changes)
@@ -77,6 +88,9 @@ def test_each_seed_of_a_batch_is_its_single_run_bit_for_bit(changes, started):
         assert batched.frames == single.frames and batched.grad_steps == single.grad_steps
         assert torch.equal(batched.agent.table.table, single.agent.table.table)
         assert torch.equal(batched.agent.exploration.eps, single.agent.exploration.eps)
+        for (name, mine), (_, theirs) in zip(batched.agent.loss.state_dict().items(),
+                                             single.agent.loss.state_dict().items()):
+            assert torch.equal(mine, theirs), name  # the table, and the distillation's η
     # the seeds learned different tables: a batch that mixed them up would not pass the check above
     assert not torch.equal(batch[0].agent.table.table, batch[1].agent.table.table)
 
@@ -89,14 +103,10 @@ def test_a_batch_refuses_what_its_seeds_would_share():
     replay = _cfg(replay=True)
     with pytest.raises(ValueError, match="replay=true"):
         train_seeds(_env_fn(replay), replay, seeds, _agents(replay, seeds))
-    distill_cfg = _cfg(baseline="distill")
-    env = _env_fn(distill_cfg)(16, 0)
-    empty = AutomatonQ(torch.zeros(DFA.num_states, DFA.alphabet_size),
-                       torch.zeros(DFA.num_states, DFA.alphabet_size, dtype=torch.long))
-    distilled = [build_agent(env, distill_cfg, loss_cls=DistillationDQNLoss,
-                             loss_kwargs={"automaton_q": empty, "rho": 0.99}) for _ in seeds]
-    with pytest.raises(ValueError, match="DistillationDQNLoss"):
-        train_seeds(_env_fn(distill_cfg), distill_cfg, seeds, distilled)
+    rho = [_agents(_cfg(baseline="distill"), [0])[0], _agents(_cfg(baseline="distill"), [1])[0]]
+    rho[1].loss.value_estimator.rho.fill_(0.5)
+    with pytest.raises(ValueError, match="share ρ"):
+        train_seeds(_env_fn(_cfg(baseline="distill")), _cfg(baseline="distill"), seeds, rho)
     with pytest.raises(ValueError, match="distinct"):
         train_seeds(_env_fn(cfg), cfg, [1, 1], _agents(cfg, [1, 1]))
     with pytest.raises(ValueError, match="one agent per seed"):
@@ -163,7 +173,7 @@ def _summary(path):
 
 @pytest.mark.parametrize("overrides, batched", [
     (("distill=false",), True),
-    (("distill=true",), True),                     # the lifted start: each seed's own teacher
+    (("distill=true", "transfer=paper"), True),    # the paper's: each seed's Q_avg blend, η and table init
     (("distill=true", "transfer=advice"), False),  # each seed's teacher in its env's reward: one after the other
 ])
 def test_run_seeds_writes_each_seeds_run(tmp_path, capsys, overrides, batched):

@@ -107,10 +107,8 @@ def run(cfg: Config, out: str | Path, env_group: str | None = None, overrides: S
     with RunDirectory(out), exits_kept():  # submitit's exit after a timeout requeue stays an exit
         stages = _stages(cfg, out)
         try:
-            request = next(stages)
-            start = time.perf_counter()
-            (answer,), _ = stage.students([request])
-            stages.send((answer, time.perf_counter() - start, None))
+            (outcome,) = stage.students([next(stages)])
+            stages.send(outcome)
         except StopIteration as finished:
             return finished.value
         raise RuntimeError("the run's stages asked for a second student")  # pragma: no cover
@@ -124,9 +122,10 @@ def seed_dir(out: str | Path, seed: int) -> Path:
 def run_seeds(cfg: Config, out: str | Path, env_group: str | None = None,
               overrides: Sequence[str] = ()) -> list[Summary]:
     """:func:`run` for each seed of ``cfg.seeds``, in one process, into :func:`seed_dir`
-    ``(out, seed)``: every seed's stages up to the teacher run in turn, then their students train
-    as one seed batch where they can (:func:`~torchrl_automaton.pipeline.stages.students`: a
-    tabular student, one learned DFA for all, no per-seed reward), else one after the other.
+    ``(out, seed)``: every seed's stages up to the teacher run in turn, then the students of the
+    seeds that learned one DFA train as one seed batch where they can
+    (:func:`~torchrl_automaton.pipeline.stages.students`: a tabular student, no per-seed reward),
+    the others one after the other.
     Each run directory is then what ``run`` with ``seed=<seed>`` writes (its ``summary.json``
     identical; a batched student keeps no checkpoint). Returns the summaries in seed order."""
     out = Path(out)
@@ -150,17 +149,11 @@ def run_seeds(cfg: Config, out: str | Path, env_group: str | None = None,
                 waiting[i] = next(stages)
             except StopIteration as finished:
                 summaries[i] = finished.value
-        if waiting:
-            start = time.perf_counter()
-            students, why = stage.students(list(waiting.values()))
-            share = (time.perf_counter() - start) / len(waiting)
-            print(f"[students] seeds {[configs[i].seed for i in waiting]}: "
-                  + ("one seed batch" if why is None else f"one after the other ({why})"))
-            for i, answer in zip(waiting, students):
-                try:
-                    runs[i].send((answer, share, len(waiting) if why is None else None))
-                except StopIteration as finished:
-                    summaries[i] = finished.value
+        for i, outcome in zip(waiting, stage.students(list(waiting.values())) if waiting else ()):
+            try:
+                runs[i].send(outcome)
+            except StopIteration as finished:
+                summaries[i] = finished.value
     return summaries
 
 

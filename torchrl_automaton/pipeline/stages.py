@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import time
 import warnings
 from collections.abc import Sequence
 from typing import Any
@@ -195,24 +196,50 @@ def student(cfg: Config, dfa: DFA | None, *, teacher: TeacherFile | None = None,
                    metrics=trained.metrics, figures=setup.figures)
 
 
-def students(requests: Sequence[StudentRequest]) -> tuple[list[Student], str | None]:
-    """Stage 5 of several seeds of one configuration (``run_seeds``): one
-    :func:`~torchrl_automaton.trainers.train_seeds` batch when every seed can join it, else
-    :func:`student` for each in turn. Either way each seed's ``Student`` is its single run's.
+def students(requests: Sequence[StudentRequest]) -> list[tuple[Student, float, int | None]]:
+    """Stage 5 of several seeds of one configuration (``run_seeds``): the seeds that learned the
+    same DFA train as one :func:`~torchrl_automaton.trainers.train_seeds` batch where they can,
+    the others with :func:`student` one after the other. Either way each seed's ``Student`` is its
+    single run's. Says on stdout which seeds trained how, and why not as a batch.
 
-    Returns the students, in order, and ``None`` if they trained as one batch, else why not.
+    Returns, per request in order: its ``Student``, its seconds (a batch's shared equally by its
+    seeds) and the size of the batch it trained in (``None``: alone).
     """
     requests = list(requests)
+    groups: list[list[int]] = []  # the seeds of each learned DFA, in order
+    for i, request in enumerate(requests):
+        group = next((g for g in groups if requests[g[0]].dfa == request.dfa), None)
+        if group is None:
+            groups.append([i])
+        else:
+            group.append(i)
+    outcomes: list = [None] * len(requests)
+    for group in groups:
+        start = time.perf_counter()
+        batch = [requests[i] for i in group]
+        trained, why = _seed_batch(batch)
+        if why is not None:
+            trained = [student(r.cfg, r.dfa, teacher=r.teacher, surrogate=r.surrogate, dataset=r.dataset,
+                               logger=r.logger, checkpoint_path=r.checkpoint_path, resume=r.resume) for r in batch]
+        share = (time.perf_counter() - start) / len(group)
+        if len(requests) > 1:
+            how = "one seed batch" if why is None else f"one after the other ({why})"
+            print(f"[students] seeds {[r.cfg.seed for r in batch]}: {how}")
+        for i, one in zip(group, trained):
+            outcomes[i] = (one, share, len(group) if why is None else None)
+    return outcomes
+
+
+def _seed_batch(requests: list[StudentRequest]) -> tuple[list[Student], str | None]:
+    """The students of ``requests`` (one DFA) trained as one seed batch, or ``([], why not)``."""
     why = _batch_refusal(requests)
-    setups = []
-    if why is None:
-        setups = [_student_setup(r.cfg, r.dfa, r.teacher, r.surrogate, r.dataset) for r in requests]
-        why = next((f"seed {r.cfg.seed}: {reason}" for r, s in zip(requests, setups)
-                    for reason in [seed_batch_refusal(s.cfg, s.agent, s.env)]
-                    if reason is not None), None)
     if why is not None:
-        return [student(r.cfg, r.dfa, teacher=r.teacher, surrogate=r.surrogate, dataset=r.dataset, logger=r.logger,
-                        checkpoint_path=r.checkpoint_path, resume=r.resume) for r in requests], why
+        return [], why
+    setups = [_student_setup(r.cfg, r.dfa, r.teacher, r.surrogate, r.dataset) for r in requests]
+    why = next((f"seed {r.cfg.seed}: {reason}" for r, s in zip(requests, setups)
+                for reason in [seed_batch_refusal(s.cfg, s.agent, s.env)] if reason is not None), None)
+    if why is not None:
+        return [], why
     first = setups[0]
     trained = train_seeds(lambda n, seed: first.env_fn(n, seed, False), first.cfg, [s.cfg.seed for s in setups],
                           [s.agent for s in setups], loggers=[r.logger for r in requests], description="students")
@@ -231,8 +258,6 @@ def _batch_refusal(requests: Sequence[StudentRequest]) -> str | None:
         return "env.random_start=true: the training rows draw their starts"
     if cfg.distill and cfg.transfer == "advice":
         return "transfer=advice puts each seed's own teacher into its env's reward"
-    if any(r.dfa != requests[0].dfa for r in requests):
-        return "the seeds learned different automata (one env ⊗ DFA serves a batch)"
     if any(r.resume and r.checkpoint_path is not None and os.path.exists(r.checkpoint_path) for r in requests):
         return "a seed resumes from its checkpoint"
     return None

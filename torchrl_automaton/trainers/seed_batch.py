@@ -10,7 +10,10 @@ those of its own single run, bit for bit (tested), because nothing random is sha
   seeded with k as :func:`~torchrl_automaton.trainers.train` seeds torch's global one;
 * the env must draw no random numbers (a grid with its fixed start: checked before training);
 * seed k's transitions only touch block k of the table, and the table update of a chunk holds
-  chunk c of every seed, which is what each single run updates at that point.
+  chunk c of every seed, which is what each single run updates at that point;
+* the paper's distillation (``DistillationDQNLoss``) reads K stacked teacher tables
+  ``Q_avg [K·Ω, Σ]`` and counts η there, at the row's ``k·|Ω| + ω`` (``SeedBlock``'s
+  ``seed_automaton_state``): each seed's blend and η are its own.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ from torchrl.envs import EnvBase, TransformedEnv
 from torchrl.objectives import DQNLoss
 
 from torchrl_automaton.labelled_env import LabelledEnv
+from torchrl_automaton.objectives import AutomatonQ, DistillationDQNLoss
 from torchrl_automaton.trainers.algorithms.qlearning import QLearningConfig, TableAgent, TableExplorationPolicy
 from torchrl_automaton.trainers.baselines import find_automaton_transform, reward_transforms_after
 from torchrl_automaton.trainers.builders import check_keys
@@ -39,8 +43,8 @@ def seed_batch_refusal(cfg: QLearningConfig, agent, env: EnvBase | None = None) 
     With ``env``, also whether that env draws random numbers (a reset and a step are taken)."""
     if not isinstance(cfg, QLearningConfig) or not isinstance(agent, TableAgent):
         return "only tabular Q-learning runs as a seed batch"
-    if type(agent.loss) is not DQNLoss:
-        return f"its loss is a {type(agent.loss).__name__} (the paper's distillation counts η per run)"
+    if type(agent.loss) not in (DQNLoss, DistillationDQNLoss):
+        return f"its loss is a {type(agent.loss).__name__}, not DQNLoss or DistillationDQNLoss"
     if cfg.replay:
         return "replay=true samples from one shared buffer"
     if cfg.target_update != "none":
@@ -123,8 +127,15 @@ def train_seeds(env_fn: Callable[[int, int], EnvBase], cfg: QLearningConfig, see
         raise ValueError(f"the agents must have one table shape and one set of inputs, got {sorted(shapes)} over "
                          f"{sorted(in_keys)}")
     K = len(seeds)
-    env = TransformedEnv(env_fn(K * cfg.num_envs, seeds[0]), SeedBlock(K, SEED_KEY))
-    eval_env = TransformedEnv(env_fn(K * cfg.eval_episodes, seeds[0] + 1), SeedBlock(K, SEED_KEY))
+    loss_cls, loss_kwargs, estimators, blocks = None, None, [], {}
+    if type(agents[0].loss) is DistillationDQNLoss:
+        # The paper's distillation: K automaton-level tables stacked [K·Ω, Σ], read at k·Ω + ω.
+        loss_cls, (loss_kwargs, estimators) = DistillationDQNLoss, _stacked_teachers(agents)
+        blocks = {"automaton_states": estimators[0].num_states,
+                  "automaton_state_key": estimators[0].automaton_state_key,
+                  "seed_automaton_state_key": loss_kwargs["automaton_state_key"]}
+    env = TransformedEnv(env_fn(K * cfg.num_envs, seeds[0]), SeedBlock(K, SEED_KEY, **blocks))
+    eval_env = TransformedEnv(env_fn(K * cfg.eval_episodes, seeds[0] + 1), SeedBlock(K, SEED_KEY, **blocks))
     if not (_draws_nothing(env) and _draws_nothing(eval_env)):
         raise ValueError("a seed batch needs an env that draws no random numbers (e.g. a grid from its fixed "
                          "start, not random_start=True): its K seeds would share one stream")
@@ -136,10 +147,12 @@ def train_seeds(env_fn: Callable[[int, int], EnvBase], cfg: QLearningConfig, see
 
     keys = (SEED_KEY, *agents[0].in_keys)
     batch = algorithm(cfg.algo).build(env, cfg, keys, check_keys(env, keys, cfg.baseline), env.action_spec_unbatched,
-                                      None, None)
+                                      loss_cls, loss_kwargs)
     with torch.no_grad():
         for k, agent in enumerate(agents):
             batch.table.table[k].copy_(agent.table.table)
+        if estimators:
+            batch.loss.value_estimator.eta.copy_(torch.cat([e.eta for e in estimators]))
     generators = [torch.Generator().manual_seed(seed) for seed in seeds]
     batch.exploration_policy = TableExplorationPolicy(batch.policy[0], batch.exploration, generators)
     results = [TrainResult(agent=agent) for agent in agents]
@@ -149,4 +162,20 @@ def train_seeds(env_fn: Callable[[int, int], EnvBase], cfg: QLearningConfig, see
         for k, agent in enumerate(agents):
             agent.table.table.copy_(batch.table.table[k])
             agent.exploration.eps.copy_(batch.exploration.eps)
+        for k, estimator in enumerate(estimators):
+            estimator.eta.copy_(batch.loss.value_estimator.eta.chunk(K)[k])
     return results
+
+
+def _stacked_teachers(agents: Sequence[TableAgent]):
+    """``DistillationDQNLoss``'s arguments for the K agents' teachers stacked, and their estimators."""
+    estimators = [agent.loss.value_estimator for agent in agents]
+    first = estimators[0]
+    same = [(float(e.rho), e.min_teacher_count, e.automaton_state_key, e.label_key, tuple(e.q_avg.shape))
+            for e in estimators]
+    if len(set(same)) != 1:
+        raise ValueError(f"the seeds' distillation losses must share ρ, min_teacher_count, keys and table shape, "
+                         f"got {sorted(set(same))}")
+    stacked = AutomatonQ(torch.cat([e.q_avg for e in estimators]), torch.cat([e.teacher_counts for e in estimators]))
+    return {"automaton_q": stacked, "rho": float(first.rho), "automaton_state_key": "seed_automaton_state",
+            "label_key": first.label_key, "min_teacher_count": first.min_teacher_count}, estimators

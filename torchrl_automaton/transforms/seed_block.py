@@ -20,9 +20,16 @@ __all__ = ["SeedBlock"]
 class SeedBlock(Transform):
     """Write the constant long entry ``seed_block`` ``[K·N]``: ``k`` on rows ``k·N … k·N + N − 1``.
 
+    With ``automaton_states`` (|Ω|, for a transform after the
+    :class:`~torchrl_automaton.transforms.AutomatonTransform`) it also writes each row's
+    automaton state numbered per seed, ``seed_automaton_state = k·|Ω| + ω``: the index into K
+    stacked automaton-level tables (the paper's distillation, ``Q_avg`` and η per seed).
+
     Args:
         num_blocks: K, the number of seeds; the env's batch size must be ``[K·N]``.
         key: the entry written (default ``"seed_block"``).
+        automaton_states: |Ω|, or ``None`` (no per-seed automaton state).
+        automaton_state_key, seed_automaton_state_key: the ω read and the entry written.
 
     Example:
         >>> from torchrl.envs import TransformedEnv
@@ -34,12 +41,22 @@ class SeedBlock(Transform):
         3
     """
 
-    def __init__(self, num_blocks: int, key: NestedKey = "seed_block") -> None:
-        if isinstance(num_blocks, bool) or not isinstance(num_blocks, int) or num_blocks < 1:
-            raise ValueError(f"num_blocks must be a positive int, got {num_blocks!r}")
-        super().__init__(in_keys=[], out_keys=[key])
+    def __init__(self, num_blocks: int, key: NestedKey = "seed_block", *, automaton_states: int | None = None,
+                 automaton_state_key: NestedKey = "automaton_state",
+                 seed_automaton_state_key: NestedKey = "seed_automaton_state") -> None:
+        for name, value in (("num_blocks", num_blocks), ("automaton_states", automaton_states)):
+            if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
+                raise ValueError(f"{name} must be a positive int, got {value!r}")
+        if num_blocks is None:
+            raise ValueError("num_blocks must be a positive int, got None")
+        offsets = automaton_states is not None
+        super().__init__(in_keys=[automaton_state_key] if offsets else [],
+                         out_keys=[key, seed_automaton_state_key] if offsets else [key])
         self.num_blocks = num_blocks
         self.key = key
+        self.automaton_states = automaton_states
+        self.automaton_state_key = automaton_state_key
+        self.seed_automaton_state_key = seed_automaton_state_key
 
     def _blocks(self, batch_size: torch.Size, device) -> torch.Tensor:
         if len(batch_size) != 1 or batch_size[0] % self.num_blocks:
@@ -52,12 +69,24 @@ class SeedBlock(Transform):
         self._blocks(observation_spec.shape, observation_spec.device)
         observation_spec[self.key] = Categorical(self.num_blocks, shape=observation_spec.shape, dtype=torch.long,
                                                  device=observation_spec.device)
+        if self.automaton_states is not None:
+            if self.automaton_state_key not in observation_spec.keys(True, True):
+                raise ValueError(f"SeedBlock(automaton_states=...) reads {self.automaton_state_key!r}: put it after "
+                                 "the AutomatonTransform")
+            observation_spec[self.seed_automaton_state_key] = Categorical(
+                self.num_blocks * self.automaton_states, shape=observation_spec.shape, dtype=torch.long,
+                device=observation_spec.device)
         return observation_spec
 
+    def _write(self, td: TensorDictBase) -> TensorDictBase:
+        blocks = self._blocks(td.batch_size, td.device)
+        td.set(self.key, blocks)
+        if self.automaton_states is not None:
+            td.set(self.seed_automaton_state_key, blocks * self.automaton_states + td.get(self.automaton_state_key))
+        return td
+
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
-        tensordict_reset.set(self.key, self._blocks(tensordict_reset.batch_size, tensordict_reset.device))
-        return tensordict_reset
+        return self._write(tensordict_reset)
 
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
-        next_tensordict.set(self.key, self._blocks(next_tensordict.batch_size, next_tensordict.device))
-        return next_tensordict
+        return self._write(next_tensordict)
