@@ -72,3 +72,59 @@ def test_backend_is_validated(monkeypatch):
         rpni([([1], True)], backend="numba")
     # auto falls back to the pure-Python loop
     assert rpni([([1], True), ([], False)], backend="auto").num_states == 2
+
+
+def _tree_arrays(samples, alphabet_size=None):
+    """The compiled prefix tree of ``samples`` (None where the flat path refuses them)."""
+    import numpy as np
+
+    flat = rpni_module._flat_samples(samples, alphabet_size)
+    if flat is None:
+        return None
+    child, output, bad = rpni_module._build_tree_compiled(*flat)
+    return flat[-1], child.tolist(), np.asarray(output).tolist(), int(bad)
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.sampled_from([None, 2, 3, 300]), st.data())
+def test_compiled_prefix_tree_is_prefix_tree(alphabet_size, data):
+    # The numba path builds the tree from flat arrays: the same nodes in the same order as
+    # PrefixTree, the same first conflicting sample, and rpni learns the same DFA either way.
+    pytest.importorskip("numba")
+    high = 2 if alphabet_size is None else alphabet_size - 1
+    symbol = st.integers(0, high)
+    sequences = data.draw(st.lists(st.lists(symbol, max_size=8), min_size=1, max_size=10))
+    whole = data.draw(st.booleans())
+    labels = st.sampled_from([N, N, A, D, Output.ACCEPT, Output.NEUTRAL])
+    samples = []
+    for seq in sequences:
+        seq = seq if data.draw(st.booleans()) else tuple(seq)
+        if whole:
+            label = data.draw(st.sampled_from([True, False, Output.ACCEPT, Output.DEAD, Output.NEUTRAL]))
+        else:  # may conflict with an earlier sample: both builders must see it
+            label = data.draw(st.lists(labels, min_size=len(seq) + 1, max_size=len(seq) + 1))
+        samples.append((seq, label))
+    arrays = _tree_arrays(samples, alphabet_size)
+    assert arrays is not None
+    size, child, output, bad = arrays
+    try:
+        tree = rpni_module.PrefixTree(samples, alphabet_size)
+    except ValueError as error:
+        assert bad >= 0 and f"(sample {bad})" in str(error)
+        with pytest.raises(ValueError, match=f"\\(sample {bad}\\)"):
+            rpni(samples, alphabet_size=alphabet_size, backend="numba")
+        return
+    assert bad == -1
+    assert (size, child, output) == (tree.alphabet_size, tree.child, tree.output.tolist())
+    python = rpni(samples, alphabet_size=alphabet_size, backend="python").to_json()
+    assert rpni(samples, alphabet_size=alphabet_size, backend="numba").to_json() == python
+
+
+@pytest.mark.parametrize("samples", [
+    [([1, True], True)], [([1, 2], 1)], [((1, 2), [N, N, 5])], [([1, 2], [N, N])], [([1, -2], True)],
+    [([1], [N, True])], [([1, 2, 3], True, 0)], [[[1], True], "ab"], [({1: 2}, True)],
+    [([2 ** 70], True)], [([1, 2], (N, A, A)), ([1], True)],
+])
+def test_flat_path_refuses_what_it_does_not_take(samples):
+    # Anything but the common case goes to PrefixTree's per-sample checks (which name the sample).
+    assert _tree_arrays(samples) is None or rpni_module.PrefixTree(samples) is not None

@@ -15,6 +15,8 @@ DFA.
 from __future__ import annotations
 
 from array import array
+from itertools import chain
+from operator import itemgetter
 from typing import Iterable, Sequence
 
 import numpy as np
@@ -181,6 +183,126 @@ class PrefixTree:
         return len(self.output)
 
 
+_SEQUENCE_TYPES = frozenset({list, tuple})
+_first, _second = itemgetter(0), itemgetter(1)
+_WHOLE_LABEL_TYPES = frozenset({bool, Output})
+
+
+def _flat_samples(samples: list | tuple, alphabet_size: int | None):
+    """The samples as flat arrays for :func:`_build_tree_arrays`, or ``None`` where any of them
+    is not the common case (lists or tuples of ints; bool/Output labels for all, or per-prefix
+    lists for all) or is invalid: then :class:`PrefixTree` checks them one by one and names the
+    bad one. Every check here is one C-level pass over all samples or all symbols.
+
+    Returns ``(symbols int64, lengths int64, finals int8, prefix_labels int8, alphabet_size)``;
+    ``prefix_labels`` holds ``len + 1`` outputs per sample (empty where labels are whole-string).
+    """
+    count = len(samples)
+    if count == 0 or not _SEQUENCE_TYPES.issuperset(map(type, samples)) or set(map(len, samples)) != {2}:
+        return None
+    if alphabet_size is not None and (type(alphabet_size) is not int or not 1 <= alphabet_size <= MAX_ALPHABET):
+        return None
+    sequences = list(map(_first, samples))
+    labels = list(map(_second, samples))
+    if not _SEQUENCE_TYPES.issuperset(map(type, sequences)):
+        return None
+    lengths = np.fromiter(map(len, sequences), np.int64, count)
+    flat = list(chain.from_iterable(sequences))
+    del sequences
+    if not _INT_ONLY.issuperset(map(type, flat)):
+        return None
+    try:  # one byte a symbol where they fit (bytes() refuses anything outside [0, 256))
+        symbols = np.frombuffer(bytes(flat), np.uint8)
+    except ValueError:
+        try:
+            symbols = np.array(flat, np.int64)
+        except OverflowError:
+            return None
+    del flat
+    size = 1 if alphabet_size is None else alphabet_size
+    if symbols.shape[0]:
+        if int(symbols.min()) < 0:
+            return None
+        high = int(symbols.max())
+        if alphabet_size is None:
+            size = max(1, high + 1)
+            if size > MAX_ALPHABET:
+                return None
+        elif high >= alphabet_size:
+            return None
+    label_types = set(map(type, labels))
+    if _WHOLE_LABEL_TYPES.issuperset(label_types):
+        finals = np.frombuffer(bytes(labels), np.int8)  # False, True, Output: 0, 1, their value
+        prefix = np.empty(0, np.int8)
+    elif _SEQUENCE_TYPES.issuperset(label_types):
+        if not np.array_equal(np.fromiter(map(len, labels), np.int64, count), lengths + 1):
+            return None
+        flat = list(chain.from_iterable(labels))
+        if not _LABEL_TYPES.issuperset(map(type, flat)) or not _OUTPUTS.issuperset(flat):
+            return None
+        finals = np.empty(0, np.int8)
+        prefix = np.frombuffer(bytes(flat), np.int8)
+    else:
+        return None
+    return symbols, lengths, finals, prefix, size
+
+
+def _build_tree_arrays(symbols, lengths, finals, prefix, size):
+    """:class:`PrefixTree` over the flat samples of :func:`_flat_samples`, compiled by numba.
+
+    The same nodes in the same order (samples in order, a node created when first reached), as
+    int32 ``child [nodes · Σ]`` and int8 ``output [nodes]``. Returns ``(child, output, bad)``:
+    ``bad`` is the index of the first sample whose labels conflict (``-1``: none), after which
+    the arrays are not to be used (the caller reruns :class:`PrefixTree` for the message).
+    """
+    count = lengths.shape[0]
+    total = symbols.shape[0]
+    per_prefix = prefix.shape[0] > 0
+    capacity = min(total + 1, 1 << 16)
+    child = np.full(capacity * size, -1, np.int32)
+    output = np.full(capacity, UNKNOWN, np.int8)
+    nodes = 1
+    position = 0
+    labelled = 0
+    for index in range(count):
+        node = 0
+        length = lengths[index]
+        for depth in range(length):
+            if per_prefix:
+                value = prefix[labelled + depth]
+                known = output[node]
+                if known != value:
+                    if known != UNKNOWN:
+                        return child, output, index
+                    output[node] = value
+            slot = node * size + symbols[position + depth]
+            c = child[slot]
+            if c < 0:
+                if nodes == capacity:
+                    capacity = min(2 * capacity, total + 1)
+                    bigger = np.full(capacity * size, -1, np.int32)
+                    bigger[:nodes * size] = child
+                    child = bigger
+                    more = np.full(capacity, UNKNOWN, np.int8)
+                    more[:nodes] = output
+                    output = more
+                c = nodes
+                child[slot] = c
+                nodes += 1
+            node = c
+        value = prefix[labelled + length] if per_prefix else finals[index]
+        known = output[node]
+        if known != value:
+            if known != UNKNOWN:
+                return child, output, index
+            output[node] = value
+        position += length
+        labelled += length + 1
+    if nodes < capacity:
+        return child[:nodes * size].copy(), output[:nodes].copy(), -1
+    return child, output, -1
+
+
 def _int32_array(values: list[int], chunk: int = 1 << 16) -> np.ndarray:
     """The list as int32 (4 bytes a slot instead of an 8-byte pointer plus an int object),
     emptied from its end chunk by chunk as it is copied, so that the list and the array never
@@ -302,6 +424,7 @@ def _red_blue_arrays(child: np.ndarray, output: np.ndarray, size: int) -> np.nda
 if numba is not None:
     _grow = numba.njit(cache=True)(_grow)
     _red_blue_compiled = numba.njit(cache=True)(_red_blue_arrays)
+    _build_tree_compiled = numba.njit(cache=True)(_build_tree_arrays)
 
 
 def _red_blue_python(child: list[int], output: array, size: int) -> list[int]:
@@ -415,27 +538,48 @@ def rpni(
     if backend == "numba" and numba is None:
         raise ValueError("backend='numba' needs numba (pip install torchrl-automaton[fast]); "
                          "backend='auto' falls back to the pure-Python loop")
-    tree = PrefixTree(samples, alphabet_size)
-    size = tree.alphabet_size
-    if alphabet is not None and len(alphabet) != size:
-        raise ValueError(f"alphabet has {len(alphabet)} names but alphabet_size is {size}")
+    samples = samples if isinstance(samples, (list, tuple)) else list(samples)
     if backend == "python" or numba is None:
+        tree = PrefixTree(samples, alphabet_size)
+        size = tree.alphabet_size
+        _check_alphabet(alphabet, size)
         child, output = tree.child, tree.output
         red = _red_blue_python(child, output, size)
         rows = [child[node * size:(node + 1) * size] for node in red]
+        index = {node: i for i, node in enumerate(red)}
+        delta = torch.tensor([[index[c] if c >= 0 else i for c in row] for i, row in enumerate(rows)],
+                             dtype=torch.long)
+        outputs = torch.tensor([max(output[node], int(Output.NEUTRAL)) for node in red], dtype=torch.long)
     else:
-        child = _int32_array(tree.child)
-        output = np.frombuffer(tree.output, dtype=np.int8).copy()
-        del tree
-        red = _red_blue_compiled(child, output, size).tolist()
-        rows = [child[node * size:(node + 1) * size].tolist() for node in red]
-
-    index = {node: i for i, node in enumerate(red)}
-    delta = torch.empty(len(red), size, dtype=torch.long)
-    outputs = torch.empty(len(red), dtype=torch.long)
-    for i, (node, row) in enumerate(zip(red, rows)):
-        delta[i] = torch.tensor([index[c] if c >= 0 else i for c in row])
-        outputs[i] = max(int(output[node]), int(Output.NEUTRAL))
+        flat = _flat_samples(samples, alphabet_size)
+        bad = -1
+        if flat is not None:
+            symbols, lengths, finals, prefix, size = flat
+            flat = True
+            child, output, bad = _build_tree_compiled(symbols, lengths, finals, prefix, size)
+            del symbols, lengths, finals, prefix
+        if flat is None or bad >= 0:
+            tree = PrefixTree(samples, alphabet_size)  # names the bad sample (raises) where bad >= 0
+            if bad >= 0:  # pragma: no cover - the two builders agree on conflicts (tested)
+                raise AssertionError(f"the compiled prefix tree found a conflict at sample {bad} that PrefixTree did not")
+            size = tree.alphabet_size
+            child = _int32_array(tree.child)
+            output = np.frombuffer(tree.output, dtype=np.int8).copy()
+            del tree
+        _check_alphabet(alphabet, size)
+        red = _red_blue_compiled(child, output, size)
+        # Every slot of a red state now holds a red state or nothing (a self-loop).
+        rows = child.reshape(-1, size)[red].astype(np.int64)
+        order = np.argsort(red)
+        positions = order[np.searchsorted(red[order], np.maximum(rows, 0))]
+        own = np.arange(red.shape[0], dtype=np.int64)[:, None]
+        delta = torch.from_numpy(np.where(rows >= 0, positions, own))
+        outputs = torch.from_numpy(np.maximum(output[red], int(Output.NEUTRAL)).astype(np.int64))
     names = tuple(alphabet) if alphabet is not None else None
     dfa = DFA(delta, outputs == int(Output.ACCEPT), outputs == int(Output.DEAD), names)
     return dfa.minimize()
+
+
+def _check_alphabet(alphabet, size: int) -> None:
+    if alphabet is not None and len(alphabet) != size:
+        raise ValueError(f"alphabet has {len(alphabet)} names but alphabet_size is {size}")
