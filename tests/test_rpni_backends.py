@@ -74,15 +74,17 @@ def test_backend_is_validated(monkeypatch):
     assert rpni([([1], True), ([], False)], backend="auto").num_states == 2
 
 
-def _tree_arrays(samples, alphabet_size=None):
+def _tree_arrays(samples, alphabet_size=None, capacity=1 << 16):
     """The compiled prefix tree of ``samples`` (None where the flat path refuses them)."""
     import numpy as np
 
     flat = rpni_module._flat_samples(samples, alphabet_size)
     if flat is None:
         return None
-    child, output, bad = rpni_module._build_tree_compiled(*flat)
-    return flat[-1], child.tolist(), np.asarray(output).tolist(), int(bad)
+    child, output, bad = rpni_module._compiled_tree(*flat, capacity=capacity)
+    if bad >= 0:
+        return flat[-1], None, None, bad
+    return flat[-1], child.tolist(), np.asarray(output).tolist(), bad
 
 
 @settings(max_examples=80, deadline=None)
@@ -104,7 +106,8 @@ def test_compiled_prefix_tree_is_prefix_tree(alphabet_size, data):
         else:  # may conflict with an earlier sample: both builders must see it
             label = data.draw(st.lists(labels, min_size=len(seq) + 1, max_size=len(seq) + 1))
         samples.append((seq, label))
-    arrays = _tree_arrays(samples, alphabet_size)
+    # a small first capacity: the builder stops, the arrays grow and it resumes mid-sample
+    arrays = _tree_arrays(samples, alphabet_size, capacity=data.draw(st.sampled_from([1, 2, 3, 1 << 16])))
     assert arrays is not None
     size, child, output, bad = arrays
     try:
@@ -128,3 +131,31 @@ def test_compiled_prefix_tree_is_prefix_tree(alphabet_size, data):
 def test_flat_path_refuses_what_it_does_not_take(samples):
     # Anything but the common case goes to PrefixTree's per-sample checks (which name the sample).
     assert _tree_arrays(samples) is None or rpni_module.PrefixTree(samples) is not None
+
+
+def _plain(samples, **kwargs):
+    """The pure-Python loop without witnesses: every merge decided by a full fold."""
+    kept = rpni_module.WITNESSES
+    rpni_module.WITNESSES = 0
+    try:
+        return rpni(samples, **kwargs, backend="python").to_json()
+    finally:
+        rpni_module.WITNESSES = kept
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.sampled_from([2, 3, 6]), st.integers(0, 10**6), st.integers(5, 80), st.floats(0.05, 0.6))
+def test_witnesses_refuse_exactly_the_merges_the_fold_refuses(alphabet_size, seed, count, event_rate):
+    # Random walks of a random task with every prefix labelled: hundreds of refused merges per
+    # blue node, most refuted by a witness word. Plain folding, witnesses in Python and
+    # witnesses compiled must learn the same DFA.
+    rng = random.Random(seed)
+    target = random_dfa(rng.randint(2, 8), alphabet_size, seed)
+    episodes = []
+    for _ in range(count):
+        seq = [rng.randrange(1, alphabet_size) if rng.random() < event_rate else 0 for _ in range(rng.randint(0, 40))]
+        episodes.append((seq, target.output([seq[:i] for i in range(len(seq) + 1)]).tolist()))
+    plain = _plain(episodes, alphabet_size=alphabet_size)
+    python, compiled = _both(episodes, alphabet_size=alphabet_size)
+    assert python == plain
+    assert compiled == plain

@@ -4,7 +4,18 @@ The prefix tree acceptor (PTA) of the samples is one flat list of ``Σ`` child s
 plus one output byte, so memory is linear in the number of PTA nodes (about ``8Σ + 30`` bytes
 each; a list indexes about twice as fast as an ``array('i')``, which would need ``4Σ + 2``)
 and nothing recurses. Merging folds the blue subtree into the red state with an
-explicit stack and keeps an undo log, so a refused merge costs only the work it did.
+explicit stack and keeps an undo log, so a refused merge costs only the work it did. A blue
+node is usually refused by most red states; the word that refuted one refutes the next ones
+more often than not, so the last few conflict words (*witnesses*) are tried first, as walks
+of a few dozen steps instead of a fold (the raw traces of ``benchmarks/rpni.py``: 69,506
+refused folds and 11.5 M stack pops in all without; with, 65,755 refusals by a witness, 52
+steps each on average, 3,751 refused folds and 1.5 M pops). This decides every merge as the
+fold would (see :func:`_red_blue_python`), so the result does not change.
+
+The numba backend builds the tree from flat arrays in compiled code (:func:`_flat_samples`,
+:func:`_build_tree_arrays`: the same nodes in the same order as :class:`PrefixTree`, which
+still checks and names any bad sample) and minimizes on lists instead of through four
+:class:`DFA` constructions: on small samples these fixed costs were most of the time.
 
 Determinism: every choice the algorithm makes (which blue node next, which red state first)
 follows the shortlex order of access strings in the hypothesis, never insertion or hash order,
@@ -247,59 +258,81 @@ def _flat_samples(samples: list | tuple, alphabet_size: int | None):
     return symbols, lengths, finals, prefix, size
 
 
-def _build_tree_arrays(symbols, lengths, finals, prefix, size):
+def _build_tree_arrays(symbols, lengths, finals, prefix, size, child, output, state):
     """:class:`PrefixTree` over the flat samples of :func:`_flat_samples`, compiled by numba.
 
-    The same nodes in the same order (samples in order, a node created when first reached), as
-    int32 ``child [nodes · Σ]`` and int8 ``output [nodes]``. Returns ``(child, output, bad)``:
-    ``bad`` is the index of the first sample whose labels conflict (``-1``: none), after which
-    the arrays are not to be used (the caller reruns :class:`PrefixTree` for the message).
+    The same nodes in the same order (samples in order, a node created when first reached),
+    into int32 ``child [capacity · Σ]`` and int8 ``output [capacity]`` (filled with -1), which
+    the caller allocates (so that ``tracemalloc`` sees them). ``state`` (int64: sample, depth,
+    node, nodes, position, label position) says where to resume. Returns 0 when done (``state[3]``
+    nodes), 1 when the arrays are full (grow them and call again), 2 when the labels of sample
+    ``state[0]`` conflict (the caller reruns :class:`PrefixTree` for the message).
     """
     count = lengths.shape[0]
-    total = symbols.shape[0]
+    capacity = output.shape[0]
     per_prefix = prefix.shape[0] > 0
-    capacity = min(total + 1, 1 << 16)
-    child = np.full(capacity * size, -1, np.int32)
-    output = np.full(capacity, UNKNOWN, np.int8)
-    nodes = 1
-    position = 0
-    labelled = 0
-    for index in range(count):
-        node = 0
+    index, depth, node, nodes, position, labelled = state[0], state[1], state[2], state[3], state[4], state[5]
+    while index < count:
         length = lengths[index]
-        for depth in range(length):
-            if per_prefix:
+        while depth < length:
+            if per_prefix:  # (again after a resume: then it changes nothing)
                 value = prefix[labelled + depth]
                 known = output[node]
                 if known != value:
                     if known != UNKNOWN:
-                        return child, output, index
+                        state[0] = index
+                        return 2
                     output[node] = value
             slot = node * size + symbols[position + depth]
             c = child[slot]
             if c < 0:
                 if nodes == capacity:
-                    capacity = min(2 * capacity, total + 1)
-                    bigger = np.full(capacity * size, -1, np.int32)
-                    bigger[:nodes * size] = child
-                    child = bigger
-                    more = np.full(capacity, UNKNOWN, np.int8)
-                    more[:nodes] = output
-                    output = more
+                    state[0], state[1], state[2], state[3], state[4], state[5] = (
+                        index, depth, node, nodes, position, labelled)
+                    return 1
                 c = nodes
                 child[slot] = c
                 nodes += 1
             node = c
+            depth += 1
         value = prefix[labelled + length] if per_prefix else finals[index]
         known = output[node]
         if known != value:
             if known != UNKNOWN:
-                return child, output, index
+                state[0] = index
+                return 2
             output[node] = value
         position += length
         labelled += length + 1
+        index += 1
+        depth = 0
+        node = 0
+    state[3] = nodes
+    return 0
+
+
+def _compiled_tree(symbols, lengths, finals, prefix, size: int, capacity: int = 1 << 16):
+    """The prefix tree by :func:`_build_tree_arrays`, from ``capacity`` nodes grown by doubling:
+    ``(child, output, bad)``, ``bad`` the first sample whose labels conflict (``-1``: none;
+    then no arrays)."""
+    bound = symbols.shape[0] + 1  # at most one node per symbol, plus the root
+    capacity = min(bound, capacity)
+    child = np.full(capacity * size, -1, np.int32)
+    output = np.full(capacity, UNKNOWN, np.int8)
+    state = np.array([0, 0, 0, 1, 0, 0], np.int64)
+    while True:
+        status = _build_tree_compiled(symbols, lengths, finals, prefix, size, child, output, state)
+        if status == 2:
+            return None, None, int(state[0])
+        if status == 0:
+            break
+        more = min(2 * capacity, bound) - capacity
+        child = np.concatenate([child, np.full(more * size, -1, np.int32)])
+        output = np.concatenate([output, np.full(more, UNKNOWN, np.int8)])
+        capacity += more
+    nodes = int(state[3])
     if nodes < capacity:
-        return child[:nodes * size].copy(), output[:nodes].copy(), -1
+        child, output = child[:nodes * size].copy(), output[:nodes].copy()
     return child, output, -1
 
 
@@ -323,25 +356,41 @@ def _grow(buffer: np.ndarray, used: int) -> np.ndarray:
     return bigger
 
 
-def _red_blue_arrays(child: np.ndarray, output: np.ndarray, size: int) -> np.ndarray:
+#: refuted merges of one blue node whose conflict words :func:`rpni`'s loops keep, to try first
+WITNESSES = 4
+
+
+def _grow_rows(buffer: np.ndarray, length: int) -> np.ndarray:
+    bigger = np.empty((buffer.shape[0], max(2 * buffer.shape[1], length)), buffer.dtype)
+    bigger[:, :buffer.shape[1]] = buffer
+    return bigger
+
+
+def _red_blue_arrays(child: np.ndarray, output: np.ndarray, size: int, red: np.ndarray,
+                     is_red: np.ndarray) -> np.ndarray:
     """The red-blue loop of :func:`_red_blue_python` over NumPy arrays, compiled by numba.
 
-    The same steps in the same order (blue slots, red states, the fold's LIFO stack, children
-    in symbol order, undo on conflict), so the merges and hence the DFA are identical; only
-    the containers differ: ``child`` int32 ``[nodes · Σ]`` and ``output`` int8 ``[nodes]``,
-    changed in place. Returns the red nodes in order.
+    The same steps in the same order (blue slots, red states, witnesses first, the fold's LIFO
+    stack, children in symbol order, undo on conflict), so the merges and hence the DFA are
+    identical; only the containers differ: ``child`` int32 ``[nodes · Σ]`` and ``output`` int8
+    ``[nodes]``, changed in place; ``red`` int32 ``[nodes]`` and ``is_red`` bool ``[nodes]``
+    (zeros) are work space from the caller (so that ``tracemalloc`` sees them). Returns the red
+    nodes in order (a view of ``red``).
     """
-    nodes = output.shape[0]
-    red = np.empty(nodes, np.int32)
     red[0] = 0
     num_red = 1
-    is_red = np.zeros(nodes, np.bool_)
     is_red[0] = True
     stack_q = np.empty(1024, np.int64)
     stack_n = np.empty(1024, np.int64)
+    stack_at = np.empty(1024, np.int64)  # depth · Σ + symbol of the pair, for the conflict word
+    path = np.empty(1024, np.int32)
     changed_slots = np.empty(1024, np.int64)
     changed_outputs = np.empty(1024, np.int64)
     row = np.empty(size, child.dtype)
+    words = np.empty((WITNESSES, 64), np.int32)
+    word_length = np.zeros(WITNESSES, np.int64)
+    word_output = np.zeros(WITNESSES, np.int64)
+    recent = np.arange(WITNESSES)  # witness slots, most recently useful first
     resolved = 0
     while True:
         slots = num_red * size
@@ -361,17 +410,40 @@ def _red_blue_arrays(child: np.ndarray, output: np.ndarray, size: int) -> np.nda
         blue_slot = red[position // size] * size + position % size
         blue = child[blue_slot]
         merged = False
+        num_words = 0
         for i in range(num_red):
             r = red[i]
             child[blue_slot] = r
+            # witnesses(r), as in _red_blue_python
+            refuted = False
+            for j in range(num_words):
+                w = recent[j]
+                q = r
+                for k in range(word_length[w]):
+                    q = child[q * size + words[w, k]]
+                    if q < 0:
+                        break
+                if q >= 0 and output[q] != UNKNOWN and output[q] != word_output[w]:
+                    for k in range(j, 0, -1):
+                        recent[k] = recent[k - 1]
+                    recent[0] = w
+                    refuted = True
+                    break
+            if refuted:
+                continue
             # fold(r, blue), as in _red_blue_python
             num_slots = num_outputs = 0
-            stack_q[0], stack_n[0] = r, blue
+            stack_q[0], stack_n[0], stack_at[0] = r, blue, 0
             top = 1
             ok = True
             while top > 0:
                 top -= 1
-                q, n = stack_q[top], stack_n[top]
+                q, n, at = stack_q[top], stack_n[top], stack_at[top]
+                depth = at // size
+                if depth > 0:
+                    if depth > path.shape[0]:
+                        path = _grow(path, path.shape[0])
+                    path[depth - 1] = at % size
                 out_n = output[n]
                 if out_n != UNKNOWN:
                     out_q = output[q]
@@ -387,12 +459,31 @@ def _red_blue_arrays(child: np.ndarray, output: np.ndarray, size: int) -> np.nda
                         for k in range(num_outputs):
                             output[changed_outputs[k]] = UNKNOWN
                         ok = False
+                        # keep the conflict word where it leads from blue to n in the tree
+                        x = blue
+                        for k in range(depth):
+                            x = child[x * size + path[k]]
+                            if x < 0:
+                                break
+                        if x >= 0 and output[x] == out_n:
+                            if num_words < WITNESSES:
+                                num_words += 1
+                            w = recent[num_words - 1]
+                            for k in range(num_words - 1, 0, -1):
+                                recent[k] = recent[k - 1]
+                            recent[0] = w
+                            if depth > words.shape[1]:
+                                words = _grow_rows(words, depth)
+                            words[w, :depth] = path[:depth]
+                            word_length[w] = depth
+                            word_output[w] = out_n
                         break
                 base_n = n * size
                 if q == n:  # the Python loop reads a copy of n's row, which it may overwrite
                     for k in range(size):
                         row[k] = child[base_n + k]
                 slot = q * size
+                at = (depth + 1) * size
                 for k in range(size):
                     c = row[k] if q == n else child[base_n + k]
                     if c >= 0:
@@ -407,7 +498,8 @@ def _red_blue_arrays(child: np.ndarray, output: np.ndarray, size: int) -> np.nda
                             if top == stack_q.shape[0]:
                                 stack_q = _grow(stack_q, top)
                                 stack_n = _grow(stack_n, top)
-                            stack_q[top], stack_n[top] = t, c
+                                stack_at = _grow(stack_at, top)
+                            stack_q[top], stack_n[top], stack_at[top] = t, c, at + k
                             top += 1
                     slot += 1
             if ok:
@@ -423,25 +515,43 @@ def _red_blue_arrays(child: np.ndarray, output: np.ndarray, size: int) -> np.nda
 
 if numba is not None:
     _grow = numba.njit(cache=True)(_grow)
+    _grow_rows = numba.njit(cache=True)(_grow_rows)
     _red_blue_compiled = numba.njit(cache=True)(_red_blue_arrays)
     _build_tree_compiled = numba.njit(cache=True)(_build_tree_arrays)
 
 
 def _red_blue_python(child: list[int], output: array, size: int) -> list[int]:
-    """Red-blue state merging on the prefix tree, in place; returns the red nodes in order."""
+    """Red-blue state merging on the prefix tree, in place; returns the red nodes in order.
+
+    A merge is refused when folding the blue subtree into the red state meets two different
+    outputs. Before folding, the loop tries the conflict words of this blue node's last
+    refused merges (its *witnesses*): a word ``w`` that leads from the blue node to an output
+    and from the red state, in the hypothesis, to a different one is a conflict the fold would
+    meet too (it pairs the nodes along ``w`` through transitions that exist before it starts),
+    so the merge is refused without folding. Either way the merge is refused exactly when the
+    fold fails, and a merge that is made is the fold's: the result is the plain algorithm's.
+    """
     red = [0]
     is_red = bytearray(len(output))
     is_red[0] = 1
     changed_slots: list[int] = []
     changed_outputs: list[int] = []
+    path: list[int] = []  # path[d - 1]: the symbol into the node the fold reached at depth d
+    witnesses: list[tuple[list[int], int]] = []  # (word from the blue node, its output), recent first
 
     def fold(target: int, source: int, child=child, output=output, size=size,
-             changed_slots=changed_slots, changed_outputs=changed_outputs) -> bool:
-        """Fold the subtree at ``source`` into ``target``; on conflict undo and return False."""
-        stack = [(target, source)]
+             changed_slots=changed_slots, changed_outputs=changed_outputs, path=path) -> bool:
+        """Fold the subtree at ``source`` into ``target``; on conflict undo, keep the conflict
+        word among the witnesses and return False."""
+        stack = [(target, source, 0, 0)]
         pop, push = stack.pop, stack.append
         while stack:
-            q, n = pop()
+            q, n, depth, symbol = pop()
+            if depth:
+                if depth > len(path):
+                    path.append(symbol)
+                else:
+                    path[depth - 1] = symbol
             out_n = output[n]
             if out_n != UNKNOWN:
                 out_q = output[q]
@@ -453,19 +563,45 @@ def _red_blue_python(child: list[int], output: array, size: int) -> list[int]:
                         child[slot] = -1
                     for node in changed_outputs:
                         output[node] = UNKNOWN
+                    # keep the conflict word where it leads from the blue node to n in the tree
+                    word = path[:depth]
+                    node = source
+                    for symbol in word:
+                        node = child[node * size + symbol]
+                        if node < 0:
+                            break
+                    if node >= 0 and output[node] == out_n:
+                        witnesses.insert(0, (word, out_n))
+                        del witnesses[WITNESSES:]
                     return False
             base_n = n * size
             slot = q * size
-            for c in child[base_n:base_n + size]:
+            depth += 1
+            for symbol, c in enumerate(child[base_n:base_n + size]):
                 if c >= 0:
                     t = child[slot]
                     if t < 0:
                         child[slot] = c
                         changed_slots.append(slot)
                     else:
-                        push((t, c))
+                        push((t, c, depth, symbol))
                 slot += 1
         return True
+
+    def refuted(target: int) -> bool:
+        """Does a witness lead from ``target`` to another output than from the blue node?"""
+        for index, (word, out) in enumerate(witnesses):
+            q = target
+            for symbol in word:
+                q = child[q * size + symbol]
+                if q < 0:
+                    break
+            else:
+                out_q = output[q]
+                if out_q != UNKNOWN and out_q != out:
+                    witnesses.insert(0, witnesses.pop(index))
+                    return True
+        return False
 
     # Blue nodes are taken in the shortlex order of their access strings in the hypothesis:
     # (index of the red parent, symbol). Red states are numbered in that same order. A slot
@@ -489,8 +625,11 @@ def _red_blue_python(child: list[int], output: array, size: int) -> list[int]:
             break
         blue_slot = red[position // size] * size + position % size
         blue = child[blue_slot]
+        witnesses.clear()
         for r in red:
             child[blue_slot] = r
+            if witnesses and refuted(r):
+                continue
             changed_slots.clear()
             changed_outputs.clear()
             if fold(r, blue):
@@ -519,8 +658,9 @@ def rpni(
         alphabet_size: number of symbols; by default one more than the largest symbol seen.
         alphabet: optional symbol names for the result.
         backend: the merge loop: ``"python"`` (pure Python), ``"numba"`` (the same loop
-            compiled, ~20× faster where merging dominates; needs the ``fast`` extra) or
-            ``"auto"`` (numba where installed). Both give the identical DFA (tested).
+            compiled, and the prefix tree built in compiled code: 3–5× faster; needs the
+            ``fast`` extra) or ``"auto"`` (numba where installed). Both give the identical
+            DFA (tested).
 
     Prefixes nobody labelled come out ``NEUTRAL``; transitions the data never shows are
     self-loops. The caller's samples are never modified.
@@ -556,7 +696,7 @@ def rpni(
         if flat is not None:
             symbols, lengths, finals, prefix, size = flat
             flat = True
-            child, output, bad = _build_tree_compiled(symbols, lengths, finals, prefix, size)
+            child, output, bad = _compiled_tree(symbols, lengths, finals, prefix, size)
             del symbols, lengths, finals, prefix
         if flat is None or bad >= 0:
             tree = PrefixTree(samples, alphabet_size)  # names the bad sample (raises) where bad >= 0
@@ -567,17 +707,53 @@ def rpni(
             output = np.frombuffer(tree.output, dtype=np.int8).copy()
             del tree
         _check_alphabet(alphabet, size)
-        red = _red_blue_compiled(child, output, size)
+        nodes = output.shape[0]
+        red = _red_blue_compiled(child, output, size, np.empty(nodes, np.int32), np.zeros(nodes, np.bool_))
         # Every slot of a red state now holds a red state or nothing (a self-loop).
         rows = child.reshape(-1, size)[red].astype(np.int64)
         order = np.argsort(red)
         positions = order[np.searchsorted(red[order], np.maximum(rows, 0))]
         own = np.arange(red.shape[0], dtype=np.int64)[:, None]
-        delta = torch.from_numpy(np.where(rows >= 0, positions, own))
-        outputs = torch.from_numpy(np.maximum(output[red], int(Output.NEUTRAL)).astype(np.int64))
+        rows, outputs = _minimal_canonical(np.where(rows >= 0, positions, own).tolist(),
+                                           np.maximum(output[red], int(Output.NEUTRAL)).tolist())
+        outputs = torch.tensor(outputs, dtype=torch.long)
+        names = tuple(alphabet) if alphabet is not None else None
+        return DFA(torch.tensor(rows, dtype=torch.long), outputs == int(Output.ACCEPT),
+                   outputs == int(Output.DEAD), names)
     names = tuple(alphabet) if alphabet is not None else None
     dfa = DFA(delta, outputs == int(Output.ACCEPT), outputs == int(Output.DEAD), names)
     return dfa.minimize()
+
+
+def _minimal_canonical(delta: list[list[int]], outputs: list[int]) -> tuple[list[list[int]], list[int]]:
+    """``DFA(delta, outputs).minimize()``'s tables, on lists (the DFA class's four constructions
+    cost more than the whole merge loop on small samples). The minimal DFA is unique and every
+    state here is reachable, so its canonical numbering is too.
+
+    ``delta`` ``[Q][Σ]`` (a complete automaton, state 0 initial), ``outputs`` ``[Q]``.
+    """
+    block = outputs
+    count = len(set(block))
+    while True:  # Moore refinement: a state's block and its successors' blocks
+        signatures: dict[tuple, int] = {}
+        block = [signatures.setdefault((block[q], *[block[t] for t in row]), len(signatures))
+                 for q, row in enumerate(delta)]
+        if len(signatures) == count:
+            break
+        count = len(signatures)
+    representative = [0] * count
+    for q, b in enumerate(block):
+        representative[b] = q
+    order = {block[0]: 0}  # canonical: BFS from the start state, symbols in order
+    queue = [block[0]]
+    for b in queue:
+        for t in delta[representative[b]]:
+            target = block[t]
+            if target not in order:
+                order[target] = len(order)
+                queue.append(target)
+    rows = [[order[block[t]] for t in delta[representative[b]]] for b in queue]
+    return rows, [outputs[representative[b]] for b in queue]
 
 
 def _check_alphabet(alphabet, size: int) -> None:
