@@ -74,7 +74,7 @@ def test_backend_is_validated(monkeypatch):
     assert rpni([([1], True), ([], False)], backend="auto").num_states == 2
 
 
-def _tree_arrays(samples, alphabet_size=None, capacity=1 << 16):
+def _tree_arrays(samples, alphabet_size=None, capacity=1024):
     """The compiled prefix tree of ``samples`` (None where the flat path refuses them)."""
     import numpy as np
 
@@ -107,7 +107,7 @@ def test_compiled_prefix_tree_is_prefix_tree(alphabet_size, data):
             label = data.draw(st.lists(labels, min_size=len(seq) + 1, max_size=len(seq) + 1))
         samples.append((seq, label))
     # a small first capacity: the builder stops, the arrays grow and it resumes mid-sample
-    arrays = _tree_arrays(samples, alphabet_size, capacity=data.draw(st.sampled_from([1, 2, 3, 1 << 16])))
+    arrays = _tree_arrays(samples, alphabet_size, capacity=data.draw(st.sampled_from([1, 2, 3, 1024])))
     assert arrays is not None
     size, child, output, bad = arrays
     try:

@@ -218,18 +218,16 @@ def _flat_samples(samples: list | tuple, alphabet_size: int | None):
     if not _SEQUENCE_TYPES.issuperset(map(type, sequences)):
         return None
     lengths = np.fromiter(map(len, sequences), np.int64, count)
-    flat = list(chain.from_iterable(sequences))
-    del sequences
-    if not _INT_ONLY.issuperset(map(type, flat)):
-        return None
     try:  # one byte a symbol where they fit (bytes() refuses anything outside [0, 256))
-        symbols = np.frombuffer(bytes(flat), np.uint8)
+        symbols = _packed(sequences, _INT_ONLY, None)
     except ValueError:
         try:
-            symbols = np.array(flat, np.int64)
+            symbols = _packed(sequences, _INT_ONLY, np.int64)
         except OverflowError:
             return None
-    del flat
+    del sequences
+    if symbols is None:
+        return None
     size = 1 if alphabet_size is None else alphabet_size
     if symbols.shape[0]:
         if int(symbols.min()) < 0:
@@ -248,14 +246,30 @@ def _flat_samples(samples: list | tuple, alphabet_size: int | None):
     elif _SEQUENCE_TYPES.issuperset(label_types):
         if not np.array_equal(np.fromiter(map(len, labels), np.int64, count), lengths + 1):
             return None
-        flat = list(chain.from_iterable(labels))
-        if not _LABEL_TYPES.issuperset(map(type, flat)) or not _OUTPUTS.issuperset(flat):
+        prefix = _packed(labels, _LABEL_TYPES, None, _OUTPUTS)
+        if prefix is None:
             return None
         finals = np.empty(0, np.int8)
-        prefix = np.frombuffer(bytes(flat), np.int8)
+        prefix = prefix.view(np.int8)
     else:
         return None
     return symbols, lengths, finals, prefix, size
+
+
+def _packed(rows, types: frozenset, dtype, values: frozenset | None = None, chunk: int = 4096):
+    """The rows' items, concatenated: ``uint8`` (``dtype=None``; ``bytes()`` raises
+    ``ValueError`` on an item outside ``[0, 256)``) or ``dtype``; ``None`` where an item's type is
+    not in ``types`` or, given ``values``, an item is not in ``values``. Packed ``chunk`` rows at a
+    time, so that the list of items (8 bytes each) never exists whole."""
+    parts = []
+    for start in range(0, len(rows), chunk):
+        flat = list(chain.from_iterable(rows[start:start + chunk]))
+        if not types.issuperset(map(type, flat)) or (values is not None and not values.issuperset(flat)):
+            return None
+        parts.append(bytes(flat) if dtype is None else np.array(flat, dtype))
+    if dtype is None:
+        return np.frombuffer(b"".join(parts), np.uint8)
+    return np.concatenate(parts) if parts else np.empty(0, dtype)
 
 
 def _build_tree_arrays(symbols, lengths, finals, prefix, size, child, output, state):
@@ -311,10 +325,10 @@ def _build_tree_arrays(symbols, lengths, finals, prefix, size, child, output, st
     return 0
 
 
-def _compiled_tree(symbols, lengths, finals, prefix, size: int, capacity: int = 1 << 16):
-    """The prefix tree by :func:`_build_tree_arrays`, from ``capacity`` nodes grown by doubling:
-    ``(child, output, bad)``, ``bad`` the first sample whose labels conflict (``-1``: none;
-    then no arrays)."""
+def _compiled_tree(symbols, lengths, finals, prefix, size: int, capacity: int = 1024):
+    """The prefix tree by :func:`_build_tree_arrays`, from ``capacity`` nodes grown by half
+    (in place where the allocator can) and cut to size: ``(child, output, bad)``, ``bad`` the
+    first sample whose labels conflict (``-1``: none; then no arrays)."""
     bound = symbols.shape[0] + 1  # at most one node per symbol, plus the root
     capacity = min(bound, capacity)
     child = np.full(capacity * size, -1, np.int32)
@@ -326,13 +340,14 @@ def _compiled_tree(symbols, lengths, finals, prefix, size: int, capacity: int = 
             return None, None, int(state[0])
         if status == 0:
             break
-        more = min(2 * capacity, bound) - capacity
-        child = np.concatenate([child, np.full(more * size, -1, np.int32)])
-        output = np.concatenate([output, np.full(more, UNKNOWN, np.int8)])
-        capacity += more
+        old, capacity = capacity, min(capacity + capacity // 2 + 1, bound)
+        child.resize(capacity * size, refcheck=False)
+        child[old * size:] = -1
+        output.resize(capacity, refcheck=False)
+        output[old:] = UNKNOWN
     nodes = int(state[3])
-    if nodes < capacity:
-        child, output = child[:nodes * size].copy(), output[:nodes].copy()
+    child.resize(nodes * size, refcheck=False)
+    output.resize(nodes, refcheck=False)
     return child, output, -1
 
 
