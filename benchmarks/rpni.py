@@ -11,13 +11,14 @@
     AALpy (Moore mode) as one sample per distinct labelled prefix, its native format.
     "raw" keeps symbol 0 in the traces; "dropped 0" is what the pipeline feeds RPNI.
 
-"ours" runs the default backend (the merge loop compiled by numba where installed: the
-``fast`` extra), "ours, Python" the pure-Python loop; both must give the identical DFA (the
+"ours" runs the default backend (the prefix tree and the merge loop compiled by numba where
+installed: the ``fast`` extra), "ours, Python" the pure-Python backend; both must give the identical DFA (the
 script stops otherwise). numba compiles on the first call of a fresh install (its cache then
 keeps it); that one-off cost is printed apart and not in the table.
 
 Time is wall-clock of the learner call alone (inputs built beforehand). Peak memory is the
-tracemalloc peak of a second, separate call (tracemalloc slows Python down, so it is not timed).
+tracemalloc peak of a second, separate call (tracemalloc slows Python down, so it is not timed);
+it sees the prefix tree and the per-node arrays, not numba's own work space (the fold's stacks).
 Held-out accuracy: fraction of fresh strings (a) or fresh episodes' prefixes (b) whose output
 the learned automaton predicts. Every random choice comes from --seed.
 """
@@ -148,9 +149,14 @@ def pta_nodes(samples):
     return PrefixTree(samples).num_nodes
 
 
+def seconds(t: float) -> str:
+    return f"{t:.2f}" if t >= 1 else f"{t:.4f}"
+
+
 def row(name, ours, python_seconds, theirs, nodes):
     (ours_size, ours_acc, ours_t, ours_mem), (th_size, th_acc, th_t, th_mem) = ours, theirs
-    print(f"| {name} | {nodes:,} | {ours_t:.2f} | {python_seconds:.2f} | {th_t:.2f} | **{th_t / ours_t:.1f}×** | "
+    print(f"| {name} | {nodes:,} | {seconds(ours_t)} | {seconds(python_seconds)} | {seconds(th_t)} | "
+          f"**{th_t / ours_t:.1f}×** | "
           f"{th_t / python_seconds:.1f}× | {ours_mem / 2**20:.1f} ({ours_mem / nodes:.0f} B/node) | "
           f"{th_mem / 2**20:.1f} | {ours_size} / {th_size} | {ours_acc:.3f} / {th_acc:.3f} |", flush=True)
 
