@@ -203,33 +203,33 @@ def _flat_samples(samples: list | tuple, alphabet_size: int | None):
     """The samples as flat arrays for :func:`_build_tree_arrays`, or ``None`` where any of them
     is not the common case (lists or tuples of ints; bool/Output labels for all, or per-prefix
     lists for all) or is invalid: then :class:`PrefixTree` checks them one by one and names the
-    bad one. Every check here is one C-level pass over all samples or all symbols.
+    bad one. Every check here is a C-level pass over the samples or the symbols, and the arrays
+    take 1 byte a symbol (8 where Σ > 256) and 5 a sample.
 
-    Returns ``(symbols int64, lengths int64, finals int8, prefix_labels int8, alphabet_size)``;
-    ``prefix_labels`` holds ``len + 1`` outputs per sample (empty where labels are whole-string).
+    Returns ``(symbols uint8/int64, lengths int32, finals int8, prefix_labels int8,
+    alphabet_size)``; ``prefix_labels`` holds ``len + 1`` outputs per sample (empty where the
+    labels are whole-string).
     """
     count = len(samples)
     if count == 0 or not _SEQUENCE_TYPES.issuperset(map(type, samples)) or set(map(len, samples)) != {2}:
         return None
     if alphabet_size is not None and (type(alphabet_size) is not int or not 1 <= alphabet_size <= MAX_ALPHABET):
         return None
-    sequences = list(map(_first, samples))
-    labels = list(map(_second, samples))
-    if not _SEQUENCE_TYPES.issuperset(map(type, sequences)):
+    if not _SEQUENCE_TYPES.issuperset(map(type, map(_first, samples))):
         return None
-    lengths = np.fromiter(map(len, sequences), np.int64, count)
+    lengths = np.fromiter(map(len, map(_first, samples)), np.int32, count)
+    total = int(lengths.sum(dtype=np.int64))
     try:  # one byte a symbol where they fit (bytes() refuses anything outside [0, 256))
-        symbols = _packed(sequences, _INT_ONLY, None)
+        symbols = _packed(samples, _first, total, _INT_ONLY, None)
     except ValueError:
         try:
-            symbols = _packed(sequences, _INT_ONLY, np.int64)
+            symbols = _packed(samples, _first, total, _INT_ONLY, np.int64)
         except OverflowError:
             return None
-    del sequences
     if symbols is None:
         return None
     size = 1 if alphabet_size is None else alphabet_size
-    if symbols.shape[0]:
+    if total:
         if int(symbols.min()) < 0:
             return None
         high = int(symbols.max())
@@ -239,14 +239,15 @@ def _flat_samples(samples: list | tuple, alphabet_size: int | None):
                 return None
         elif high >= alphabet_size:
             return None
-    label_types = set(map(type, labels))
+    label_types = set(map(type, map(_second, samples)))
     if _WHOLE_LABEL_TYPES.issuperset(label_types):
-        finals = np.frombuffer(bytes(labels), np.int8)  # False, True, Output: 0, 1, their value
+        # False, True, an Output: 0, 1, its value
+        finals = np.frombuffer(bytes(map(_second, samples)), np.int8)
         prefix = np.empty(0, np.int8)
     elif _SEQUENCE_TYPES.issuperset(label_types):
-        if not np.array_equal(np.fromiter(map(len, labels), np.int64, count), lengths + 1):
+        if not np.array_equal(np.fromiter(map(len, map(_second, samples)), np.int32, count), lengths + 1):
             return None
-        prefix = _packed(labels, _LABEL_TYPES, None, _OUTPUTS)
+        prefix = _packed(samples, _second, total + count, _LABEL_TYPES, None, _OUTPUTS)
         if prefix is None:
             return None
         finals = np.empty(0, np.int8)
@@ -256,20 +257,23 @@ def _flat_samples(samples: list | tuple, alphabet_size: int | None):
     return symbols, lengths, finals, prefix, size
 
 
-def _packed(rows, types: frozenset, dtype, values: frozenset | None = None, chunk: int = 4096):
-    """The rows' items, concatenated: ``uint8`` (``dtype=None``; ``bytes()`` raises
-    ``ValueError`` on an item outside ``[0, 256)``) or ``dtype``; ``None`` where an item's type is
-    not in ``types`` or, given ``values``, an item is not in ``values``. Packed ``chunk`` rows at a
-    time, so that the list of items (8 bytes each) never exists whole."""
-    parts = []
-    for start in range(0, len(rows), chunk):
-        flat = list(chain.from_iterable(rows[start:start + chunk]))
+def _packed(samples, part, total: int, types: frozenset, dtype, values: frozenset | None = None,
+            chunk: int = 1024):
+    """The items of ``part(sample)`` for all samples, concatenated (``total`` of them):
+    ``uint8`` (``dtype=None``; ``bytes()`` raises ``ValueError`` on an item outside
+    ``[0, 256)``) or ``dtype``; ``None`` where an item's type is not in ``types`` or, given
+    ``values``, an item is not in ``values``. Packed ``chunk`` samples at a time, so that the
+    list of items (8 bytes each) never exists whole."""
+    packed = np.empty(total, np.uint8 if dtype is None else dtype)
+    position = 0
+    for start in range(0, len(samples), chunk):
+        flat = list(chain.from_iterable(map(part, samples[start:start + chunk])))
         if not types.issuperset(map(type, flat)) or (values is not None and not values.issuperset(flat)):
             return None
-        parts.append(bytes(flat) if dtype is None else np.array(flat, dtype))
-    if dtype is None:
-        return np.frombuffer(b"".join(parts), np.uint8)
-    return np.concatenate(parts) if parts else np.empty(0, dtype)
+        end = position + len(flat)
+        packed[position:end] = np.frombuffer(bytes(flat), np.uint8) if dtype is None else flat
+        position = end
+    return packed
 
 
 def _build_tree_arrays(symbols, lengths, finals, prefix, size, child, output, state):
