@@ -16,7 +16,9 @@ installed: the ``fast`` extra), "ours, Python" the pure-Python backend; both mus
 script stops otherwise). numba compiles on the first call of a fresh install (its cache then
 keeps it); that one-off cost is printed apart and not in the table.
 
-Time is wall-clock of the learner call alone (inputs built beforehand). Peak memory is the
+Time is wall-clock of the learner call alone (inputs built beforehand), the best of up to 5
+calls, as many as fit in 1 s, for every learner alike (AALpy on the raw traces: one call; its
+first call includes importing AALpy, hence the repeats too). Peak memory is the
 tracemalloc peak of a second, separate call (tracemalloc slows Python down, so it is not timed);
 it sees the prefix tree and the per-node arrays, not numba's own work space (the fold's stacks).
 Held-out accuracy: fraction of fresh strings (a) or fresh episodes' prefixes (b) whose output
@@ -110,12 +112,25 @@ def aalpy_prefix_data(episodes):
     return [[k, v] for k, v in seen.items()]
 
 
+REPEATS, REPEAT_BUDGET = 5, 1.0
+
+
+def timed(fn):
+    """Best wall-clock of up to REPEATS calls, as many as fit in REPEAT_BUDGET seconds (at least
+    one): a single call of a few milliseconds says more about the machine's load than the code."""
+    best, spent, calls = math.inf, 0.0, 0
+    while calls < REPEATS and (calls == 0 or spent < REPEAT_BUDGET):
+        gc.collect()
+        start = time.perf_counter()
+        result = fn()
+        seconds = time.perf_counter() - start
+        best, spent, calls = min(best, seconds), spent + seconds, calls + 1
+        del result
+    return best
+
+
 def measure(fn):
-    gc.collect()
-    start = time.perf_counter()
-    result = fn()
-    seconds = time.perf_counter() - start
-    del result
+    seconds = timed(fn)
     gc.collect()
     tracemalloc.start()
     result = fn()
@@ -169,10 +184,8 @@ def same_dfa(a: DFA, b: DFA) -> bool:
 def learn(samples, **kwargs):
     """Our RPNI with the default backend, and the pure-Python seconds; both DFAs must be equal."""
     dfa, seconds, memory = measure(lambda: rpni(samples, **kwargs))
-    gc.collect()
-    start = time.perf_counter()
+    python_seconds = timed(lambda: rpni(samples, **kwargs, backend="python"))
     python = rpni(samples, **kwargs, backend="python")
-    python_seconds = time.perf_counter() - start
     if not same_dfa(dfa, python):
         raise AssertionError("the numba and the pure-Python merge loops learned different DFAs")
     return dfa, seconds, memory, python_seconds
