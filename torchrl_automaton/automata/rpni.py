@@ -720,7 +720,8 @@ def rpni(
         if flat is None or bad >= 0:
             tree = PrefixTree(samples, alphabet_size)  # names the bad sample (raises) where bad >= 0
             if bad >= 0:  # pragma: no cover - the two builders agree on conflicts (tested)
-                raise AssertionError(f"the compiled prefix tree found a conflict at sample {bad} that PrefixTree did not")
+                raise AssertionError(f"the compiled prefix tree found a conflict at sample {bad} that "
+                                     "PrefixTree did not")
             size = tree.alphabet_size
             child = _int32_array(tree.child)
             output = np.frombuffer(tree.output, dtype=np.int8).copy()
