@@ -94,6 +94,12 @@ def todays_batch_size(algo: str) -> int | None:
     return OmegaConf.load(path).get("batch_size") if path.exists() else None
 
 
+@functools.lru_cache(maxsize=None)
+def todays_teacher_batch() -> int | None:
+    """The learned teacher's update batch conf/train.yaml sets today."""
+    return OmegaConf.load(ENV_CONF.parent / "train.yaml").teacher.get("batch_size")
+
+
 @functools.lru_cache(maxsize=None)  # one file read per env, not per run
 def env_yaml(env: str):
     """An env's config file as written (``None``: no such file, e.g. a user env's)."""
@@ -141,6 +147,10 @@ def method_name(config: dict) -> str:
     planned = config.get("teacher_method", defaults.teacher_method) == "planning"
     if config["distill"] and planned:
         variants.append("planned teacher")
+    # a learned teacher's update batch where it is not conf/train.yaml's (runs before 2026-12-20: online)
+    teacher_batch = config.get("teacher", {}).get("batch_size")
+    if config["distill"] and not planned and teacher_batch is not None and teacher_batch != todays_teacher_batch():
+        variants.append("online teacher" if teacher_batch == 1 else f"teacher batch {teacher_batch}")
     teacher_lr = config.get("teacher", {}).get("lr")
     if (config["distill"] and not planned and teacher_lr is not None
             and teacher_lr != env_setting(config["env"]["name"], "teacher_lr")):

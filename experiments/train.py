@@ -53,7 +53,7 @@ from torchrl_automaton.pipeline.config import Config
 
 
 @hydra.main(version_base="1.3", config_path="../conf", config_name="train")
-def main(cfg: Config) -> Summary:
+def main(cfg: Config) -> Summary | list[Summary]:
     torch.set_num_threads(1)  # batched envs on 2 cores: ~15× faster than the default threads
     hydra_cfg = HydraConfig.get()
     # seeds=[...]: every seed in this process, one run directory each (seed<N>/ under this one)

@@ -205,6 +205,9 @@ def test_method_names_say_the_transfer_mode_and_its_setting():
     assert report.method_name({**online, "algo": {"algo": "qlearning", "batch_size": 64}}) == "lifted (planned teacher)"
     assert report.method_name({**online, "algo": {"algo": "qlearning", "batch_size": 8}}) == \
         "lifted (update batch 8, planned teacher)"
+    learned = {**base, "transfer": "paper", "teacher_method": "qlearning", "algo": {"algo": "td3"}}
+    assert report.method_name({**learned, "teacher": {"batch_size": 1}}) == "distill (online teacher)"
+    assert report.method_name({**learned, "teacher": {"batch_size": 64}}) == "distill"
 
 
 def test_method_names_say_a_phi_s_or_starting_epsilon_that_is_not_todays():

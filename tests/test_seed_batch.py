@@ -16,7 +16,7 @@ from train_helpers import TINY, compose
 
 from torchrl_automaton.envs import make_env
 from torchrl_automaton.objectives import AutomatonQ, DistillationDQNLoss
-from torchrl_automaton.pipeline import run, run_seeds, seed_dir, stages
+from torchrl_automaton.pipeline import Student, run, run_seeds, seed_dir, stages
 from torchrl_automaton.pipeline.config import check
 from torchrl_automaton.trainers import (
     QLearningConfig,
@@ -74,6 +74,7 @@ def _agents(cfg, seeds, start=None):
     ({"baseline": "crm", "batch_size": 16}, False),        # counterfactual rows, chunks of 16 real steps
     ({"batch_size": 32}, True),                            # started from a (teacher's) table
     ({"baseline": "distill", "batch_size": 16}, True),     # the paper's: each seed's Q_avg blend and η
+    ({"batch_size": 48, "utd": 2}, False),                 # a short last chunk, two passes per batch
 ])
 def test_each_seed_of_a_batch_is_its_single_run_bit_for_bit(changes, started):
     cfg = _cfg(**changes)
@@ -107,6 +108,10 @@ def test_a_batch_refuses_what_its_seeds_would_share():
     rho[1].loss.value_estimator.rho.fill_(0.5)
     with pytest.raises(ValueError, match="share ρ"):
         train_seeds(_env_fn(_cfg(baseline="distill")), _cfg(baseline="distill"), seeds, rho)
+    eager = _agents(cfg, seeds)
+    eager[1].exploration.eps_init.fill_(0.5)  # e.g. a transfer_epsilon given to the agent, not to cfg
+    with pytest.raises(ValueError, match="other hyperparameters"):
+        train_seeds(_env_fn(cfg), cfg, seeds, eager)
     with pytest.raises(ValueError, match="distinct"):
         train_seeds(_env_fn(cfg), cfg, [1, 1], _agents(cfg, [1, 1]))
     with pytest.raises(ValueError, match="one agent per seed"):
@@ -205,5 +210,29 @@ def test_run_seeds_skips_a_finished_seed_and_the_config_is_checked(tmp_path, cap
         run(compose(*TINY, "seeds=[0,1]"), tmp_path / "x")
 
 
-def test_students_says_why_a_batch_was_not_possible():
-    assert stages._batch_refusal([object()]) == "a single seed"
+@pytest.mark.parametrize("overrides, why", [
+    (("seeds=[0]",), "a single seed"),
+    (("algo=dqn",), "algo=dqn is not tabular"),
+    (("env.random_start=true",), "env.random_start=true"),
+    (("distill=true", "transfer=advice"), "transfer=advice"),
+    (("distill=true",), None),
+])
+def test_what_cannot_share_a_seed_batch(overrides, why):
+    cfg = compose(*TINY, *overrides)
+    requests = [stages.StudentRequest(cfg, DFA) for _ in range(1 if "seeds=[0]" in overrides else 2)]
+    found = stages._batch_refusal(requests)
+    assert found is None if why is None else why in found
+
+
+def test_a_batch_writes_each_seeds_files_and_drops_a_stale_checkpoint(tmp_path):
+    stale = seed_dir(tmp_path / "batch", 1) / "student_checkpoint.pt"
+    stale.parent.mkdir(parents=True)
+    stale.write_bytes(b"an earlier run's checkpoint")
+    run_seeds(compose(*TINY, "distill=false", "logger=none", "seeds=[0,1]"), tmp_path / "batch")
+    assert not stale.exists()  # a later resume=true must not restore it
+    run(compose(*TINY, "distill=false", "logger=none", "seed=1"), tmp_path / "single")
+    mine, theirs = seed_dir(tmp_path / "batch", 1), tmp_path / "single"
+    assert (mine / "student_metrics.csv").read_bytes() == (theirs / "student_metrics.csv").read_bytes()
+    batch, single = Student.load(mine), Student.load(theirs)
+    assert batch.config == single.config and batch.loss.keys() == single.loss.keys()
+    assert all(torch.equal(batch.loss[k], single.loss[k]) for k in batch.loss)

@@ -64,9 +64,10 @@ OmegaConf.register_new_resolver("transfer_tag", lambda distill, transfer: f"-{tr
 # `factor: ${per_transfer:${transfer},2,1}` in conf/env/: one value for the paper's transfer and
 # one for the state-level ones (lifted, advice), which read φ_s and so need a surrogate over the
 # student's own states.
-# The run directory of seed N is seedN; that of a seed batch (seeds=[...]) is seeds/, which holds seedN/.
-OmegaConf.register_new_resolver("seed_tag", lambda seed, seeds: f"seed{seed}" if seeds is None else "seeds",
-                                replace=True)
+# The run directory of seed N is seedN; that of seeds=[0,1,2] is seeds0_1_2/, which holds seed0/ ... seed2/.
+OmegaConf.register_new_resolver(
+    "seed_tag", lambda seed, seeds: f"seed{seed}" if seeds is None else "seeds" + "_".join(str(s) for s in seeds),
+    replace=True)
 OmegaConf.register_new_resolver(
     "per_transfer", lambda transfer, paper, state_level: paper if transfer == "paper" else state_level,
     replace=True)

@@ -107,11 +107,20 @@ def run(cfg: Config, out: str | Path, env_group: str | None = None, overrides: S
     with RunDirectory(out), exits_kept():  # submitit's exit after a timeout requeue stays an exit
         stages = _stages(cfg, out)
         try:
-            (outcome,) = stage.students([next(stages)])
-            stages.send(outcome)
-        except StopIteration as finished:
+            request = next(stages)
+        except StopIteration as finished:  # skip_done, or stop_after before the student
             return finished.value
-        raise RuntimeError("the run's stages asked for a second student")  # pragma: no cover
+        ((_, outcome),) = stage.students([request])
+        return _finish(stages, outcome)
+
+
+def _finish(stages, outcome) -> Summary:
+    """Send a run's student ``outcome`` into its stages and return its summary."""
+    try:
+        stages.send(outcome)
+    except StopIteration as finished:
+        return finished.value
+    raise RuntimeError("the run's stages asked for a second student")  # pragma: no cover
 
 
 def seed_dir(out: str | Path, seed: int) -> Path:
@@ -143,17 +152,23 @@ def run_seeds(cfg: Config, out: str | Path, env_group: str | None = None,
             held.enter_context(RunDirectory(seed_dir(out, one.seed)))
         runs = [_stages(one, seed_dir(out, one.seed)) for one in configs]
         summaries: list[Summary | None] = [None] * len(runs)
+        failed: dict[int, BaseException] = {}
         waiting = {}
         for i, stages in enumerate(runs):
             try:
                 waiting[i] = next(stages)
             except StopIteration as finished:
                 summaries[i] = finished.value
-        for i, outcome in zip(waiting, stage.students(list(waiting.values())) if waiting else ()):
-            try:
-                runs[i].send(outcome)
-            except StopIteration as finished:
-                summaries[i] = finished.value
+            except Exception as err:  # one seed's failure stops that seed, not the others
+                failed[configs[i].seed] = err
+        # Each group of students is written as soon as it has trained.
+        indices = list(waiting)
+        for j, outcome in stage.students(list(waiting.values())) if waiting else ():
+            summaries[indices[j]] = _finish(runs[indices[j]], outcome)
+    if failed:
+        seed, err = next(iter(failed.items()))
+        raise RuntimeError(f"seeds {sorted(failed)} failed before their students (the others finished); "
+                           f"seed {seed}: {err}") from err
     return summaries
 
 

@@ -24,7 +24,7 @@ import dataclasses
 import os
 import time
 import warnings
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from typing import Any
 
 import torch
@@ -196,38 +196,49 @@ def student(cfg: Config, dfa: DFA | None, *, teacher: TeacherFile | None = None,
                    metrics=trained.metrics, figures=setup.figures)
 
 
-def students(requests: Sequence[StudentRequest]) -> list[tuple[Student, float, int | None]]:
+def students(requests: Sequence[StudentRequest]) -> Iterator[tuple[int, tuple[Student, float, int | None]]]:
     """Stage 5 of several seeds of one configuration (``run_seeds``): the seeds that learned the
     same DFA train as one :func:`~torchrl_automaton.trainers.train_seeds` batch where they can,
-    the others with :func:`student` one after the other. Either way each seed's ``Student`` is its
-    single run's. Says on stdout which seeds trained how, and why not as a batch.
+    the others (and a seed that resumes from its own checkpoint) with :func:`student`, one after
+    the other. Either way each seed's ``Student`` is its single run's. Says on stdout which seeds
+    trained how, and why not as a batch.
 
-    Returns, per request in order: its ``Student``, its seconds (a batch's shared equally by its
-    seeds) and the size of the batch it trained in (``None``: alone).
+    Yields ``(i, (student, seconds, batch))`` for ``requests[i]`` as soon as its group has
+    trained: its ``Student``, its seconds (a batch's shared equally by its seeds) and the size of
+    the batch it trained in (``None``: alone).
     """
     requests = list(requests)
     groups: list[list[int]] = []  # the seeds of each learned DFA, in order
     for i, request in enumerate(requests):
-        group = next((g for g in groups if requests[g[0]].dfa == request.dfa), None)
+        if _resumes(request):
+            groups.append([i])
+            continue
+        group = next((g for g in groups if not _resumes(requests[g[0]]) and requests[g[0]].dfa == request.dfa), None)
         if group is None:
             groups.append([i])
         else:
             group.append(i)
-    outcomes: list = [None] * len(requests)
     for group in groups:
-        start = time.perf_counter()
         batch = [requests[i] for i in group]
+        start = time.perf_counter()
         trained, why = _seed_batch(batch)
-        if why is not None:
-            trained = [student(r.cfg, r.dfa, teacher=r.teacher, surrogate=r.surrogate, dataset=r.dataset,
-                               logger=r.logger, checkpoint_path=r.checkpoint_path, resume=r.resume) for r in batch]
-        share = (time.perf_counter() - start) / len(group)
+        if why is None:
+            share = (time.perf_counter() - start) / len(group)
+            if len(requests) > 1:
+                print(f"[students] seeds {[r.cfg.seed for r in batch]}: one seed batch")
+            yield from ((i, (one, share, len(group))) for i, one in zip(group, trained))
+            continue
         if len(requests) > 1:
-            how = "one seed batch" if why is None else f"one after the other ({why})"
-            print(f"[students] seeds {[r.cfg.seed for r in batch]}: {how}")
-        for i, one in zip(group, trained):
-            outcomes[i] = (one, share, len(group) if why is None else None)
-    return outcomes
+            print(f"[students] seeds {[r.cfg.seed for r in batch]}: one after the other ({why})")
+        for i, r in zip(group, batch):
+            start = time.perf_counter()
+            one = student(r.cfg, r.dfa, teacher=r.teacher, surrogate=r.surrogate, dataset=r.dataset, logger=r.logger,
+                          checkpoint_path=r.checkpoint_path, resume=r.resume)
+            yield i, (one, time.perf_counter() - start, None)
+
+
+def _resumes(request: StudentRequest) -> bool:
+    return bool(request.resume and request.checkpoint_path is not None and os.path.exists(request.checkpoint_path))
 
 
 def _seed_batch(requests: list[StudentRequest]) -> tuple[list[Student], str | None]:
@@ -240,6 +251,9 @@ def _seed_batch(requests: list[StudentRequest]) -> tuple[list[Student], str | No
                 for reason in [seed_batch_refusal(s.cfg, s.agent, s.env)] if reason is not None), None)
     if why is not None:
         return [], why
+    for r in requests:  # a batch keeps no checkpoint: one left by an earlier run would be resumed later
+        if r.checkpoint_path is not None and os.path.exists(r.checkpoint_path):
+            os.unlink(r.checkpoint_path)
     first = setups[0]
     trained = train_seeds(lambda n, seed: first.env_fn(n, seed, False), first.cfg, [s.cfg.seed for s in setups],
                           [s.agent for s in setups], loggers=[r.logger for r in requests], description="students")
@@ -258,8 +272,6 @@ def _batch_refusal(requests: Sequence[StudentRequest]) -> str | None:
         return "env.random_start=true: the training rows draw their starts"
     if cfg.distill and cfg.transfer == "advice":
         return "transfer=advice puts each seed's own teacher into its env's reward"
-    if any(r.resume and r.checkpoint_path is not None and os.path.exists(r.checkpoint_path) for r in requests):
-        return "a seed resumes from its checkpoint"
     return None
 
 

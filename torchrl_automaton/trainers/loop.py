@@ -325,6 +325,8 @@ def _learn(env: EnvBase, eval_env: EnvBase, cfg: TrainConfig, agent: Agent, resu
     evaluations are counted per seed). ``last_eval``: the resumed run's last evaluation
     (``None``: a fresh run, evaluated before training); ``save(last_eval)`` writes the checkpoint."""
     blocks = len(results)
+    if blocks > 1 and (cfg.replay or cfg.init_random_frames):
+        raise ValueError("a seed batch samples no replay and draws no random frames: its seeds would share them")
     first = results[0]
     remaining = cfg.total_frames - first.frames
     resumed = last_eval is not None
@@ -382,8 +384,9 @@ def _learn(env: EnvBase, eval_env: EnvBase, cfg: TrainConfig, agent: Agent, resu
                 # |Ω| copies of a real transition touch distinct (s, ω̃, a) entries, so they share
                 # a chunk: with the tabular summed loss, one synchronous update per real transition.
                 online = flat if copies == 1 else flat.reshape(copies, -1).transpose(0, 1).reshape(-1)
-                # A seed batch: chunk c of every seed in one update (the seeds' entries are disjoint).
-                chunks = [chunk.reshape(-1) for chunk in online.reshape(blocks, -1).split(cfg.batch_size * copies, 1)]
+                chunks = online.split(cfg.batch_size * copies)
+                if blocks > 1:  # a seed batch: chunk c of every seed in one update (their entries are disjoint)
+                    chunks = [c.reshape(-1) for c in online.reshape(blocks, -1).split(cfg.batch_size * copies, 1)]
                 for _ in range(cfg.utd):
                     for chunk in chunks:
                         losses.append(agent.update(chunk, first.grad_steps))

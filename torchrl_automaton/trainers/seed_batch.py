@@ -58,18 +58,22 @@ def seed_batch_refusal(cfg: QLearningConfig, agent, env: EnvBase | None = None) 
     return None
 
 
-def _draws_nothing(env: EnvBase) -> bool:
-    """Whether a reset and a step of ``env`` leave its base env's generator untouched."""
+def _draws_nothing(env: EnvBase, steps: int = 8) -> bool:
+    """Whether a reset and ``steps`` random steps of ``env`` leave its base env's generator and
+    torch's global one untouched (a probe: an env that draws only in rare states would pass)."""
     base = env
     while isinstance(base, TransformedEnv):
         base = base.base_env
     if not isinstance(base, LabelledEnv):
         return False
-    before = base._rng.get_state()
+    actions = torch.Generator().manual_seed(0)
+    before, global_before = base._rng.get_state(), torch.get_rng_state()
     td = env.reset()
-    action = env.action_spec.zero()
-    env.step(td.set("action", action))
-    return torch.equal(before, base._rng.get_state())
+    spec = env.action_spec
+    for _ in range(steps):
+        action = torch.randint(0, spec.space.n, spec.shape, generator=actions, dtype=spec.dtype)
+        td = env.step_and_maybe_reset(td.set("action", action))[1]
+    return torch.equal(before, base._rng.get_state()) and torch.equal(global_before, torch.get_rng_state())
 
 
 def train_seeds(env_fn: Callable[[int, int], EnvBase], cfg: QLearningConfig, seeds: Sequence[int],
@@ -148,6 +152,10 @@ def train_seeds(env_fn: Callable[[int, int], EnvBase], cfg: QLearningConfig, see
     keys = (SEED_KEY, *agents[0].in_keys)
     batch = algorithm(cfg.algo).build(env, cfg, keys, check_keys(env, keys, cfg.baseline), env.action_spec_unbatched,
                                       loss_cls, loss_kwargs)
+    theirs = [_hyperparameters(agent) for agent in agents]
+    if any(h != _hyperparameters(batch) for h in theirs):
+        raise ValueError(f"the agents were built with other hyperparameters than cfg's: {_hyperparameters(batch)} "
+                         f"(cfg) against {sorted(set(theirs))}")
     with torch.no_grad():
         for k, agent in enumerate(agents):
             batch.table.table[k].copy_(agent.table.table)
@@ -165,6 +173,14 @@ def train_seeds(env_fn: Callable[[int, int], EnvBase], cfg: QLearningConfig, see
         for k, estimator in enumerate(estimators):
             estimator.eta.copy_(batch.loss.value_estimator.eta.chunk(K)[k])
     return results
+
+
+def _hyperparameters(agent: TableAgent) -> tuple:
+    """What a seed's run reads from its agent beyond the table: step α, γ and the ε schedule."""
+    exploration, estimator = agent.exploration, agent.loss.value_estimator
+    gamma = getattr(estimator, "base", estimator).gamma  # a DistillationEstimator blends its base's target
+    return (agent.alpha, float(gamma), float(exploration.eps),
+            float(exploration.eps_init), float(exploration.eps_end), int(exploration.annealing_num_steps))
 
 
 def _stacked_teachers(agents: Sequence[TableAgent]):
