@@ -332,7 +332,7 @@ def test_another_algorithms_field_is_refused_when_the_config_is_composed():
 def test_resume_after_sigkill_counts_every_frame_once(tmp_path):
     # Tabular online Q-learning makes one gradient step per frame: a lost or repeated frame shows
     # as grad_steps != frames.
-    overrides = ("env=dungeon_quest", "algo=qlearning", "distill=false", "dfa_source=ground_truth",
+    overrides = ("env=dungeon_quest", "algo=qlearning", "algo.batch_size=1", "distill=false", "dfa_source=ground_truth",
                  "env.frames.qlearning=16000", "checkpoint_every=2048", "progress=false",
                  f"hydra.run.dir={tmp_path}")
     checkpoint = tmp_path / "student_checkpoint.pt"

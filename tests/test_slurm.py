@@ -185,7 +185,7 @@ def test_submitit_slurm_sweep_equals_the_basic_launcher(cluster, tmp_path):
 def test_a_requeued_job_continues_from_its_student_checkpoint(cluster, tmp_path):
     frames = 8000
     overrides = (*(o for o in TINY if not o.startswith("env.frames.")), f"env.frames.qlearning={frames}",
-                 "checkpoint_every=1024")
+                 "algo.batch_size=1", "checkpoint_every=1024")  # online: one gradient step per frame
     plain_log, sweep_log = open(tmp_path / "plain.log", "w"), open(tmp_path / "sweep.log", "w")
     plain = subprocess.Popen([sys.executable, str(SCRIPT), *overrides, f"hydra.run.dir={tmp_path / 'plain'}"],
                              cwd=ROOT, stdout=plain_log, stderr=subprocess.STDOUT)
