@@ -150,6 +150,18 @@ def test_the_teacher_method_is_part_of_a_runs_identity_only_when_it_distils():
 
 
 
+def test_a_planned_teachers_identity_leaves_out_the_learned_teachers_schedule():
+    # the teacher's update batch changed 1 → 64: value iteration never reads it, Q-learning does
+    stored = {"distill": True, "teacher_method": "planning", "env": {"name": "officeworld"},
+              "teacher": {"algo": "qlearning", "batch_size": 1, "lr": 0.5, "gamma": 0.99, "eps_end": 0.1}}
+    today = {**stored, "teacher": {**stored["teacher"], "batch_size": 64}}
+    assert same_run(run_identity(stored), run_identity(today), {})
+    assert not same_run(run_identity(stored), run_identity({**today, "teacher": {**today["teacher"], "gamma": 0.9}}),
+                        {})  # what planning reads
+    learned = {**stored, "teacher_method": "qlearning"}
+    assert not same_run(run_identity(learned), run_identity({**today, "teacher_method": "qlearning"}), {})
+
+
 def test_a_config_stored_before_the_reward_and_algorithm_nodes_is_the_same_run():
     # Before: the product reward's coefficients sat in env (no shaping_scale before k existed,
     # accept/dead fixed at ±1) and every algo node held all 34 TrainConfig fields.

@@ -418,4 +418,13 @@ def run_identity(config: Any) -> Any:
         if isinstance(identity.get(node), dict) and identity[node].get("algo") in registered_algorithms():
             own = {f.name for f in dataclasses.fields(algorithm(identity[node]["algo"]).config)}
             identity[node] = {k: v for k, v in identity[node].items() if k in own}
+    if config.get("teacher_method") == "planning" and isinstance(identity.get("teacher"), dict):
+        # A planned teacher reads γ, its ε and frames of experience and its evaluation, not the
+        # Q-learning teacher's training schedule (its update batch changed 1 → 64 on 2026-12-20).
+        identity["teacher"] = {k: v for k, v in identity["teacher"].items() if k not in PLANNING_UNREAD}
     return identity
+
+
+#: the teacher fields value iteration and its rolled-out experience never read (stages.teacher)
+PLANNING_UNREAD = ("batch_size", "lr", "eps_init", "eps_frames", "eval_every", "frames_per_batch", "replay",
+                   "buffer_size", "utd", "target_update", "hard_update_period", "q_init")
