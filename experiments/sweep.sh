@@ -3,6 +3,7 @@
 #
 #   bash experiments/sweep.sh all            # every part, then the report (pip install -e '.[sweep]')
 #   bash experiments/sweep.sh dq_qlearning   # one part; `bash experiments/sweep.sh list` names them
+#   bash experiments/sweep.sh tabular        # the four tabular parts, two at a time
 #   bash experiments/sweep.sh report         # tables, runs.csv and figures from what has finished
 #
 # Every run has skip_done=true: a part that is started again skips the runs whose summary.json
@@ -95,6 +96,13 @@ part() {
                 teacher_method=qlearning env.teacher_lr=0.5 ;;
         report)
             python experiments/report.py "$SWEEPS" --out "$DOCS/results/tables.md" --figures "$DOCS/img/results" ;;
+        tabular)  # the four tabular parts in two streams at once: most of their multiruns are one
+            # seed-batch process, which would leave the second core idle
+            ( part dq_qlearning; part bb_qlearning ) &
+            local stream=$!
+            part ow_qlearning
+            part bc_qlearning
+            wait "$stream" ;;
         dq_transfer) transfers dq_qlearning dungeon_quest qlearning "$TEN" ;;
         ow_transfer) transfers ow_qlearning officeworld qlearning "$TEN" ;;
         bc_transfer) transfers bc_qlearning blind_craftsman qlearning "$FIVE" ;;

@@ -274,11 +274,7 @@ def train(
     if cfg.baseline == "distill" and loss_cls is None and agent is None:
         raise ValueError("baseline 'distill' needs the distillation loss: pass loss_cls (e.g. "
                          "DistillationDQNLoss) and loss_kwargs={'automaton_q': ..., 'rho': ...}")
-    automaton = find_automaton_transform(env)
-    if cfg.baseline == "crm" and automaton is None:
-        raise ValueError("baseline 'crm' needs an env wrapped in AutomatonTransform (see make_agent_env)")
-    # Reward terms after the automaton (advice) are recomputed on each counterfactual row.
-    crm_rewards = reward_transforms_after(env, automaton) if cfg.baseline == "crm" else []
+    automaton, crm_rewards, copies = automaton_parts(env, cfg)
     if agent is None:
         agent = build_agent(env, cfg, loss_cls=loss_cls, loss_kwargs=loss_kwargs)
     elif not isinstance(agent, Agent):
@@ -291,7 +287,6 @@ def train(
     if isinstance(checkpoint_every, bool) or not isinstance(checkpoint_every, int) or checkpoint_every < 0:
         raise ValueError(f"checkpoint_every must be an int >= 0, got {checkpoint_every!r}")
     # With CRM every real frame becomes |Ω| stored transitions; the buffer holds as many real steps.
-    copies = automaton.num_states if cfg.baseline == "crm" else 1
     # Without replay the buffer is still filled: it is the agent's experience (a teacher's, for
     # AutomatonQ.from_experience), only never sampled.
     buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(cfg.buffer_size * copies), batch_size=cfg.batch_size)
@@ -313,6 +308,17 @@ def train(
            last_eval=counters["last_eval"] if counters is not None else None,
            save=save if checkpoint_path is not None else None, checkpoint_every=checkpoint_every)
     return result
+
+
+def automaton_parts(env: EnvBase, cfg: TrainConfig):
+    """The env's ``AutomatonTransform``, the reward transforms CRM recomputes on each counterfactual
+    row (advice after the automaton), and how many stored rows a real frame makes (|Ω| with CRM)."""
+    automaton = find_automaton_transform(env)
+    if cfg.baseline == "crm" and automaton is None:
+        raise ValueError("baseline 'crm' needs an env wrapped in AutomatonTransform (see make_agent_env)")
+    if cfg.baseline != "crm":
+        return automaton, [], 1
+    return automaton, reward_transforms_after(env, automaton), automaton.num_states
 
 
 def _learn(env: EnvBase, eval_env: EnvBase, cfg: TrainConfig, agent: Agent, results: list[TrainResult],

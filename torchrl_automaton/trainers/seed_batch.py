@@ -27,9 +27,8 @@ from torchrl.objectives import DQNLoss
 from torchrl_automaton.labelled_env import LabelledEnv
 from torchrl_automaton.objectives import AutomatonQ, DistillationDQNLoss
 from torchrl_automaton.trainers.algorithms.qlearning import QLearningConfig, TableAgent, TableExplorationPolicy
-from torchrl_automaton.trainers.baselines import find_automaton_transform, reward_transforms_after
 from torchrl_automaton.trainers.builders import check_keys
-from torchrl_automaton.trainers.loop import TrainResult, _learn
+from torchrl_automaton.trainers.loop import TrainResult, _learn, automaton_parts
 from torchrl_automaton.trainers.registry import algorithm
 from torchrl_automaton.transforms import SeedBlock
 
@@ -143,11 +142,7 @@ def train_seeds(env_fn: Callable[[int, int], EnvBase], cfg: QLearningConfig, see
     if not (_draws_nothing(env) and _draws_nothing(eval_env)):
         raise ValueError("a seed batch needs an env that draws no random numbers (e.g. a grid from its fixed "
                          "start, not random_start=True): its K seeds would share one stream")
-    automaton = find_automaton_transform(env)
-    if cfg.baseline == "crm" and automaton is None:
-        raise ValueError("baseline 'crm' needs an env wrapped in AutomatonTransform (see make_agent_env)")
-    crm_rewards = reward_transforms_after(env, automaton) if cfg.baseline == "crm" else []
-    copies = automaton.num_states if cfg.baseline == "crm" else 1
+    automaton, crm_rewards, copies = automaton_parts(env, cfg)
 
     keys = (SEED_KEY, *agents[0].in_keys)
     batch = algorithm(cfg.algo).build(env, cfg, keys, check_keys(env, keys, cfg.baseline), env.action_spec_unbatched,
