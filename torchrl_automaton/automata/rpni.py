@@ -276,6 +276,16 @@ def _packed(samples, part, total: int, types: frozenset, dtype, values: frozense
     return packed
 
 
+def _label_node(output, node, value) -> bool:
+    """Give prefix-tree ``node`` the output ``value``; ``False`` if it already holds another."""
+    known = output[node]
+    if known != value:
+        if known != UNKNOWN:
+            return False
+        output[node] = value
+    return True
+
+
 def _build_tree_arrays(symbols, lengths, finals, prefix, size, child, output, state):
     """:class:`PrefixTree` over the flat samples of :func:`_flat_samples`, compiled by numba.
 
@@ -293,14 +303,10 @@ def _build_tree_arrays(symbols, lengths, finals, prefix, size, child, output, st
     while index < count:
         length = lengths[index]
         while depth < length:
-            if per_prefix:  # (again after a resume: then it changes nothing)
-                value = prefix[labelled + depth]
-                known = output[node]
-                if known != value:
-                    if known != UNKNOWN:
-                        state[0] = index
-                        return 2
-                    output[node] = value
+            # (again after a resume: then it changes nothing)
+            if per_prefix and not _label_node(output, node, prefix[labelled + depth]):
+                state[0] = index
+                return 2
             slot = node * size + symbols[position + depth]
             c = child[slot]
             if c < 0:
@@ -313,13 +319,9 @@ def _build_tree_arrays(symbols, lengths, finals, prefix, size, child, output, st
                 nodes += 1
             node = c
             depth += 1
-        value = prefix[labelled + length] if per_prefix else finals[index]
-        known = output[node]
-        if known != value:
-            if known != UNKNOWN:
-                state[0] = index
-                return 2
-            output[node] = value
+        if not _label_node(output, node, prefix[labelled + length] if per_prefix else finals[index]):
+            state[0] = index
+            return 2
         position += length
         labelled += length + 1
         index += 1
@@ -533,6 +535,7 @@ def _red_blue_arrays(child: np.ndarray, output: np.ndarray, size: int, red: np.n
 
 
 if numba is not None:
+    _label_node = numba.njit(cache=True)(_label_node)
     _grow = numba.njit(cache=True)(_grow)
     _grow_rows = numba.njit(cache=True)(_grow_rows)
     _red_blue_compiled = numba.njit(cache=True)(_red_blue_arrays)

@@ -208,12 +208,11 @@ def students(requests: Sequence[StudentRequest]) -> Iterator[tuple[int, tuple[St
     the batch it trained in (``None``: alone).
     """
     requests = list(requests)
-    groups: list[list[int]] = []  # the seeds of each learned DFA, in order
+    groups: list[list[int]] = []  # the seeds of each learned DFA, in order; a resuming seed alone
+    alone = [_resumes(request) for request in requests]
     for i, request in enumerate(requests):
-        if _resumes(request):
-            groups.append([i])
-            continue
-        group = next((g for g in groups if not _resumes(requests[g[0]]) and requests[g[0]].dfa == request.dfa), None)
+        group = None if alone[i] else next(
+            (g for g in groups if not alone[g[0]] and requests[g[0]].dfa == request.dfa), None)
         if group is None:
             groups.append([i])
         else:
@@ -248,13 +247,15 @@ def _seed_batch(requests: list[StudentRequest]) -> tuple[list[Student], str | No
         return [], why
     setups = [_student_setup(r.cfg, r.dfa, r.teacher, r.surrogate, r.dataset) for r in requests]
     why = next((f"seed {r.cfg.seed}: {reason}" for r, s in zip(requests, setups)
-                for reason in [seed_batch_refusal(s.cfg, s.agent, s.env)] if reason is not None), None)
+                for reason in [seed_batch_refusal(s.cfg, s.agent)] if reason is not None), None)
+    first = setups[0]
+    if why is None:  # the seeds' envs are one env (one DFA, one config): probing one probes them all
+        why = seed_batch_refusal(first.cfg, first.agent, first.env)
     if why is not None:
         return [], why
     for r in requests:  # a batch keeps no checkpoint: one left by an earlier run would be resumed later
         if r.checkpoint_path is not None and os.path.exists(r.checkpoint_path):
             os.unlink(r.checkpoint_path)
-    first = setups[0]
     trained = train_seeds(lambda n, seed: first.env_fn(n, seed, False), first.cfg, [s.cfg.seed for s in setups],
                           [s.agent for s in setups], loggers=[r.logger for r in requests], description="students")
     return [Student(loss=s.agent.loss.state_dict(), config=dataclasses.asdict(s.cfg), metrics=t.metrics,

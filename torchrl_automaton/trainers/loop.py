@@ -314,10 +314,10 @@ def automaton_parts(env: EnvBase, cfg: TrainConfig):
     """The env's ``AutomatonTransform``, the reward transforms CRM recomputes on each counterfactual
     row (advice after the automaton), and how many stored rows a real frame makes (|Ω| with CRM)."""
     automaton = find_automaton_transform(env)
-    if cfg.baseline == "crm" and automaton is None:
-        raise ValueError("baseline 'crm' needs an env wrapped in AutomatonTransform (see make_agent_env)")
     if cfg.baseline != "crm":
         return automaton, [], 1
+    if automaton is None:
+        raise ValueError("baseline 'crm' needs an env wrapped in AutomatonTransform (see make_agent_env)")
     return automaton, reward_transforms_after(env, automaton), automaton.num_states
 
 
@@ -390,8 +390,9 @@ def _learn(env: EnvBase, eval_env: EnvBase, cfg: TrainConfig, agent: Agent, resu
                 # |Ω| copies of a real transition touch distinct (s, ω̃, a) entries, so they share
                 # a chunk: with the tabular summed loss, one synchronous update per real transition.
                 online = flat if copies == 1 else flat.reshape(copies, -1).transpose(0, 1).reshape(-1)
-                chunks = online.split(cfg.batch_size * copies)
-                if blocks > 1:  # a seed batch: chunk c of every seed in one update (their entries are disjoint)
+                if blocks == 1:
+                    chunks = online.split(cfg.batch_size * copies)
+                else:  # a seed batch: chunk c of every seed in one update (their entries are disjoint)
                     chunks = [c.reshape(-1) for c in online.reshape(blocks, -1).split(cfg.batch_size * copies, 1)]
                 for _ in range(cfg.utd):
                     for chunk in chunks:

@@ -44,11 +44,12 @@ class SeedBlock(Transform):
     def __init__(self, num_blocks: int, key: NestedKey = "seed_block", *, automaton_states: int | None = None,
                  automaton_state_key: NestedKey = "automaton_state",
                  seed_automaton_state_key: NestedKey = "seed_automaton_state") -> None:
-        for name, value in (("num_blocks", num_blocks), ("automaton_states", automaton_states)):
-            if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
+        checked = {"num_blocks": num_blocks}
+        if automaton_states is not None:
+            checked["automaton_states"] = automaton_states
+        for name, value in checked.items():
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"{name} must be a positive int, got {value!r}")
-        if num_blocks is None:
-            raise ValueError("num_blocks must be a positive int, got None")
         offsets = automaton_states is not None
         super().__init__(in_keys=[automaton_state_key] if offsets else [],
                          out_keys=[key, seed_automaton_state_key] if offsets else [key])
