@@ -22,7 +22,8 @@ Columns:
 * gradient steps/s: ``Agent.update`` on samples of the collected data (for ``qlearning``, a
   table update on a chunk of ``batch_size`` rows, as the loop does);
 * end to end: ``train`` over ``--frames`` frames (its two greedy evaluations included) with the
-  configuration's update ratio, as frames/s and gradient steps/s.
+  configuration's update ratio, as frames/s and gradient steps/s; the teacher rows keep their
+  experience in a buffer and the student rows do not, as the pipeline's stages train them.
 """
 
 from __future__ import annotations
@@ -115,7 +116,8 @@ def bench(algo: str, frames: int, steps: int) -> dict[str, float]:
         agent.update(data[index], i)
     grad_sps = steps / (time.perf_counter() - start)
     cfg = dataclasses.replace(cfg, total_frames=frames)
-    result = train(make, cfg)
+    # As the pipeline runs them: a teacher keeps its experience (for AutomatonQ.from_experience), a student none.
+    result = train(make, cfg, keep_experience=role == "teacher")
     # The anchor right after, so that both see the same load on the shared machine.
     plain = plain_loop(name, role, cfg, frames) if cfg.algo == "qlearning" else float("nan")
     return {"collect_fps": collect_fps, "grad_sps": grad_sps, "train_fps": result.frames / result.seconds,

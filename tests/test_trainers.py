@@ -560,6 +560,32 @@ def test_resume_refuses_another_configuration(tmp_path):
         train(env_factory("dungeon_quest", cfg), cfg, resume=True)
 
 
+@pytest.mark.parametrize("baseline", ["no_distill", "crm"])
+def test_keep_experience_false_learns_the_same_without_a_buffer(baseline, tmp_path):
+    cfg = QLearningConfig(**{**TINY, "total_frames": 160, "eval_every": 32}, baseline=baseline,
+                          target_update="none", replay=False, lr=0.5)
+    kept = train(env_factory("dungeon_quest", cfg), cfg)
+    path = tmp_path / "checkpoint.pt"
+    lean = train(env_factory("dungeon_quest", cfg), cfg, keep_experience=False, checkpoint_path=path)
+    assert lean.replay_buffer is None and len(kept.replay_buffer) == 160 * (8 if baseline == "crm" else 1)
+    assert lean.metrics == kept.metrics and lean.grad_steps == kept.grad_steps
+    torch.testing.assert_close(lean.agent.loss.state_dict(), kept.agent.loss.state_dict(), rtol=0, atol=0)
+    from torchrl_automaton.trainers import load_checkpoint
+    assert load_checkpoint(path)["buffer"] is None
+    # a run that keeps experience cannot resume from one that kept none; one that keeps none can
+    with pytest.raises(ValueError, match="kept no experience"):
+        train(env_factory("dungeon_quest", cfg), cfg, checkpoint_path=path, resume=True)
+    again = train(env_factory("dungeon_quest", cfg), cfg, keep_experience=False, checkpoint_path=path, resume=True)
+    assert again.metrics == lean.metrics
+    with pytest.raises(TypeError, match="keep_experience must be a bool"):
+        train(env_factory("dungeon_quest", cfg), cfg, keep_experience=0)
+
+
+def test_keep_experience_false_keeps_a_replay_agents_buffer():
+    cfg = DQNConfig(**TINY)
+    assert len(train(env_factory("dungeon_quest", cfg), cfg, keep_experience=False).replay_buffer) == 64
+
+
 def _round_trip_agent(algo: str, distill: bool, seed: int):
     """A fresh agent of ``algo`` on Dungeon Quest (its networks from torch seed ``seed``) and its env."""
     from torchrl_automaton.objectives import AutomatonQ, DistillationDQNLoss, DistillationTD3Loss

@@ -191,7 +191,8 @@ def student(cfg: Config, dfa: DFA | None, *, teacher: TeacherFile | None = None,
     eval_env = setup.env_fn(student_cfg.eval_episodes, student_cfg.seed + 1, False)
     trained = train(setup.env, student_cfg, eval_env=eval_env, agent=setup.agent, logger=logger,
                     description="student", checkpoint_path=checkpoint_path,
-                    checkpoint_every=cfg.checkpoint_every if checkpoint_path is not None else 0, resume=resume)
+                    checkpoint_every=cfg.checkpoint_every if checkpoint_path is not None else 0, resume=resume,
+                    keep_experience=False)  # no later stage reads a student's experience
     return Student(loss=trained.agent.loss.state_dict(), config=dataclasses.asdict(student_cfg),
                    metrics=trained.metrics, figures=setup.figures)
 

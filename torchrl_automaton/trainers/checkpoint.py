@@ -38,9 +38,11 @@ def _config_dict(cfg: TrainConfig) -> dict[str, Any]:
     return data
 
 
-def save_checkpoint(path: str | os.PathLike, cfg: TrainConfig, agent: Agent, buffer: TensorDictReplayBuffer,
+def save_checkpoint(path: str | os.PathLike, cfg: TrainConfig, agent: Agent, buffer: TensorDictReplayBuffer | None,
                     counters: dict[str, Any]) -> None:
     """Write the resumable state of a run to ``path`` atomically.
+
+    ``buffer`` is ``None`` for a run that keeps no experience (``train(keep_experience=False)``).
 
     ``counters`` holds the loop's own state (``frames``, ``grad_steps``, ``metrics``,
     ``last_eval``, ...); it is returned as is by :func:`restore_checkpoint`.
@@ -54,7 +56,7 @@ def save_checkpoint(path: str | os.PathLike, cfg: TrainConfig, agent: Agent, buf
         "optimizers": [opt.state_dict() for opt, _, _ in agent.optimizers],
         "exploration": agent.exploration.state_dict(),
         "updater_counter": getattr(updater, "counter", None),
-        "buffer": buffer.state_dict(),
+        "buffer": None if buffer is None else buffer.state_dict(),
         "counters": counters,
         "torch_rng": torch.get_rng_state(),
     }
@@ -77,11 +79,12 @@ def load_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
 
 
 def restore_checkpoint(state: dict[str, Any], cfg: TrainConfig, agent: Agent,
-                       buffer: TensorDictReplayBuffer) -> dict[str, Any]:
+                       buffer: TensorDictReplayBuffer | None) -> dict[str, Any]:
     """Load a checkpoint into a freshly built ``agent`` and ``buffer``; return its counters.
 
     Raises ``ValueError`` naming the fields if ``cfg`` differs from the checkpoint's
-    configuration (a resumed run must be the run that was interrupted).
+    configuration (a resumed run must be the run that was interrupted), and if ``buffer`` is to
+    be restored from a checkpoint that kept no experience (``buffer=None`` ignores a stored one).
     """
     current = _config_dict(cfg)
     # a checkpoint written before each algorithm had its own node holds every algorithm's fields
@@ -97,6 +100,10 @@ def restore_checkpoint(state: dict[str, Any], cfg: TrainConfig, agent: Agent,
     agent.exploration.load_state_dict(state["exploration"])
     if state["updater_counter"] is not None:
         agent.target_updater.counter = state["updater_counter"]
-    buffer.load_state_dict(state["buffer"])
+    if buffer is not None and state["buffer"] is None:
+        raise ValueError("cannot resume: the checkpoint kept no experience (keep_experience=False) and this run "
+                         "keeps a replay buffer; resume it with keep_experience=False or start afresh")
+    if buffer is not None:
+        buffer.load_state_dict(state["buffer"])
     torch.set_rng_state(state["torch_rng"])
     return state["counters"]

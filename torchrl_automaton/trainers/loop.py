@@ -203,6 +203,7 @@ def train(
     checkpoint_every: int = 0,
     resume: bool = False,
     description: str | None = None,
+    keep_experience: bool = True,
 ) -> TrainResult:
     """Train ``cfg.algo`` on ``env`` and evaluate it greedily on ``eval_env``.
 
@@ -232,6 +233,11 @@ def train(
             ``cfg.seed + frames``), so a resumed run is reproducible for a given kill point but
             not bit-identical to an uninterrupted one.
         description: the progress bar's label.
+        keep_experience: keep the last ``cfg.buffer_size`` collected transitions in
+            ``result.replay_buffer`` (a teacher's experience, for
+            :meth:`~torchrl_automaton.objectives.AutomatonQ.from_experience`). ``False`` keeps
+            none when nothing samples them (``replay=False``): ``result.replay_buffer`` is
+            ``None`` and the copy of every frame is saved. A replay agent always keeps its buffer.
 
     Evaluation happens before training, every ``cfg.eval_every`` frames and at the end.
     With the same seed (and a fresh env from the factory or an identically seeded env), the
@@ -286,10 +292,13 @@ def train(
         raise ValueError("resume=True needs the checkpoint_path to resume from")
     if isinstance(checkpoint_every, bool) or not isinstance(checkpoint_every, int) or checkpoint_every < 0:
         raise ValueError(f"checkpoint_every must be an int >= 0, got {checkpoint_every!r}")
+    if not isinstance(keep_experience, bool):
+        raise TypeError(f"keep_experience must be a bool, got {type(keep_experience).__name__}")
     # With CRM every real frame becomes |Ω| stored transitions; the buffer holds as many real steps.
-    # Without replay the buffer is still filled: it is the agent's experience (a teacher's, for
+    # Without replay a kept buffer is the agent's experience (a teacher's, for
     # AutomatonQ.from_experience), only never sampled.
-    buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(cfg.buffer_size * copies), batch_size=cfg.batch_size)
+    buffer = (TensorDictReplayBuffer(storage=LazyTensorStorage(cfg.buffer_size * copies), batch_size=cfg.batch_size)
+              if cfg.replay or keep_experience else None)
     result = TrainResult(agent=agent, replay_buffer=buffer)
     counters = None
     if resume and os.path.exists(checkpoint_path):
@@ -367,7 +376,9 @@ def _learn(env: EnvBase, eval_env: EnvBase, cfg: TrainConfig, agent: Agent, resu
                               total_frames=remaining * blocks,
                               init_random_frames=max(cfg.init_random_frames - first.frames, 0),
                               # The policies are stateless: they need no InitTracker on the env.
-                              auto_register_policy_transforms=False)
+                              auto_register_policy_transforms=False,
+                              # Nothing reads ("collector", "traj_ids"); tracking them copies it every step.
+                              track_traj_ids=False)
     try:
         for data in collector or ():
             frames = data.numel() // blocks
