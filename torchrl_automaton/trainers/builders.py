@@ -81,6 +81,8 @@ class Agent:
         in_keys: the entries the networks read.
         actor_penalty: weight of ``mean(param²)``, the tanh actor's squared pre-activation,
             added whenever the actor is updated (DDPG/TD3; ``DDPGConfig.actor_penalty``).
+        actor_penalty_margin: the penalty is on ``max(|param| − margin, 0)²`` instead
+            (``DDPGConfig.actor_penalty_margin``; 0: on ``param²``).
     """
 
     policy: TensorDictModuleBase
@@ -91,6 +93,7 @@ class Agent:
     target_updater: TargetNetUpdater | None
     in_keys: tuple[str, ...] = field(default_factory=tuple)
     actor_penalty: float = 0.0
+    actor_penalty_margin: float = 0.0
 
     def update(self, batch: TensorDictBase, step: int = 0) -> float:
         """One gradient step on ``batch``; ``step`` (the gradient-step count) drives the periods.
@@ -105,6 +108,8 @@ class Agent:
             # A saturated tanh has no gradient left to turn the action with; keep it out of there.
             with self.loss.actor_network_params.to_module(self.loss.actor_network):
                 pre = self.loss.actor_network(batch.select(*self.in_keys).clone()).get("param")
+            if self.actor_penalty_margin:
+                pre = (pre.abs() - self.actor_penalty_margin).clamp_min(0.0)
             total = total + self.actor_penalty * pre.pow(2).mean()
         for opt, _ in active:
             opt.zero_grad(set_to_none=True)

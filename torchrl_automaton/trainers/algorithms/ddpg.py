@@ -4,6 +4,8 @@ actor-critic pieces TD3 shares (:mod:`torchrl_automaton.trainers.algorithms.td3`
 
 from __future__ import annotations
 
+import math
+
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -34,6 +36,9 @@ class ActorCriticConfig(TrainConfig):
         ou_theta: the OU mean-reversion rate (time step 0.01, TorchRL's; larger θ forgets sooner).
         actor_penalty: weight of the squared pre-tanh actor output added to the actor loss,
             which keeps the actor out of tanh saturation (0: plain TorchRL loss).
+        actor_penalty_margin: the pre-tanh magnitude the penalty leaves free: it is on
+            ``max(|u| − margin, 0)²``, so with a margin a weak action is not pulled towards zero,
+            only a saturating one back (0: on ``u²``).
     """
 
     hidden: tuple[int, ...] = field(default_factory=lambda: (64, 64))
@@ -43,13 +48,14 @@ class ActorCriticConfig(TrainConfig):
     noise_frames: int = 20_000
     ou_theta: float = 0.15
     actor_penalty: float = 0.0
+    actor_penalty_margin: float = 0.0
 
     def validate(self) -> ActorCriticConfig:
         super().validate()
         name = type(self).__name__
         check_hidden(self)
         check_fields(self, ints=("noise_frames",), reals=("noise_sigma_init", "noise_sigma_end", "ou_theta",
-                                                         "actor_penalty"))
+                                                         "actor_penalty", "actor_penalty_margin"))
         if self.noise not in ("gaussian", "ou"):
             raise ValueError(f"{name}.noise must be 'gaussian' or 'ou', got {self.noise!r}")
         if self.target_update == "none":
@@ -57,6 +63,9 @@ class ActorCriticConfig(TrainConfig):
                              "keeps target networks), got 'none'")
         if not self.actor_penalty >= 0:
             raise ValueError(f"{name}.actor_penalty must be >= 0, got {self.actor_penalty}")
+        if not (self.actor_penalty_margin >= 0 and math.isfinite(self.actor_penalty_margin)):
+            raise ValueError(f"{name}.actor_penalty_margin must be a finite number >= 0, got "
+                             f"{self.actor_penalty_margin}")
         if not self.ou_theta > 0:
             raise ValueError(f"{name}.ou_theta must be > 0, got {self.ou_theta}")
         if self.noise == "ou" and not self.noise_sigma_init > 0:
@@ -102,7 +111,8 @@ def build_actor_critic(env: EnvBase, cfg: ActorCriticConfig, in_keys: Sequence[s
                                              sigma_end=cfg.noise_sigma_end,
                                              annealing_num_steps=max(cfg.noise_frames, 1))
     return Agent(policy, TensorDictSequential(policy, exploration), exploration, loss, optimizers,
-                 target_updater(loss, cfg), tuple(in_keys), actor_penalty=cfg.actor_penalty)
+                 target_updater(loss, cfg), tuple(in_keys), actor_penalty=cfg.actor_penalty,
+                 actor_penalty_margin=cfg.actor_penalty_margin)
 
 
 def build(env: EnvBase, cfg: DDPGConfig, in_keys: Sequence[str], observation_spec, action_spec, loss_cls,
