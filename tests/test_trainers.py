@@ -103,14 +103,18 @@ def test_actor_penalty_adds_the_squared_pre_activation_when_the_actor_updates():
     base = make_env("dungeon_quest_continuous", batch_size=[8], seed=0)
     env = make_agent_env(base, TD3Config(target_update="soft"), base.task_dfa())
     batch = env.rollout(4, break_when_any_done=False).reshape(-1)
-    for penalty in (0.0, 0.5):
+    for penalty, margin in ((0.0, 0.0), (0.5, 0.0), (0.5, 0.05)):
         torch.manual_seed(0)
-        agent = build_agent(env, TD3Config(target_update="soft", actor_penalty=penalty, policy_delay=2))
+        agent = build_agent(env, TD3Config(target_update="soft", actor_penalty=penalty, policy_delay=2,
+                                           actor_penalty_margin=margin))
         torch.manual_seed(1)  # TD3's target smoothing noise: the same draw in both calls
         out = agent.loss(batch.clone())
         with agent.loss.actor_network_params.to_module(agent.loss.actor_network), torch.no_grad():
             pre = agent.loss.actor_network(batch.select(*agent.in_keys).clone())["param"]
-        expected = float(out["loss_qvalue"] + out["loss_actor"]) + penalty * float(pre.pow(2).mean())
+        if margin:  # only the part of |u| beyond the margin is penalized, and some of it is inside
+            assert 0 < int((pre.abs() < margin).sum()) < pre.numel()
+        beyond = (pre.abs() - margin).clamp_min(0.0)
+        expected = float(out["loss_qvalue"] + out["loss_actor"]) + penalty * float(beyond.pow(2).mean())
         torch.manual_seed(1)
         assert agent.update(batch.clone(), step=0) == pytest.approx(expected, rel=1e-6)  # the actor is due
         torch.manual_seed(2)
@@ -119,6 +123,9 @@ def test_actor_penalty_adds_the_squared_pre_activation_when_the_actor_updates():
         assert agent.update(batch.clone(), step=1) == pytest.approx(critic_only, rel=1e-6)  # no penalty
     with pytest.raises(TypeError, match="actor_penalty"):
         DQNConfig(actor_penalty=0.1)  # an actor-critic field
+    for bad in (-0.1, float("inf"), float("nan")):
+        with pytest.raises(ValueError, match="actor_penalty_margin"):
+            TD3Config(target_update="soft", actor_penalty_margin=bad).validate()
 
 
 # ---------------------------------------------------------------- determinism
