@@ -1,6 +1,6 @@
 """Training throughput of the shared loop: env frames/s and gradient steps/s per algorithm.
 
-    python benchmarks/training.py [--frames 8192] [--steps 500]
+    python benchmarks/training.py [--frames 8192] [--steps 500] [--repeats 3]
 
 The anchor is a **plain vectorized tabular Q-learning loop** on the same batched env ⊗ DFA
 (16 envs, ``step_and_maybe_reset``, ε-greedy from the table, one ``index_put_`` of the 16
@@ -24,6 +24,8 @@ Columns:
 * end to end: ``train`` over ``--frames`` frames (its two greedy evaluations included) with the
   configuration's update ratio, as frames/s and gradient steps/s; the teacher rows keep their
   experience in a buffer and the student rows do not, as the pipeline's stages train them.
+  ``train`` and the anchor run ``--repeats`` times each, alternating, and each reports its
+  fastest run: on a shared machine one run of a few seconds measures the load as much as the code.
 """
 
 from __future__ import annotations
@@ -95,7 +97,7 @@ def plain_loop(name: str, role: str, cfg: TrainConfig, frames: int) -> float:
     return frames // n * n / (time.perf_counter() - start)
 
 
-def bench(algo: str, frames: int, steps: int) -> dict[str, float]:
+def bench(algo: str, frames: int, steps: int, repeats: int) -> dict[str, float]:
     name, role, cfg = CONFIGS[algo]
     make = env_fn(name, role, cfg)
     torch.manual_seed(0)
@@ -116,13 +118,18 @@ def bench(algo: str, frames: int, steps: int) -> dict[str, float]:
         agent.update(data[index], i)
     grad_sps = steps / (time.perf_counter() - start)
     cfg = dataclasses.replace(cfg, total_frames=frames)
-    # As the pipeline runs them: a teacher keeps its experience (for AutomatonQ.from_experience), a student none.
-    result = train(make, cfg, keep_experience=role == "teacher")
-    # The anchor right after, so that both see the same load on the shared machine.
-    plain = plain_loop(name, role, cfg, frames) if cfg.algo == "qlearning" else float("nan")
-    return {"collect_fps": collect_fps, "grad_sps": grad_sps, "train_fps": result.frames / result.seconds,
-            "train_grad_sps": result.grad_steps / result.seconds, "utd": result.grad_steps / result.frames,
-            "plain_fps": plain}
+    best, plain = None, 0.0
+    for _ in range(repeats):
+        # As the pipeline runs them: a teacher keeps its experience (for AutomatonQ.from_experience), a student none.
+        result = train(make, cfg, keep_experience=role == "teacher")
+        if best is None or result.seconds < best.seconds:
+            best = result
+        # The anchor right after each, so that both see the same load on the shared machine.
+        if cfg.algo == "qlearning":
+            plain = max(plain, plain_loop(name, role, cfg, frames))
+    return {"collect_fps": collect_fps, "grad_sps": grad_sps, "train_fps": best.frames / best.seconds,
+            "train_grad_sps": best.grad_steps / best.seconds, "utd": best.grad_steps / best.frames,
+            "plain_fps": plain if cfg.algo == "qlearning" else float("nan")}
 
 
 def main() -> None:
@@ -130,13 +137,16 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=8192)
     parser.add_argument("--steps", type=int, default=500)
     parser.add_argument("--algos", nargs="+", default=list(CONFIGS))
+    parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
+    if args.repeats < 1:
+        parser.error(f"--repeats must be >= 1, got {args.repeats}")
     torch.set_num_threads(1)
     print("| algo | env | batch | collection frames/s | gradient steps/s | train: frames/s | "
           "train: grad steps/s | grad steps per frame | plain loop frames/s (anchor) | plain / train |")
     print("|---|---|---|---:|---:|---:|---:|---:|---:|---:|")
     for algo in args.algos:
-        r = bench(algo, args.frames, args.steps)
+        r = bench(algo, args.frames, args.steps, args.repeats)
         name, role, cfg = CONFIGS[algo]
         anchor = ("– | –" if math.isnan(r["plain_fps"])
                   else f"{r['plain_fps']:,.0f} | **{r['plain_fps'] / r['train_fps']:.2f}×**")

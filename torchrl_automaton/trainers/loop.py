@@ -415,7 +415,8 @@ def _learn(env: EnvBase, eval_env: EnvBase, cfg: TrainConfig, agent: Agent, resu
                 mean = sum(losses) / len(losses)
                 loss_ema = mean if loss_ema != loss_ema else 0.9 * loss_ema + 0.1 * mean
             anneal(agent.exploration, frames)
-            collector.update_policy_weights_()
+            # No update_policy_weights_(): this one-process collector acts with the agent's own
+            # modules, so it already reads the weights the updates wrote (a no-op that costs ~3%).
             if bar is not None:
                 bar.update(frames)
             if cfg.eval_every and first.frames - last_eval >= cfg.eval_every:
