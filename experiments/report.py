@@ -87,11 +87,11 @@ def todays_factor(env: str | None, transfer: str) -> int | None:
         return compose("train", overrides=[f"env={env}", f"transfer={transfer}"]).env.factor
 
 
-@functools.lru_cache(maxsize=None)  # one file read per algorithm, not per run
-def todays_batch_size(algo: str) -> int | None:
-    """The update batch an algorithm's config file sets today (``None``: no such file or key)."""
+@functools.lru_cache(maxsize=None)  # one file read per algorithm and key, not per run
+def todays_algo_setting(algo: str, key: str):
+    """The value an algorithm's config file sets today for ``key`` (``None``: no such file or key)."""
     path = ENV_CONF.parent / "algo" / f"{algo}.yaml"
-    return OmegaConf.load(path).get("batch_size") if path.exists() else None
+    return OmegaConf.load(path).get(key) if path.exists() else None
 
 
 @functools.lru_cache(maxsize=None)
@@ -139,8 +139,14 @@ def method_name(config: dict) -> str:
     variants = []
     # the tabular table's update batch where it is not today's (runs before 2026-12-20: online, batch 1)
     batch = config["algo"].get("batch_size")
-    if config["algo"]["algo"] == "qlearning" and batch is not None and batch != todays_batch_size("qlearning"):
+    if config["algo"]["algo"] == "qlearning" and batch is not None and batch != todays_algo_setting("qlearning",
+                                                                                                   "batch_size"):
         variants.append("online updates" if batch == 1 else f"update batch {batch}")
+    # the actor penalty's free margin where it is not today's (runs before 2026-12-21: none, u² penalized)
+    if config["algo"]["algo"] in ("ddpg", "td3"):
+        margin = config["algo"].get("actor_penalty_margin", 0.0)
+        if margin != (todays_algo_setting(config["algo"]["algo"], "actor_penalty_margin") or 0.0):
+            variants.append("actor penalty on u²" if margin == 0 else f"actor penalty margin {margin:g}")
     if config["baseline"] in ("automaton", "crm") and config["dfa_source"] == "ground_truth":
         variants.append("true DFA")
     # runs made before teacher_method existed had the Q-learning teacher (the schema's default)

@@ -146,7 +146,8 @@ def test_method_names_spell_out_ablations():
         "distill (ρ=0.9, no shaping)"
     assert report.method_name({**base, "baseline": "qas", "distill": False}) == "qas"
     assert report.method_name({**base, "distill_init": False}) == "distill (no table init)"
-    assert report.method_name({**base, "distill_init": False, "algo": {"algo": "td3"}}) == "distill (no prior)"
+    assert report.method_name({**base, "distill_init": False, "algo": {"algo": "td3", "actor_penalty_margin": 1.5}}) \
+        == "distill (no prior)"
     assert report.method_name({**base, "distill_init": False, "algo": {"algo": "dqn"}}) == "distill"
     lifted = {**base, "algo": {"algo": "dqn"}, "env": {"surrogate_source": "student_abstracted"}}
     assert report.method_name({**lifted, "distill_init": False}) == "distill (no prior)"
@@ -205,9 +206,16 @@ def test_method_names_say_the_transfer_mode_and_its_setting():
     assert report.method_name({**online, "algo": {"algo": "qlearning", "batch_size": 64}}) == "lifted (planned teacher)"
     assert report.method_name({**online, "algo": {"algo": "qlearning", "batch_size": 8}}) == \
         "lifted (update batch 8, planned teacher)"
-    learned = {**base, "transfer": "paper", "teacher_method": "qlearning", "algo": {"algo": "td3"}}
+    learned = {**base, "transfer": "paper", "teacher_method": "qlearning",
+               "algo": {"algo": "td3", "actor_penalty_margin": 1.5}}
     assert report.method_name({**learned, "teacher": {"batch_size": 1}}) == "distill (online teacher)"
     assert report.method_name({**learned, "teacher": {"batch_size": 64}}) == "distill"
+    # the actor penalty's margin where it is not conf/algo/td3.yaml's (1.5): the runs before it had none
+    before = {**learned, "teacher": {"batch_size": 64}, "algo": {"algo": "td3"}}
+    assert report.method_name(before) == "distill (actor penalty on u²)"
+    assert report.method_name({**before, "algo": {"algo": "td3", "actor_penalty_margin": 2.0}}) == \
+        "distill (actor penalty margin 2)"
+    assert report.method_name({**before, "algo": {"algo": "ddpg"}}) == "distill"  # ddpg.yaml sets none
 
 
 def test_method_names_say_a_phi_s_or_starting_epsilon_that_is_not_todays():

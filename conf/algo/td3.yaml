@@ -20,6 +20,7 @@ noise_sigma_init: 0.5
 noise_sigma_end: 0.1
 noise_frames: ${fraction:${.total_frames},0.67}
 actor_penalty: 0.01        # squared pre-tanh output: keeps the actor out of saturation against walls
+actor_penalty_margin: 1.5  # ... beyond |u| = 1.5 only (tanh 0.91): a weak action is not pulled to a standstill (docs/training.md)
 policy_delay: 2
 policy_noise: 0.2
 noise_clip: 0.5
