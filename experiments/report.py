@@ -143,7 +143,7 @@ def method_name(config: dict) -> str:
                                                                                                    "batch_size"):
         variants.append("online updates" if batch == 1 else f"update batch {batch}")
     # the actor penalty's free margin where it is not today's (runs before 2026-12-21: none, u² penalized)
-    if config["algo"]["algo"] in ("ddpg", "td3"):
+    if config["algo"]["algo"] in ("ddpg", "td3") and config["algo"].get("actor_penalty", 0.0):
         margin = config["algo"].get("actor_penalty_margin", 0.0)
         if margin != (todays_algo_setting(config["algo"]["algo"], "actor_penalty_margin") or 0.0):
             variants.append("actor penalty on u²" if margin == 0 else f"actor penalty margin {margin:g}")

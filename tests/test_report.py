@@ -207,15 +207,16 @@ def test_method_names_say_the_transfer_mode_and_its_setting():
     assert report.method_name({**online, "algo": {"algo": "qlearning", "batch_size": 8}}) == \
         "lifted (update batch 8, planned teacher)"
     learned = {**base, "transfer": "paper", "teacher_method": "qlearning",
-               "algo": {"algo": "td3", "actor_penalty_margin": 1.5}}
+               "algo": {"algo": "td3", "actor_penalty": 0.01, "actor_penalty_margin": 1.5}}
     assert report.method_name({**learned, "teacher": {"batch_size": 1}}) == "distill (online teacher)"
     assert report.method_name({**learned, "teacher": {"batch_size": 64}}) == "distill"
     # the actor penalty's margin where it is not conf/algo/td3.yaml's (1.5): the runs before it had none
-    before = {**learned, "teacher": {"batch_size": 64}, "algo": {"algo": "td3"}}
+    before = {**learned, "teacher": {"batch_size": 64}, "algo": {"algo": "td3", "actor_penalty": 0.01}}
     assert report.method_name(before) == "distill (actor penalty on u²)"
-    assert report.method_name({**before, "algo": {"algo": "td3", "actor_penalty_margin": 2.0}}) == \
-        "distill (actor penalty margin 2)"
-    assert report.method_name({**before, "algo": {"algo": "ddpg"}}) == "distill"  # ddpg.yaml sets none
+    assert report.method_name({**before, "algo": {"algo": "td3", "actor_penalty": 0.01,
+                                                  "actor_penalty_margin": 2.0}}) == "distill (actor penalty margin 2)"
+    assert report.method_name({**before, "algo": {"algo": "ddpg", "actor_penalty": 0.01}}) == "distill"  # ddpg: none
+    assert report.method_name({**before, "algo": {"algo": "td3", "actor_penalty": 0.0}}) == "distill"  # no penalty
 
 
 def test_method_names_say_a_phi_s_or_starting_epsilon_that_is_not_todays():

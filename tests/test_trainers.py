@@ -579,13 +579,30 @@ def test_keep_experience_false_learns_the_same_without_a_buffer(baseline, tmp_pa
     torch.testing.assert_close(lean.agent.loss.state_dict(), kept.agent.loss.state_dict(), rtol=0, atol=0)
     from torchrl_automaton.trainers import load_checkpoint
     assert load_checkpoint(path)["buffer"] is None
-    # a run that keeps experience cannot resume from one that kept none; one that keeps none can
+    # a run that keeps experience cannot resume from one that kept none (its agent is left as built)
+    agent = build_agent(env_factory("dungeon_quest", cfg)(cfg.num_envs, cfg.seed), cfg)
+    before = {k: v.clone() for k, v in agent.loss.state_dict().items()}
     with pytest.raises(ValueError, match="kept no experience"):
-        train(env_factory("dungeon_quest", cfg), cfg, checkpoint_path=path, resume=True)
-    again = train(env_factory("dungeon_quest", cfg), cfg, keep_experience=False, checkpoint_path=path, resume=True)
-    assert again.metrics == lean.metrics
+        train(env_factory("dungeon_quest", cfg), cfg, agent=agent, checkpoint_path=path, resume=True)
+    torch.testing.assert_close(agent.loss.state_dict(), before, rtol=0, atol=0)
     with pytest.raises(TypeError, match="keep_experience must be a bool"):
         train(env_factory("dungeon_quest", cfg), cfg, keep_experience=0)
+
+
+@pytest.mark.parametrize("kept_before", [False, True])
+def test_resume_without_experience_continues_from_the_checkpoint(kept_before, tmp_path):
+    # the student stage: keep_experience=False, resuming its own checkpoint or one written with a buffer
+    cfg = QLearningConfig(**{**TINY, "total_frames": 160, "eval_every": 16}, target_update="none", replay=False,
+                          lr=0.5)
+    path = tmp_path / "checkpoint.pt"
+    with pytest.raises(_Crash):
+        train(env_factory("dungeon_quest", cfg), cfg, checkpoint_path=path, checkpoint_every=64,
+              logger=_CrashingLogger(at=96), keep_experience=kept_before)
+    from torchrl_automaton.trainers import load_checkpoint
+    assert (load_checkpoint(path)["buffer"] is not None) == kept_before
+    resumed = train(env_factory("dungeon_quest", cfg), cfg, checkpoint_path=path, resume=True, keep_experience=False)
+    assert [m["frames"] for m in resumed.metrics] == list(range(0, 161, 16)) and resumed.replay_buffer is None
+    assert resumed.grad_steps == train(env_factory("dungeon_quest", cfg), cfg).grad_steps
 
 
 def test_keep_experience_false_keeps_a_replay_agents_buffer():

@@ -94,15 +94,15 @@ def restore_checkpoint(state: dict[str, Any], cfg: TrainConfig, agent: Agent,
     if changed:
         detail = ", ".join(f"{k}: {saved.get(k)!r} → {current.get(k)!r}" for k in changed)
         raise ValueError(f"cannot resume: the configuration differs from the checkpoint's ({detail})")
+    if buffer is not None and state["buffer"] is None:  # refused before anything is loaded into the agent
+        raise ValueError("cannot resume: the checkpoint kept no experience (keep_experience=False) and this run "
+                         "keeps a replay buffer; resume it with keep_experience=False or start afresh")
     agent.loss.load_state_dict(state["loss"])
     for (opt, _, _), opt_state in zip(agent.optimizers, state["optimizers"], strict=True):
         opt.load_state_dict(opt_state)
     agent.exploration.load_state_dict(state["exploration"])
     if state["updater_counter"] is not None:
         agent.target_updater.counter = state["updater_counter"]
-    if buffer is not None and state["buffer"] is None:
-        raise ValueError("cannot resume: the checkpoint kept no experience (keep_experience=False) and this run "
-                         "keeps a replay buffer; resume it with keep_experience=False or start afresh")
     if buffer is not None:
         buffer.load_state_dict(state["buffer"])
     torch.set_rng_state(state["torch_rng"])

@@ -49,7 +49,8 @@ class TrainResult:
         frames: env frames collected; grad_steps: gradient steps taken.
         replay_buffer: the last ``cfg.buffer_size`` collected transitions (the teacher's
             experience, for ``AutomatonQ.from_experience``; with CRM, counterfactuals included),
-            filled with ``replay=False`` too.
+            filled with ``replay=False`` too; ``None`` when ``train(keep_experience=False)``
+            kept none (and for a seed batch).
         seconds: wall-clock time of the run.
     """
 
@@ -227,7 +228,7 @@ def train(
             (0: only at the end), always after a whole collection batch and its updates.
         resume: continue from ``checkpoint_path`` if it exists (a fresh run otherwise). The
             checkpoint's frame and gradient-step counts, evaluation records, networks,
-            optimizers, exploration schedule, replay buffer and torch RNG state are restored and
+            optimizers, exploration schedule, replay buffer (if kept) and torch RNG state are restored and
             the collector runs the remaining ``total_frames - frames``: no frame is counted twice
             or lost. The env restarts its episodes at the checkpoint (reseeded with
             ``cfg.seed + frames``), so a resumed run is reproducible for a given kill point but
