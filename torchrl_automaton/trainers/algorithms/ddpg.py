@@ -5,7 +5,6 @@ actor-critic pieces TD3 shares (:mod:`torchrl_automaton.trainers.algorithms.td3`
 from __future__ import annotations
 
 import math
-
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
