@@ -402,11 +402,11 @@ def _learn(env: EnvBase, eval_env: EnvBase, cfg: TrainConfig, agent: Agent, resu
                 # |Ω| copies of a real transition touch distinct (s, ω̃, a) entries, so they share
                 # a chunk: with the tabular summed loss, one synchronous update per real transition.
                 online = flat if copies == 1 else flat.reshape(copies, -1).transpose(0, 1).reshape(-1)
-                if blocks == 1:  # a batch that fits one chunk is not split (a split copies every entry)
-                    size = cfg.batch_size * copies
-                    chunks = [online] if online.shape[0] <= size else online.split(size)
-                else:  # a seed batch: chunk c of every seed in one update (their entries are disjoint)
-                    chunks = [c.reshape(-1) for c in online.reshape(blocks, -1).split(cfg.batch_size * copies, 1)]
+                # A seed batch: chunk c of every seed in one update (their entries are disjoint). A
+                # batch whose seeds fit one chunk each is that chunk, not split (a split copies every entry).
+                size = cfg.batch_size * copies
+                chunks = ([online] if online.shape[0] <= size * blocks
+                          else [c.reshape(-1) for c in online.reshape(blocks, -1).split(size, 1)])
                 for _ in range(cfg.utd):
                     for chunk in chunks:
                         losses.append(agent.update(chunk, first.grad_steps))
