@@ -138,14 +138,13 @@ def method_name(config: dict) -> str:
         name = f"{name} + {transfer}"
     variants = []
     # the tabular table's update batch where it is not today's (runs before 2026-12-20: online, batch 1)
-    batch = config["algo"].get("batch_size")
-    if config["algo"]["algo"] == "qlearning" and batch is not None and batch != todays_algo_setting("qlearning",
-                                                                                                   "batch_size"):
+    algo, batch = config["algo"]["algo"], config["algo"].get("batch_size")
+    if algo == "qlearning" and batch is not None and batch != todays_algo_setting(algo, "batch_size"):
         variants.append("online updates" if batch == 1 else f"update batch {batch}")
     # the actor penalty's free margin where it is not today's (runs before 2026-12-21: none, u² penalized)
-    if config["algo"]["algo"] in ("ddpg", "td3") and config["algo"].get("actor_penalty", 0.0):
+    if algo in ("ddpg", "td3") and config["algo"].get("actor_penalty", 0.0):
         margin = config["algo"].get("actor_penalty_margin", 0.0)
-        if margin != (todays_algo_setting(config["algo"]["algo"], "actor_penalty_margin") or 0.0):
+        if margin != (todays_algo_setting(algo, "actor_penalty_margin") or 0.0):
             variants.append("actor penalty on u²" if margin == 0 else f"actor penalty margin {margin:g}")
     if config["baseline"] in ("automaton", "crm") and config["dfa_source"] == "ground_truth":
         variants.append("true DFA")
@@ -166,7 +165,7 @@ def method_name(config: dict) -> str:
     # a dqn student has a prior only when its surrogate's states lift through φ_s (train.py)
     lifted = source_role(config["env"].get("surrogate_source", defaults.env.surrogate_source)) == "student"
     no_init = {"qlearning": "no table init", "ddpg": "no prior", "td3": "no prior",
-               "dqn": "no prior" if lifted else None}.get(config["algo"]["algo"])
+               "dqn": "no prior" if lifted else None}.get(algo)
     if config["distill"] and not config.get("distill_init", defaults.distill_init) and no_init:
         variants.append(no_init)
     # which surrogate, where the run recorded it (every run since surrogate_source existed)
