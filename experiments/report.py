@@ -77,14 +77,15 @@ def train_schema():
     return OmegaConf.structured(Config)
 
 
-@functools.lru_cache(maxsize=None)  # one composition per env and transfer, not per run
-def todays_factor(env: str | None, transfer: str) -> int | None:
-    """The grid coarsening an env's config gives a transfer today (it follows the transfer through
-    ``per_transfer``, so the yaml is composed, not read); ``None`` for an env ``conf/`` lacks."""
+@functools.lru_cache(maxsize=None)  # one composition per env, algorithm and transfer, not per run
+def todays_config(env: str | None, algo: str, transfer: str):
+    """``conf/``'s composition today for an env, algorithm and transfer (settings follow the
+    transfer through ``per_transfer`` and the pair through ``env_algo``, so the yaml is composed,
+    not read); ``None`` for an env ``conf/`` lacks."""
     if env is None or env_yaml(env) is None:
         return None
     with initialize_config_dir(config_dir=str(ENV_CONF.parent), version_base="1.3"):
-        return compose("train", overrides=[f"env={env}", f"transfer={transfer}"]).env.factor
+        return compose("train", overrides=[f"env={env}", f"algo={algo}", f"transfer={transfer}"])
 
 
 @functools.lru_cache(maxsize=None)  # one file read per algorithm and key, not per run
@@ -175,10 +176,21 @@ def method_name(config: dict) -> str:
         variants.append("env reward")
     if config["distill"]:
         # a grid surrogate's coarsening where it is not today's for this transfer
-        usual = todays_factor(config["env"].get("name"), transfer)
+        today = todays_config(config["env"].get("name"), algo, transfer)
+        usual = None if today is None else today.env.factor
         factor = config["env"].get("factor")
         if lifted and usual is not None and factor is not None and factor != usual:
             variants.append(f"φ_s {factor}×{factor}")
+        # a continuous surrogate's grid and an actor-critic's actor start where they are not
+        # today's (runs before 2026-12-21: the 5×5 grid and the actor greedy on the critic)
+        grid = config["env"].get("grid_shape", defaults.env.grid_shape)
+        if today is not None and list(grid) != list(today.env.grid_shape):
+            variants.append(f"φ_s {grid[0]}×{grid[1]}")
+        has_actor_start = transfer == "lifted" or (transfer == "paper" and config.get("distill_init", True))
+        if today is not None and algo in ("ddpg", "td3") and has_actor_start:
+            actor_start = config["algo"].get("actor_start", "ascent")
+            if actor_start != today.algo.actor_start:
+                variants.append({"ascent": "actor greedy on the critic", "clone": "actor cloned"}[actor_start])
         # the starting ε of a student with a start from the teacher (advice has none) where it is
         # not today's default for this transfer: the run's own algo.eps_end for a state-level one
         epsilon = config.get("transfer_epsilon")

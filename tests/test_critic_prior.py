@@ -1,13 +1,16 @@
-"""``fit_critic_prior`` / ``fit_actor_prior``: a DDPG/TD3 student starts from the teacher's lifted table."""
+"""``fit_critic_prior`` / ``fit_actor_prior`` / ``clone_teacher_policy``: a DDPG/TD3 student starts from the
+teacher's lifted table."""
 
 from __future__ import annotations
+
+import dataclasses
 
 import pytest
 import torch
 from torchrl.data import Categorical
 
 from torchrl_automaton.envs import make_env
-from torchrl_automaton.objectives import fit_actor_prior, fit_critic_prior, teacher_state_values
+from torchrl_automaton.objectives import clone_teacher_policy, fit_actor_prior, fit_critic_prior, teacher_state_values
 from torchrl_automaton.surrogate import GridDiscretization, PrototypeActions
 from torchrl_automaton.trainers import TabularQ, algorithm, build_agent, make_agent_env
 
@@ -119,6 +122,56 @@ def test_critics_fit_the_lifted_table_and_the_actor_turns_greedy_on_it(algo):
         assert (before is None and p.grad is None) or torch.equal(before, p.grad)
 
 
+@pytest.mark.parametrize("algo", ["td3", "ddpg"])
+def test_the_cloned_actor_executes_the_teachers_greedy_actions(algo):
+    student, env = agent(algo)
+    observation, cells = dataset_states()
+    phi_a = PrototypeActions.grid_directions()
+    # the greedy direction varies by ω and turns between the grid's left and right parts
+    table = torch.zeros(25, 8, 4)
+    greedy = ((torch.arange(25) % 5 >= 3).long().unsqueeze(-1) + torch.arange(8)) % 4
+    table.scatter_(-1, greedy.unsqueeze(-1), 1.0)
+    critic_before = [p.detach().clone() for p in critic_parameters(student.loss)]
+    prototypes = 0.8 * phi_a.prototypes
+    mse = clone_teacher_policy(student.loss, observation, cells, table, prototypes, steps=3000)
+    assert mse < 0.05
+    from tensordict import TensorDict
+
+    inner = ((observation * 10) % 2 - 1).abs().amax(-1) < 0.6  # away from the cells' borders
+    probe = inner.nonzero().view(-1)[:256]
+    omega = torch.randint(0, 8, (len(probe),), generator=torch.Generator().manual_seed(3))
+    td = TensorDict({"observation": observation[probe], "automaton_onehot": torch.eye(8)[omega]}, [len(probe)])
+    with student.loss.actor_network_params.to_module(student.loss.actor_network), torch.no_grad():
+        action = student.loss.actor_network(td.clone())["action"]
+    assert (phi_a(action) == greedy[cells[probe], omega]).float().mean() > 0.9  # chance: 0.25
+    assert (action.norm(dim=-1) - 0.8).abs().mean() < 0.15  # the prototype's length, not only its sector
+    if algo == "td3":
+        for online, delayed in zip(student.loss.actor_network_params.values(True, True),
+                                   student.loss.target_actor_network_params.values(True, True)):
+            torch.testing.assert_close(online, delayed)
+    for before, after in zip(critic_before, critic_parameters(student.loss)):
+        assert torch.equal(before, after)
+
+
+def test_clone_refuses_bad_inputs():
+    student, _ = agent("td3")
+    obs, cells, table = torch.rand(10, 2), torch.zeros(10, dtype=torch.long), torch.zeros(25, 8, 4)
+    prototypes = PrototypeActions.grid_directions().prototypes
+    with pytest.raises(TypeError, match="DDPGLoss or TD3Loss"):
+        clone_teacher_policy(torch.nn.Linear(2, 2), obs, cells, table, prototypes)
+    with pytest.raises(TypeError, match="teacher_table"):
+        clone_teacher_policy(student.loss, obs, cells, table[..., 0], prototypes)
+    for bad in (prototypes[:3], prototypes.long(), prototypes[:, 0], prototypes * float("nan")):
+        with pytest.raises(ValueError, match=r"prototypes must be a finite float tensor \[4, \*action_shape\]"):
+            clone_teacher_policy(student.loss, obs, cells, table, bad)
+    with pytest.raises(ValueError, match=r"actor's 'action' has shape \[2\] per state, the prototypes \[3\]"):
+        clone_teacher_policy(student.loss, obs, cells, table, torch.zeros(4, 3), steps=1)
+    with pytest.raises(ValueError, match=r"abstract_state must lie in \[0, 25\)"):
+        clone_teacher_policy(student.loss, obs, cells + 25, table, prototypes)
+    with pytest.raises(ValueError, match="actor reads"):
+        clone_teacher_policy(student.loss, obs, cells, table, prototypes, onehot_key="task_flags")
+
+
 def critic_parameters(loss):
     params = loss.qvalue_network_params if hasattr(loss, "qvalue_network") else loss.value_network_params
     return list(params.values(True, True))
@@ -187,3 +240,29 @@ def test_bad_inputs_are_refused():
         fit_actor_prior(student.loss, obs, cells - 1, 8)
     with pytest.raises(ValueError, match="actor reads"):
         fit_actor_prior(student.loss, obs, cells, 8, onehot_key="task_flags")
+
+
+def test_the_lifted_start_clones_or_ascends_as_the_config_says(monkeypatch):
+    from torchrl_automaton.trainers.algorithms import ddpg
+    from torchrl_automaton.trainers.registry import TeacherStart
+
+    calls = []  # the fits themselves are tested above; here which ones the start runs, with what
+    monkeypatch.setattr(ddpg, "fit_critic_prior", lambda *a, **k: calls.append(("critic", k)) or 0.01)
+    monkeypatch.setattr(ddpg, "fit_actor_prior", lambda *a, **k: calls.append(("ascent", k)) or 0.5)
+    monkeypatch.setattr(ddpg, "clone_teacher_policy", lambda *a, **k: calls.append(("clone", a[4])) or 0.02)
+    observation, cells = dataset_states(500)
+    phi_a = PrototypeActions.grid_directions()
+    start = TeacherStart(table=directional_table(), automaton_q=None, state_abstraction=None, action_abstraction=phi_a,
+                         observation=observation, cells=cells, seed=3, actor_start="clone")
+    student, env = agent("td3")
+    assert ddpg.lifted_start(student, start, env) == {"critic_prior": {"mse": 0.01, "states": 500,
+                                                                      "actor_clone_mse": 0.02}}
+    assert [c[0] for c in calls] == ["critic", "clone"] and calls[1][1] is phi_a.prototypes
+    assert calls[0][1]["action_abstraction"] is phi_a and calls[0][1]["seed"] == 3
+    calls.clear()
+    figures = ddpg.lifted_start(student, dataclasses.replace(start, actor_start="ascent"), env)
+    assert figures == {"critic_prior": {"mse": 0.01, "states": 500, "actor_q": 0.5}}
+    assert [c[0] for c in calls] == ["critic", "ascent"]
+    sector = dataclasses.replace(start, action_abstraction=lambda a: phi_a(a))  # a φ_a without prototypes
+    with pytest.raises(ValueError, match="actor_start='clone' needs prototype actions"):
+        ddpg.lifted_start(student, sector, env)

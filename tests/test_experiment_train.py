@@ -198,16 +198,26 @@ def test_baselines_skip_the_stages_they_do_not_need(tmp_path):
         (tmp_path / "half" / "summary.json").read_text())
 
 
-def test_td3_student_starts_from_the_teachers_critic_prior(tmp_path):
+@pytest.mark.parametrize("transfer", ["lifted", "paper"])
+def test_td3_student_starts_from_the_teachers_critic_prior(tmp_path, transfer):
+    # conf/env_algo/dungeon_quest_continuous_td3.yaml: lifted reads a 10×10 φ_s and clones the
+    # teacher's actions into the actor; the paper's transfer keeps 5×5 and the actor greedy on the critic
     out = tmp_path / "td3"
-    run("env=dungeon_quest_continuous", "algo=td3", "dataset.episodes=300", "env.teacher_frames=1024",
-        "env.frames.td3=1024", "algo.init_random_frames=512", "progress=false", f"hydra.run.dir={out}")
+    run("env=dungeon_quest_continuous", "algo=td3", f"transfer={transfer}", "dataset.episodes=300",
+        "env.teacher_frames=1024", "env.frames.td3=1024", "algo.init_random_frames=512", "progress=false",
+        f"hydra.run.dir={out}")
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["critic_prior"]["states"] == summary["dataset"]["steps"]
-    assert 0.0 <= summary["critic_prior"]["mse"] < 0.05
-    assert isinstance(summary["critic_prior"]["actor_q"], float)
+    prior = summary["critic_prior"]
+    assert prior["states"] == summary["dataset"]["steps"]
+    assert 0.0 <= prior["mse"] < 0.05
+    if transfer == "lifted":
+        assert 0.0 <= prior["actor_clone_mse"] < 1.0 and "actor_q" not in prior
+    else:
+        assert isinstance(prior["actor_q"], float) and "actor_clone_mse" not in prior
     teacher = TeacherFile.load(out / "teacher.pt")
-    assert teacher.table.shape == (25, summary["dfa"]["states"], 4)  # 5×5 cells × ω × 4 directions
+    cells = 100 if transfer == "lifted" else 25
+    assert teacher.table.shape == (cells, summary["dfa"]["states"], 4)  # cells × ω × 4 directions
+    assert summary["config"]["algo"]["actor_start"] == ("clone" if transfer == "lifted" else "ascent")
     assert summary["student"]["frames"] == 1024
 
 

@@ -272,3 +272,27 @@ def test_tables_do_not_depend_on_the_order_of_the_sweep_paths(tmp_path):
         texts.append((tmp_path / f"{order}.md").read_text())
     assert "| qlearning | no_distill | 3 | 10 |" in texts[0]
     assert texts[0] == texts[1] == texts[2]
+
+
+def test_method_names_say_a_continuous_students_grid_and_actor_start():
+    # conf/env_algo/dungeon_quest_continuous_td3.yaml: the state-level transfers read a 10×10 φ_s
+    # and clone the actor; the paper's keeps 5×5 and the actor greedy on the critic
+    base = {"baseline": "automaton", "distill": True, "dfa_source": "learned", "teacher_method": "planning",
+            "reward": {"shaping": True}, "transfer": "lifted",
+            "env": {"name": "dungeon_quest_continuous", "surrogate_source": "student_abstracted",
+                    "grid_shape": [10, 10]},
+            "algo": {"algo": "td3", "actor_penalty": 0.01, "actor_penalty_margin": 1.5, "actor_start": "clone"}}
+    assert report.method_name(base) == "lifted (planned teacher)"
+    before = {**base, "env": {**base["env"], "grid_shape": [5, 5]},
+              "algo": {k: v for k, v in base["algo"].items() if k != "actor_start"}}  # the runs before 2026-12-21
+    assert report.method_name(before) == "lifted (planned teacher, φ_s 5×5, actor greedy on the critic)"
+    paper = {**before, "transfer": "paper"}
+    assert report.method_name(paper) == "distill (planned teacher)"
+    assert report.method_name({**paper, "algo": base["algo"]}) == "distill (planned teacher, actor cloned)"
+    assert report.method_name({**paper, "distill_init": False, "algo": base["algo"]}) == \
+        "distill (planned teacher, no prior)"  # no prior: no actor start to name
+    # advice has no actor start, only the grid
+    assert report.method_name({**before, "transfer": "advice"}) == "advice (planned teacher, φ_s 5×5)"
+    # DDPG keeps the paper's grid and the actor greedy on the critic in every transfer
+    ddpg = {**before, "algo": {"algo": "ddpg", "actor_penalty": 0.01}}
+    assert report.method_name(ddpg) == "lifted (planned teacher)"

@@ -126,6 +126,10 @@ def test_actor_penalty_adds_the_squared_pre_activation_when_the_actor_updates():
     for bad in (-0.1, float("inf"), float("nan")):
         with pytest.raises(ValueError, match="actor_penalty_margin"):
             TD3Config(target_update="soft", actor_penalty_margin=bad).validate()
+    for bad in ("greedy", "", None):
+        with pytest.raises(ValueError, match="TD3Config.actor_start must be 'ascent' or 'clone'"):
+            TD3Config(target_update="soft", actor_start=bad).validate()
+    assert DDPGConfig(target_update="soft", actor_start="clone").validate().actor_start == "clone"
 
 
 # ---------------------------------------------------------------- determinism

@@ -5,13 +5,15 @@ TorchRL loss's TD target with it; ``DistillationDQNLoss`` / ``DistillationDDPGLo
 ``DistillationTD3Loss`` are TorchRL's losses with that estimator installed. The student starts
 from prior knowledge: a tabular one from ``Q_avg`` (``init_table_from_automaton_q``), a DDPG/TD3
 critic from the teacher's lifted table (``fit_critic_prior``) and its actor greedy on that
-critic (``fit_actor_prior``), a DQN network from the same table (``fit_q_prior``). The lifted
+critic (``fit_actor_prior``) or regressed onto the teacher's greedy moves
+(``clone_teacher_policy``), a DQN network from the same table (``fit_q_prior``). The lifted
 start puts the teacher's table through φ_s into a tabular student (``lift_teacher_table``).
 The planned teacher solves surrogate ⊗ DFA by ``value_iteration``. See ``docs/distillation.md``.
 """
 
 from torchrl_automaton.objectives.automaton_q import AutomatonQ
 from torchrl_automaton.objectives.critic_prior import (
+    clone_teacher_policy,
     fit_actor_prior,
     fit_critic_prior,
     fit_q_prior,
@@ -33,6 +35,7 @@ __all__ = [
     "DistillationDQNLoss",
     "DistillationEstimator",
     "DistillationTD3Loss",
+    "clone_teacher_policy",
     "fit_actor_prior",
     "fit_critic_prior",
     "fit_q_prior",

@@ -13,8 +13,9 @@ states ``s`` of the offline dataset (the data ``φ_s`` and the surrogate were bu
 abstract state weighs the same), every automaton state ω and uniform random actions, then
 copies the result into the target critics. :func:`fit_actor_prior` then ascends the actor on
 that critic, so that the student starts by acting as the lifted teacher would rather than
-standing still where the critic's fit is flat. Measured on continuous Dungeon Quest in
-``docs/training.md``. :func:`fit_q_prior` is the discrete-action counterpart for a DQN
+standing still where the critic's fit is flat; :func:`clone_teacher_policy` instead regresses
+the actor onto the teacher's greedy moves, so that it starts by executing the teacher. Measured
+on continuous Dungeon Quest in ``docs/training.md``. :func:`fit_q_prior` is the discrete-action counterpart for a DQN
 network: every action's output regressed onto the lifted table at once.
 """
 
@@ -27,7 +28,7 @@ from tensordict import TensorDict
 from torchrl.data import Bounded
 from torchrl.objectives import DDPGLoss, DQNLoss, TD3Loss
 
-__all__ = ["fit_actor_prior", "fit_critic_prior", "fit_q_prior", "teacher_state_values"]
+__all__ = ["clone_teacher_policy", "fit_actor_prior", "fit_critic_prior", "fit_q_prior", "teacher_state_values"]
 
 
 def teacher_state_values(table: torch.Tensor | torch.nn.Module) -> torch.Tensor:
@@ -337,6 +338,100 @@ def fit_actor_prior(
     if target is not None:
         _copy_into(target, params)
     return float(value.detach())
+
+
+def clone_teacher_policy(
+    loss: DDPGLoss | TD3Loss,
+    observation: torch.Tensor,
+    abstract_state: torch.Tensor,
+    teacher_table: torch.Tensor,
+    prototypes: torch.Tensor,
+    *,
+    steps: int = 3000,
+    batch_size: int = 256,
+    lr: float = 1e-3,
+    seed: int = 0,
+    observation_key: str = "observation",
+    onehot_key: str = "automaton_onehot",
+    action_key: str = "action",
+) -> float:
+    """Regress the actor of ``loss`` onto the teacher's greedy actions; returns the final MSE.
+
+    The alternative to :func:`fit_actor_prior`: the actor starts by *executing* the teacher's
+    policy, ``π(s, ω) ≈ prototypes[argmax_â Q_T(φ_s(s), ω, â)]``, rather than by ascending a
+    critic whose fit is noisier than the teacher's value differences inside an automaton state
+    (on continuous Dungeon Quest they are about 0.01 per cell, the critic's fit error about 0.04;
+    ``docs/training.md``). Each batch draws dataset states balanced over abstract states and ω
+    uniformly, as the critic's fit does; the result is copied into the target actor.
+
+    Args:
+        loss: the student's ``DDPGLoss``/``TD3Loss`` (or a ``Distillation*Loss``).
+        observation, abstract_state: the dataset states, as for :func:`fit_critic_prior`.
+        teacher_table: the teacher's float ``[S, Q, A]`` table.
+        prototypes: float ``[A, *action_shape]``, the student action of each abstract action
+            (``PrototypeActions.prototypes``); it must lie in the actor's action box.
+        steps, batch_size, lr, seed: Adam on the MSE between ``π(s, ω)`` and the teacher's action.
+        observation_key, onehot_key, action_key: the actor's input and output entries.
+
+    Example:
+        >>> import torch
+        >>> from torchrl.data import Bounded
+        >>> from torchrl.modules import MLP, TanhModule, ValueOperator
+        >>> from tensordict.nn import TensorDictModule, TensorDictSequential
+        >>> from torchrl.objectives import TD3Loss
+        >>> class Cat(torch.nn.Module):
+        ...     def __init__(self, out):
+        ...         super().__init__(); self.mlp = MLP(out_features=out, num_cells=[32])
+        ...     def forward(self, *xs):
+        ...         return self.mlp(torch.cat(xs, -1))
+        >>> _ = torch.manual_seed(0)
+        >>> spec = Bounded(-1.0, 1.0, shape=(2,))
+        >>> actor = TensorDictSequential(TensorDictModule(Cat(2), ["observation", "automaton_onehot"], ["param"]),
+        ...                              TanhModule(["param"], ["action"], spec=spec))
+        >>> critic = ValueOperator(Cat(1), in_keys=["observation", "automaton_onehot", "action"])
+        >>> fake = TensorDict({"observation": torch.zeros(1, 2), "automaton_onehot": torch.zeros(1, 2)}, [1])
+        >>> _ = critic(actor(fake))
+        >>> loss = TD3Loss(actor, critic, action_spec=spec)
+        >>> table = torch.tensor([[[0.0, 1.0], [1.0, 0.0]]])     # 1 cell; ω=0 prefers action 1, ω=1 action 0
+        >>> prototypes = torch.tensor([[-0.8, 0.0], [0.8, 0.0]])  # action 0 goes left, 1 right
+        >>> observation, cells = torch.rand(8, 2), torch.zeros(8, dtype=torch.long)
+        >>> clone_teacher_policy(loss, observation, cells, table, prototypes, steps=300) < 0.01
+        True
+        >>> probe = TensorDict({"observation": observation[:2], "automaton_onehot": torch.eye(2)}, [2])
+        >>> with loss.actor_network_params.to_module(loss.actor_network):
+        ...     loss.actor_network(probe)["action"][:, 0].sign().tolist()
+        [1.0, -1.0]
+    """
+    _critics(loss)  # the same losses as fit_critic_prior
+    actor = loss.actor_network
+    if not isinstance(teacher_table, torch.Tensor) or not teacher_table.is_floating_point() or teacher_table.ndim != 3:
+        raise TypeError("teacher_table must be a float tensor [num_abstract_states, num_automaton_states, "
+                        f"num_abstract_actions], got {getattr(teacher_table, 'shape', type(teacher_table).__name__)}")
+    if not isinstance(prototypes, torch.Tensor) or not prototypes.is_floating_point() or prototypes.ndim < 2 or \
+            prototypes.shape[0] != teacher_table.shape[2] or not bool(torch.isfinite(prototypes).all()):
+        raise ValueError(f"prototypes must be a finite float tensor [{teacher_table.shape[2]}, *action_shape] (one "
+                         f"student action per abstract action of teacher_table), got "
+                         f"{getattr(prototypes, 'shape', type(prototypes).__name__)}")
+    _check_states(observation, abstract_state, teacher_table.shape[0])
+    _check_regression(steps, batch_size)
+    _check_reads(actor, {observation_key, onehot_key}, "actor")
+    greedy = teacher_table.detach().argmax(-1)  # [S, Q]
+    params, target = loss.actor_network_params, getattr(loss, "target_actor_network_params", None)
+    optimizer = torch.optim.Adam(list(params.values(True, True)), lr=lr)
+    for rows, omega, batch, _ in _state_batches(observation, abstract_state, teacher_table.shape[1], batch_size,
+                                                steps, seed, observation_key, onehot_key):
+        with params.to_module(actor):
+            action = actor(batch).get(action_key)
+        if action.shape[1:] != prototypes.shape[1:]:
+            raise ValueError(f"the actor's {action_key!r} has shape {list(action.shape[1:])} per state, the "
+                             f"prototypes {list(prototypes.shape[1:])}")
+        error = (action - prototypes[greedy[abstract_state[rows], omega]]).pow(2).mean()
+        optimizer.zero_grad()
+        error.backward()
+        optimizer.step()
+    if target is not None:
+        _copy_into(target, params)
+    return float(error.detach())
 
 
 def fit_q_prior(

@@ -341,4 +341,4 @@ def _teacher_start(cfg: Config, spec, teacher: TeacherFile, surrogate: Surrogate
         cells = phi_s(positions)
     return TeacherStart(table=teacher.table, automaton_q=teacher.automaton_q, state_abstraction=phi_s,
                         action_abstraction=model.action_abstraction(), observation=observation, cells=cells,
-                        seed=cfg.seed)
+                        seed=cfg.seed, actor_start=cfg.algo.get("actor_start", "ascent"))

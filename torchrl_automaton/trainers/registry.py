@@ -34,7 +34,8 @@ class TeacherStart:
     """What a student's start from the teacher may read: the teacher's table
     ``Q_T[ŝ, ω, a]`` and its ``AutomatonQ``, the surrogate's abstractions φ_s (and φ_a), and, for
     a network student, the dataset's student states as the env observes them
-    (``observation``) with their abstract states (``cells``)."""
+    (``observation``) with their abstract states (``cells``); ``actor_start``: how an
+    actor-critic student's actor begins (``ActorCriticConfig.actor_start``)."""
 
     table: Any
     automaton_q: Any
@@ -43,6 +44,7 @@ class TeacherStart:
     observation: Any = None
     cells: Any = None
     seed: int = 0
+    actor_start: str = "ascent"
 
 
 @dataclass(frozen=True)

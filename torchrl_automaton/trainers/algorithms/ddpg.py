@@ -14,7 +14,12 @@ from torchrl.envs import EnvBase
 from torchrl.modules import AdditiveGaussianModule, OrnsteinUhlenbeckProcessModule, TanhModule, ValueOperator
 from torchrl.objectives import DDPGLoss, LossModule
 
-from torchrl_automaton.objectives import DistillationDDPGLoss, fit_actor_prior, fit_critic_prior
+from torchrl_automaton.objectives import (
+    DistillationDDPGLoss,
+    clone_teacher_policy,
+    fit_actor_prior,
+    fit_critic_prior,
+)
 from torchrl_automaton.trainers.builders import Agent, ConcatMLP, make_loss, target_updater
 from torchrl_automaton.trainers.config import TrainConfig, check_fields, check_hidden
 from torchrl_automaton.trainers.registry import Algorithm, TeacherStart, register_algorithm
@@ -38,6 +43,12 @@ class ActorCriticConfig(TrainConfig):
         actor_penalty_margin: the pre-tanh magnitude the penalty leaves free: it is on
             ``max(|u| − margin, 0)²``, so with a margin a weak action is not pulled towards zero,
             only a saturating one back (0: on ``u²``).
+        actor_start: how the actor of a student that starts from the teacher begins:
+            ``"ascent"`` on the critic fitted to the teacher's lifted table
+            (:func:`~torchrl_automaton.objectives.fit_actor_prior`) or ``"clone"``, regressed onto
+            the teacher's greedy actions through the prototype actions of φ_a
+            (:func:`~torchrl_automaton.objectives.clone_teacher_policy`). The critic is fitted
+            to the lifted table either way.
     """
 
     hidden: tuple[int, ...] = field(default_factory=lambda: (64, 64))
@@ -48,6 +59,7 @@ class ActorCriticConfig(TrainConfig):
     ou_theta: float = 0.15
     actor_penalty: float = 0.0
     actor_penalty_margin: float = 0.0
+    actor_start: str = "ascent"
 
     def validate(self) -> ActorCriticConfig:
         super().validate()
@@ -65,6 +77,8 @@ class ActorCriticConfig(TrainConfig):
         if not (self.actor_penalty_margin >= 0 and math.isfinite(self.actor_penalty_margin)):
             raise ValueError(f"{name}.actor_penalty_margin must be a finite number >= 0, got "
                              f"{self.actor_penalty_margin}")
+        if self.actor_start not in ("ascent", "clone"):
+            raise ValueError(f"{name}.actor_start must be 'ascent' or 'clone', got {self.actor_start!r}")
         if not self.ou_theta > 0:
             raise ValueError(f"{name}.ou_theta must be > 0, got {self.ou_theta}")
         if self.noise == "ou" and not self.noise_sigma_init > 0:
@@ -126,14 +140,25 @@ def build(env: EnvBase, cfg: DDPGConfig, in_keys: Sequence[str], observation_spe
 
 def lifted_start(agent: Agent, start: TeacherStart, env) -> dict:
     """The critic fitted to the teacher's table lifted through φ_s and φ_a, and the actor
-    greedy on that critic."""
+    greedy on that critic (``actor_start="ascent"``) or cloned from the teacher's greedy
+    actions (``"clone"``)."""
     mse = fit_critic_prior(agent.loss, start.observation, start.cells, start.table, env.action_spec_unbatched,
                            action_abstraction=start.action_abstraction, seed=start.seed)
+    figures = {"mse": round(mse, 6), "states": start.observation.shape[0]}
+    if start.actor_start == "clone":
+        prototypes = getattr(start.action_abstraction, "prototypes", None)
+        if prototypes is None:
+            raise ValueError("actor_start='clone' needs prototype actions (the surrogate's φ_a a PrototypeActions), "
+                             f"got {type(start.action_abstraction).__name__}")
+        clone_mse = clone_teacher_policy(agent.loss, start.observation, start.cells, start.table, prototypes,
+                                         seed=start.seed)
+        print(f"[student] critic prior fitted to the teacher's lifted table (MSE {mse:.2g}); actor cloned from the "
+              f"teacher's greedy actions (MSE {clone_mse:.2g})")
+        return {"critic_prior": figures | {"actor_clone_mse": round(clone_mse, 6)}}
     actor_q = fit_actor_prior(agent.loss, start.observation, start.cells, start.table.shape[1], seed=start.seed)
     print(f"[student] critic prior fitted to the teacher's lifted table (MSE {mse:.2g}); actor greedy on it "
           f"(mean Q {actor_q:.3f})")
-    return {"critic_prior": {"mse": round(mse, 6), "states": start.observation.shape[0],
-                             "actor_q": round(actor_q, 4)}}
+    return {"critic_prior": figures | {"actor_q": round(actor_q, 4)}}
 
 
 register_algorithm(Algorithm(name="ddpg", config=DDPGConfig, discrete=False, tabular=False, build=build,

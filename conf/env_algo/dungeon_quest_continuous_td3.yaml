@@ -1,0 +1,11 @@
+# @package _global_
+# Continuous Dungeon Quest with the TD3 student (train.yaml picks this file for
+# env=dungeon_quest_continuous algo=td3). The state-level transfers read a 10×10 φ_s, whose cells
+# are centred on the item discs, and the actor starts by executing the teacher's greedy moves;
+# on the paper's 5×5 φ_s a cell cannot say where its disc is, and an actor greedy on the fitted
+# critic followed the fit's noise (docs/training.md, "TD3: an actor that executes the teacher").
+# transfer=paper keeps the paper's 5×5 φ_s and the actor greedy on the critic.
+env:
+  grid_shape: ${per_transfer:${transfer},[5,5],[10,10]}
+algo:
+  actor_start: ${per_transfer:${transfer},ascent,clone}
