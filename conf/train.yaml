@@ -5,8 +5,8 @@ defaults:
   - train_schema
   - env: officeworld
   - algo: dqn
-  - optional env_algo: ${env}_${algo}   # conf/env_algo/<env>_<algo>.yaml: what one pair needs
   - _self_
+  - optional env_algo: ${env}_${algo}   # conf/env_algo/<env>_<algo>.yaml: what one pair needs (over this file too)
 
 seed: 0
 seeds: null               # e.g. '[0,1,2]': these seeds in one process, each into seed<N>/ under the run dir (tabular students train as one batch)
@@ -16,6 +16,9 @@ transfer: lifted           # lifted (the teacher's table through φ_s as the stu
 # ε at the start of a discrete student that starts from the teacher's values (null: algo.eps_init):
 # the state-level transfers start at algo.eps_end, the paper's at algo.eps_init
 transfer_epsilon: ${per_transfer:${transfer},null,${oc.select:algo.eps_end,null}}
+# uniform-random frames before the first update of a student that starts from the teacher (null:
+# algo.init_random_frames); conf/env_algo/dungeon_quest_continuous_td3.yaml sets 0 for the state-level transfers
+transfer_random_frames: null
 student_reward: product   # product (the DFA product reward: reward.*) | env (the env's own reward, ω in the state; transfer=paper)
 distill_rho: 0.99         # transfer=paper: β = ρ^η, the teacher's weight decays with the student's visits of (ω, σ)
 distill_rho_per: sample   # transfer=paper: ρ decays β per sampled replay entry (the reference's) | visit (per env frame: ρ^(1/samples per frame) per sample)

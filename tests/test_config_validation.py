@@ -24,6 +24,7 @@ from torchrl_automaton.transforms import ProductReward
     (("algo.q_init=inf",), "algo: QLearningConfig.q_init must be finite"),
     (("teacher.lr=inf",), "teacher: QLearningConfig.lr must be finite"),
     (("teacher.algo=dqn",), "teacher.algo must be 'qlearning'"),
+    (("transfer_random_frames=-1",), "transfer_random_frames must be null or an int >= 0"),
     (("seed=-1",), "seed must be an int >= 0"),
     (("seed=4294967296",), "seed must be at most"),
     (("dataset.episodes=0",), "dataset.episodes must be an int >= 1"),

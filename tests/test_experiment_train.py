@@ -22,6 +22,7 @@ from torchrl_automaton.automata import DFA
 from torchrl_automaton.data import OfflineDataset
 from torchrl_automaton.objectives import AutomatonQ
 from torchrl_automaton.pipeline import code_version, curve_figures, digest, make_logger
+from torchrl_automaton.pipeline.artifacts import Student
 from torchrl_automaton.pipeline.config import Config, check, run_identity, same_run
 from torchrl_automaton.pipeline.run import schema_defaults
 from torchrl_automaton.surrogate import TransitionModel, success_probability
@@ -218,6 +219,9 @@ def test_td3_student_starts_from_the_teachers_critic_prior(tmp_path, transfer):
     cells = 100 if transfer == "lifted" else 25
     assert teacher.table.shape == (cells, summary["dfa"]["states"], 4)  # cells × ω × 4 directions
     assert summary["config"]["algo"]["actor_start"] == ("clone" if transfer == "lifted" else "ascent")
+    # the cloned start takes no uniform-random frames (transfer_random_frames=0); the paper's keeps algo's
+    assert Student.load(out).config["init_random_frames"] == (0 if transfer == "lifted" else 512)
+    assert summary["config"]["algo"]["init_random_frames"] == 512
     assert summary["student"]["frames"] == 1024
 
 

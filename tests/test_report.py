@@ -281,11 +281,17 @@ def test_method_names_say_a_continuous_students_grid_and_actor_start():
             "reward": {"shaping": True}, "transfer": "lifted",
             "env": {"name": "dungeon_quest_continuous", "surrogate_source": "student_abstracted",
                     "grid_shape": [10, 10]},
-            "algo": {"algo": "td3", "actor_penalty": 0.01, "actor_penalty_margin": 1.5, "actor_start": "clone"}}
+            "algo": {"algo": "td3", "actor_penalty": 0.01, "actor_penalty_margin": 1.5, "actor_start": "clone",
+                     "init_random_frames": 5000},
+            "transfer_random_frames": 0}
     assert report.method_name(base) == "lifted (planned teacher)"
-    before = {**base, "env": {**base["env"], "grid_shape": [5, 5]},
+    # a start from the teacher spent on algo.init_random_frames of uniform actions first (null)
+    assert report.method_name({**base, "transfer_random_frames": None}) == \
+        "lifted (planned teacher, 5,000 random frames)"
+    before = {**base, "env": {**base["env"], "grid_shape": [5, 5]}, "transfer_random_frames": None,
               "algo": {k: v for k, v in base["algo"].items() if k != "actor_start"}}  # the runs before 2026-12-21
-    assert report.method_name(before) == "lifted (planned teacher, φ_s 5×5, actor greedy on the critic)"
+    assert report.method_name(before) == \
+        "lifted (planned teacher, φ_s 5×5, actor greedy on the critic, 5,000 random frames)"
     paper = {**before, "transfer": "paper"}
     assert report.method_name(paper) == "distill (planned teacher)"
     assert report.method_name({**paper, "algo": base["algo"]}) == "distill (planned teacher, actor cloned)"

@@ -4,7 +4,10 @@
 # are centred on the item discs, and the actor starts by executing the teacher's greedy moves;
 # on the paper's 5×5 φ_s a cell cannot say where its disc is, and an actor greedy on the fitted
 # critic followed the fit's noise (docs/training.md, "TD3: an actor that executes the teacher").
-# transfer=paper keeps the paper's 5×5 φ_s and the actor greedy on the critic.
+# Such an actor's start is not spent on uniform-random actions first: with 5,000 of them the
+# greedy success fell to 0% at 7 of the 10 evaluations at 15k and 30k frames, with none at 3.
+# transfer=paper keeps the paper's 5×5 φ_s, the actor greedy on the critic and the random frames.
+transfer_random_frames: ${per_transfer:${transfer},null,0}
 env:
   grid_shape: ${per_transfer:${transfer},[5,5],[10,10]}
 algo:

@@ -135,6 +135,7 @@ class Config:
     transfer: str = "paper"
     student_reward: str = "product"
     transfer_epsilon: float | None = None
+    transfer_random_frames: int | None = None
     teacher_method: str = "qlearning"
     teacher_gap_warning: float = 0.01
     dataset: DatasetConfig = field(default_factory=DatasetConfig)
@@ -262,6 +263,10 @@ def check(cfg: Config, env_group: str | None = None, overrides: Sequence[str] = 
         # ε anneals from the start down to algo.eps_end; it never rises
         raise ValueError(f"transfer_epsilon ({cfg.transfer_epsilon}) must be at least algo.eps_end "
                          f"({cfg.algo.eps_end}): ε anneals down from it")
+    if cfg.transfer_random_frames is not None and (isinstance(cfg.transfer_random_frames, bool) or
+                                                   not isinstance(cfg.transfer_random_frames, int) or
+                                                   cfg.transfer_random_frames < 0):
+        raise ValueError(f"transfer_random_frames must be null or an int >= 0, got {cfg.transfer_random_frames!r}")
     if cfg.distill and cfg.transfer != "paper":
         paper_only = [k for k in override_keys(overrides) if k in ("distill_rho", "distill_rho_per", "distill_init")]
         if paper_only:
@@ -405,7 +410,8 @@ def run_identity(config: Any) -> Any:
         config = {**config, "reward": moved, "env": {k: v for k, v in config["env"].items()
                                                       if k not in REWARD_KEYS_BEFORE}}
     teacherless = config.get("distill") is False
-    skip = {"teacher_method", "transfer", "transfer_epsilon", "teacher", "surrogate"} if teacherless else set()
+    skip = ({"teacher_method", "transfer", "transfer_epsilon", "transfer_random_frames", "teacher", "surrogate"}
+            if teacherless else set())
     skip_env = {"frames"} | ({"surrogate_source", "factor", "grid_shape", "teacher_frames", "teacher_lr"}
                              if teacherless else set())
     if config["env"].get("factory") is None:  # a built-in domain: the same run as before env.factory existed

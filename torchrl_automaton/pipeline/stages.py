@@ -290,8 +290,11 @@ def _student_setup(cfg: Config, dfa: DFA | None, teacher: TeacherFile | None, su
         raise ValueError(f"a {spec.name} student's start from the teacher is fitted on the dataset's states: pass "
                          "the collected dataset")
     trainer_baseline = {"automaton": "distill" if paper else "no_distill"}.get(cfg.baseline, cfg.baseline)
-    # A student that starts from the teacher's values may explore less (transfer_epsilon).
+    # A student that starts from the teacher's values may explore less (transfer_epsilon) and
+    # need not begin with uniform-random actions (transfer_random_frames).
     exploration = {"eps_init": cfg.transfer_epsilon} if prior and cfg.transfer_epsilon is not None else {}
+    if prior and cfg.transfer_random_frames is not None:
+        exploration["init_random_frames"] = cfg.transfer_random_frames
     student_cfg = dataclasses.replace(OmegaConf.to_object(cfg.algo), baseline=trainer_baseline, seed=cfg.seed,
                                       progress=cfg.progress, **exploration)
     figures: dict[str, dict[str, float]] = {}
