@@ -193,10 +193,12 @@ def method_name(config: dict) -> str:
                 variants.append({"ascent": "actor greedy on the critic", "clone": "actor cloned"}[actor_start])
         # a student with a start from the teacher: its uniform-random frames where they are not
         # today's (runs before 2026-12-21: algo.init_random_frames)
-        random_frames = config.get("transfer_random_frames")
-        if today is not None and has_actor_start and random_frames != today.get("transfer_random_frames"):
-            frames = config["algo"].get("init_random_frames", 0) if random_frames is None else random_frames
-            variants.append(f"{frames:,} random frames")
+        def random_frames(node) -> int:  # what the student took: transfer_random_frames, else algo's
+            given = node.get("transfer_random_frames")
+            return node["algo"].get("init_random_frames", 0) if given is None else given
+
+        if today is not None and has_actor_start and random_frames(config) != random_frames(today):
+            variants.append(f"{random_frames(config):,} random frames")
         # the starting ε of a student with a start from the teacher (advice has none) where it is
         # not today's default for this transfer: the run's own algo.eps_end for a state-level one
         epsilon = config.get("transfer_epsilon")

@@ -63,6 +63,17 @@ def test_an_abstraction_option_the_env_ignores_is_refused(env, override, message
     check(cfg, env_group=env)  # the same values left at the env's defaults pass
 
 
+@pytest.mark.parametrize("overrides", [("distill=false",), ("transfer=advice",),
+                                       ("transfer=paper", "distill_init=false")])
+def test_random_frames_for_a_start_from_the_teacher_are_refused_without_one(overrides):
+    given = "transfer_random_frames=0"
+    cfg = compose("env=dungeon_quest_continuous", "algo=td3", *overrides, given)
+    with pytest.raises(ValueError, match="transfer_random_frames sets the random frames of a student that starts"):
+        check(cfg, overrides=[*overrides, given])
+    check(cfg, overrides=list(overrides))  # the env_algo file's value, not the user's, passes
+    check(compose("env=dungeon_quest_continuous", "algo=td3", given), overrides=[given])  # lifted: a start
+
+
 def test_a_budget_the_collector_rounds_up_is_stated():
     cfg = compose(*TINY, "env.frames.qlearning=2000")
     with pytest.warns(UserWarning, match="algo.total_frames=2000 is not a multiple of algo.frames_per_batch=64: "

@@ -161,7 +161,10 @@ def test_clone_refuses_bad_inputs():
         clone_teacher_policy(torch.nn.Linear(2, 2), obs, cells, table, prototypes)
     with pytest.raises(TypeError, match="teacher_table"):
         clone_teacher_policy(student.loss, obs, cells, table[..., 0], prototypes)
-    for bad in (prototypes[:3], prototypes.long(), prototypes[:, 0], prototypes * float("nan")):
+    for bad in (prototypes.long(), prototypes.tolist()):
+        with pytest.raises(TypeError, match=r"prototypes must be a float tensor \[4, \*action_shape\]"):
+            clone_teacher_policy(student.loss, obs, cells, table, bad)
+    for bad in (prototypes[:3], prototypes[:, 0], prototypes * float("nan")):
         with pytest.raises(ValueError, match=r"prototypes must be a finite float tensor \[4, \*action_shape\]"):
             clone_teacher_policy(student.loss, obs, cells, table, bad)
     with pytest.raises(ValueError, match=r"actor's 'action' has shape \[2\] per state, the prototypes \[3\]"):

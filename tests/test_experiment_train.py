@@ -188,6 +188,22 @@ def test_a_field_of_the_algorithms_own_node_left_at_its_default_matches_a_run_ma
     raised = {**current, "algo": {**current["algo"], "ou_theta": 0.3}}
     assert not same_run(run_identity(stored), run_identity(raised), defaults)
 
+
+def test_a_teacherless_td3_run_made_before_the_actor_start_is_the_same_run():
+    # conf/env_algo/dungeon_quest_continuous_td3.yaml gives today's (default: lifted) composition
+    # algo.actor_start=clone and transfer_random_frames=0, which a run without a teacher never reads
+    overrides = ("env=dungeon_quest_continuous", "algo=td3", "seed=0")
+    defaults = run_identity(json.loads(json.dumps(schema_defaults(compose("algo=td3")))))
+    for distill, baseline in ((False, "automaton"), (False, "crm"), (True, "automaton")):
+        current = OmegaConf.to_container(compose(*overrides, f"distill={distill}", f"baseline={baseline}"),
+                                         resolve=True)
+        assert current["algo"]["actor_start"] == "clone" and current["transfer_random_frames"] == 0
+        stored = {k: v for k, v in current.items() if k != "transfer_random_frames"}
+        stored["algo"] = {k: v for k, v in current["algo"].items() if k != "actor_start"}
+        stored["env"] = {**current["env"], "grid_shape": [5, 5]}
+        # with a teacher, the old start (5×5, actor greedy on the critic, random frames) is another run
+        assert same_run(run_identity(stored), run_identity(current), defaults) is (not distill)
+
 def test_baselines_skip_the_stages_they_do_not_need(tmp_path):
     run(*TINY, "baseline=qas", "distill=false", f"hydra.run.dir={tmp_path / 'qas'}")
     assert set(json.loads((tmp_path / "qas" / "timings.json").read_text())) == {"student"}

@@ -288,6 +288,8 @@ def test_method_names_say_a_continuous_students_grid_and_actor_start():
     # a start from the teacher spent on algo.init_random_frames of uniform actions first (null)
     assert report.method_name({**base, "transfer_random_frames": None}) == \
         "lifted (planned teacher, 5,000 random frames)"
+    no_random = {**base, "transfer_random_frames": None, "algo": {**base["algo"], "init_random_frames": 0}}
+    assert report.method_name(no_random) == "lifted (planned teacher)"  # the frames it took, however set
     before = {**base, "env": {**base["env"], "grid_shape": [5, 5]}, "transfer_random_frames": None,
               "algo": {k: v for k, v in base["algo"].items() if k != "actor_start"}}  # the runs before 2026-12-21
     assert report.method_name(before) == \
@@ -300,5 +302,5 @@ def test_method_names_say_a_continuous_students_grid_and_actor_start():
     # advice has no actor start, only the grid
     assert report.method_name({**before, "transfer": "advice"}) == "advice (planned teacher, φ_s 5×5)"
     # DDPG keeps the paper's grid and the actor greedy on the critic in every transfer
-    ddpg = {**before, "algo": {"algo": "ddpg", "actor_penalty": 0.01}}
+    ddpg = {**before, "algo": {"algo": "ddpg", "actor_penalty": 0.01, "init_random_frames": 5000}}
     assert report.method_name(ddpg) == "lifted (planned teacher)"

@@ -407,8 +407,11 @@ def clone_teacher_policy(
     if not isinstance(teacher_table, torch.Tensor) or not teacher_table.is_floating_point() or teacher_table.ndim != 3:
         raise TypeError("teacher_table must be a float tensor [num_abstract_states, num_automaton_states, "
                         f"num_abstract_actions], got {getattr(teacher_table, 'shape', type(teacher_table).__name__)}")
-    if not isinstance(prototypes, torch.Tensor) or not prototypes.is_floating_point() or prototypes.ndim < 2 or \
-            prototypes.shape[0] != teacher_table.shape[2] or not bool(torch.isfinite(prototypes).all()):
+    if not isinstance(prototypes, torch.Tensor) or not prototypes.is_floating_point():
+        raise TypeError(f"prototypes must be a float tensor [{teacher_table.shape[2]}, *action_shape], got "
+                        f"{getattr(prototypes, 'dtype', type(prototypes).__name__)}")
+    if prototypes.ndim < 2 or prototypes.shape[0] != teacher_table.shape[2] or \
+            not bool(torch.isfinite(prototypes).all()):
         raise ValueError(f"prototypes must be a finite float tensor [{teacher_table.shape[2]}, *action_shape] (one "
                          f"student action per abstract action of teacher_table), got "
                          f"{getattr(prototypes, 'shape', type(prototypes).__name__)}")

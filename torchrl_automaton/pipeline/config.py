@@ -267,6 +267,11 @@ def check(cfg: Config, env_group: str | None = None, overrides: Sequence[str] = 
                                                    not isinstance(cfg.transfer_random_frames, int) or
                                                    cfg.transfer_random_frames < 0):
         raise ValueError(f"transfer_random_frames must be null or an int >= 0, got {cfg.transfer_random_frames!r}")
+    if "transfer_random_frames" in override_keys(overrides) and cfg.transfer_random_frames is not None \
+            and not starts_from_teacher(cfg):
+        raise ValueError("transfer_random_frames sets the random frames of a student that starts from the teacher; "
+                         f"this run's does not (distill={cfg.distill}, transfer={cfg.transfer!r}): set "
+                         "algo.init_random_frames")
     if cfg.distill and cfg.transfer != "paper":
         paper_only = [k for k in override_keys(overrides) if k in ("distill_rho", "distill_rho_per", "distill_init")]
         if paper_only:
@@ -398,8 +403,9 @@ def run_identity(config: Any) -> Any:
     run's own is already resolved into ``algo.total_frames``; another algo's budget changes
     nothing here (a DQN budget raised once made a sweep redo finished tabular runs). Without
     distillation there is no surrogate and no teacher, so their settings (φ_s included) and the
-    transfer's change nothing either; nor does an unset ``env.factory`` (a built-in domain), nor, in the
-    ``algo`` and ``teacher`` nodes, a field of another algorithm. A config stored before the
+    transfer's change nothing either (nor ``algo.actor_start``); nor does an unset
+    ``env.factory`` (a built-in domain), nor, in the ``algo`` and ``teacher`` nodes, a field of
+    another algorithm. A config stored before the
     ``reward`` node existed has its coefficients moved there from ``env``."""
     if not isinstance(config, dict) or not isinstance(config.get("env"), dict):
         return config
@@ -424,6 +430,8 @@ def run_identity(config: Any) -> Any:
         if isinstance(identity.get(node), dict) and identity[node].get("algo") in registered_algorithms():
             own = {f.name for f in dataclasses.fields(algorithm(identity[node]["algo"]).config)}
             identity[node] = {k: v for k, v in identity[node].items() if k in own}
+    if teacherless and isinstance(identity.get("algo"), dict):  # no teacher to start the actor from
+        identity["algo"] = {k: v for k, v in identity["algo"].items() if k != "actor_start"}
     if config.get("teacher_method") == "planning" and isinstance(identity.get("teacher"), dict):
         # A planned teacher reads γ, its ε and frames of experience and its evaluation, not the
         # Q-learning teacher's training schedule (its update batch changed 1 → 64 on 2026-12-20).
