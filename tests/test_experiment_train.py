@@ -7,6 +7,7 @@ import csv
 import dataclasses
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -237,6 +238,10 @@ def test_td3_student_starts_from_the_teachers_critic_prior(tmp_path, transfer):
     assert summary["config"]["algo"]["actor_start"] == ("clone" if transfer == "lifted" else "ascent")
     # the cloned start takes no uniform-random frames (transfer_random_frames=0); the paper's keeps algo's
     assert Student.load(out).config["init_random_frames"] == (0 if transfer == "lifted" else 512)
+    # experiments/random_starts.py: the greedy student from random starts (docs/training.md)
+    shown = subprocess.run([sys.executable, str(ROOT / "experiments" / "random_starts.py"), str(out), "--starts", "4"],
+                           capture_output=True, text=True, check=True).stdout
+    assert re.fullmatch(rf"{re.escape(str(out))}: (0|25|50|75|100)% of 4 random starts\n", shown), shown
     assert summary["config"]["algo"]["init_random_frames"] == 512
     assert summary["student"]["frames"] == 1024
 
