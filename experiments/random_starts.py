@@ -18,12 +18,11 @@ import json
 from pathlib import Path
 
 import torch
-from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from torchrl_automaton.automata import DFA
 from torchrl_automaton.envs import make_env
 from torchrl_automaton.pipeline.artifacts import Student
-from torchrl_automaton.trainers import algorithm, build_agent, make_agent_env
+from torchrl_automaton.trainers import algorithm, build_agent, evaluate, make_agent_env
 
 
 def random_start_success(run: Path, starts: int = 100, seed: int = 7) -> float:
@@ -49,16 +48,7 @@ def random_start_success(run: Path, starts: int = 100, seed: int = 7) -> float:
                if not k.startswith("_value_estimator.")]
     if missing:
         raise ValueError(f"{run / 'student.pt'} lacks {missing[:4]}: not a student of this algorithm's networks")
-    td = env.reset()
-    success = torch.zeros(starts, dtype=torch.bool)
-    done = torch.zeros(starts, dtype=torch.bool)
-    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
-        while not bool(done.all()):
-            step = env.step(agent.policy(td))["next"]
-            success |= step["success"].view(-1) & ~done
-            done |= step["done"].view(-1)
-            td = step
-    return float(success.float().mean())
+    return evaluate(env, agent.policy)["success_rate"]  # one greedy episode per row, to the time limit
 
 
 def main() -> None:

@@ -106,6 +106,12 @@ def _check_states(observation, abstract_state, num_abstract_states: int | None =
         raise ValueError(f"abstract_state must lie in [0, {bound}), got values in [{low}, {high}]")
 
 
+def _check_teacher_table(teacher_table) -> None:
+    if not isinstance(teacher_table, torch.Tensor) or not teacher_table.is_floating_point() or teacher_table.ndim != 3:
+        raise TypeError("teacher_table must be a float tensor [num_abstract_states, num_automaton_states, "
+                        f"num_abstract_actions], got {getattr(teacher_table, 'shape', type(teacher_table).__name__)}")
+
+
 def _check_regression(steps, batch_size) -> None:
     for name, value in (("steps", steps), ("batch_size", batch_size)):
         if isinstance(value, bool) or not isinstance(value, int) or value < 1:
@@ -404,9 +410,7 @@ def clone_teacher_policy(
     """
     _critics(loss)  # the same losses as fit_critic_prior
     actor = loss.actor_network
-    if not isinstance(teacher_table, torch.Tensor) or not teacher_table.is_floating_point() or teacher_table.ndim != 3:
-        raise TypeError("teacher_table must be a float tensor [num_abstract_states, num_automaton_states, "
-                        f"num_abstract_actions], got {getattr(teacher_table, 'shape', type(teacher_table).__name__)}")
+    _check_teacher_table(teacher_table)
     if not isinstance(prototypes, torch.Tensor) or not prototypes.is_floating_point():
         raise TypeError(f"prototypes must be a float tensor [{teacher_table.shape[2]}, *action_shape], got "
                         f"{getattr(prototypes, 'dtype', type(prototypes).__name__)}")
@@ -496,9 +500,7 @@ def fit_q_prior(
     """
     if not isinstance(loss, DQNLoss):
         raise TypeError(f"loss must be a TorchRL DQNLoss (or a subclass), got {type(loss).__name__}")
-    if not isinstance(teacher_table, torch.Tensor) or not teacher_table.is_floating_point() or teacher_table.ndim != 3:
-        raise TypeError("teacher_table must be a float tensor [num_abstract_states, num_automaton_states, "
-                        f"num_abstract_actions], got {getattr(teacher_table, 'shape', type(teacher_table).__name__)}")
+    _check_teacher_table(teacher_table)
     _check_states(observation, abstract_state, teacher_table.shape[0])
     _check_regression(steps, batch_size)
     network = loss.value_network
