@@ -6,20 +6,20 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from torchrl_automaton.automata import DFA
-from torchrl_automaton.surrogate import SurrogateEnv, TransitionModel, success_probability
+from torchrl_automaton.surrogate import SurrogateEnv, TransitionModel, start_success, success_probability
 
 ALPHABET = ("none", "a", "b")
 # a then b succeeds, b first fails
 TASK = DFA.from_transitions(4, ALPHABET, {(0, 1): 1, (0, 2): 3, (1, 2): 2}, accepting=[2], dead=[3])
 
 
-def random_model(seed: int, S: int = 4, A: int = 3, n: int = 200, labels=(0.8, 0.1, 0.1)) -> TransitionModel:
+def random_model(seed: int, S: int = 4, A: int = 3, n: int = 200, labels=(0.8, 0.1, 0.1), **kwargs) -> TransitionModel:
     g = torch.Generator().manual_seed(seed)
     return TransitionModel.from_transitions(
         states=torch.randint(0, S, (n,), generator=g), actions=torch.randint(0, A, (n,), generator=g),
         next_states=torch.randint(0, S, (n,), generator=g),
         labels=torch.multinomial(torch.tensor(labels), n, replacement=True, generator=g),
-        starts=torch.randint(0, S, (5,), generator=g), num_states=S, num_actions=A, alphabet=ALPHABET)
+        starts=torch.randint(0, S, (5,), generator=g), num_states=S, num_actions=A, alphabet=ALPHABET, **kwargs)
 
 
 def test_one_chance_per_step_is_geometric():
@@ -95,3 +95,44 @@ def test_bad_inputs():
         success_probability(model, TASK, 3, torch.zeros(2, 2, dtype=torch.long))
     with pytest.raises(ValueError, match="policy actions must lie in"):
         success_probability(model, TASK, 3, torch.full((model.num_states, TASK.num_states), 3))
+
+
+def _many_starts(num_starts: int = 300, seed: int = 10) -> TransitionModel:
+    """Every start state reaches the goal in one step; the start counts are uneven."""
+    g = torch.Generator().manual_seed(seed)
+    states = torch.arange(num_starts)
+    return TransitionModel.from_transitions(
+        states=states, actions=torch.zeros(num_starts, dtype=torch.long),
+        next_states=torch.full((num_starts,), num_starts), labels=torch.ones(num_starts, dtype=torch.long),
+        starts=torch.repeat_interleave(states, torch.randint(1, 20, (num_starts,), generator=g)),
+        num_states=num_starts + 1, num_actions=1, alphabet=ALPHABET)
+
+
+def test_a_solving_teacher_over_many_start_states_has_success_one_not_a_rounding_above_it():
+    from omegaconf import OmegaConf
+
+    from torchrl_automaton.pipeline import stages
+    from torchrl_automaton.pipeline.artifacts import Surrogate
+    from torchrl_automaton.pipeline.config import Config
+
+    model, reach = _many_starts(), DFA.from_transitions(2, ALPHABET, {(0, 1): 1}, accepting=[1])
+    # What the teacher stage summed before: over these 300 starts it lands above 1.
+    assert float(model.start_distribution() @ success_probability(model, reach, 3)[:, 0]) > 1.0
+    assert start_success(model, reach, 3) == 1.0
+    cfg = OmegaConf.merge(OmegaConf.structured(Config), {"progress": False, "teacher": {"total_frames": 256}})
+    teacher = stages.teacher(cfg, Surrogate(model, 3, "student_abstracted"), reach)
+    assert teacher.success == {"exact": 1.0, "optimal": 1.0}
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 10_000), st.sampled_from([0.0, 0.5]), st.sampled_from(["observed", "all"]))
+def test_the_sparse_and_the_dense_products_are_the_einsum_recursion(seed, alpha, support):
+    # 30 transitions over 6 x 2 x 6 x 3: sparse (CSR) unless the smoothing fills the law in
+    model = random_model(seed, S=6, A=2, n=30, alpha=alpha, support=support)
+    joint = model.probabilities().unsqueeze(-1) * model.label_probabilities()
+    successor = TASK.delta.long()
+    p = torch.zeros(6, TASK.num_states, dtype=torch.float64)
+    for _ in range(4):  # the definition, term by term
+        after = torch.where(TASK.accepting[successor], 1.0, torch.where(TASK.dead[successor], 0.0, p[:, successor]))
+        p = torch.einsum("xays,yqs->xaq", joint, after).max(1).values.clamp(0, 1)
+    assert torch.allclose(success_probability(model, TASK, 4), p, atol=1e-12)

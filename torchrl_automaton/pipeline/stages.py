@@ -37,7 +37,7 @@ from torchrl_automaton.objectives import AutomatonQ, planned_experience, teacher
 from torchrl_automaton.pipeline.artifacts import Student, Surrogate
 from torchrl_automaton.pipeline.config import Config, sample_rho, starts_from_teacher
 from torchrl_automaton.pipeline.surrogate_data import build_surrogate, source_role
-from torchrl_automaton.surrogate import success_probability
+from torchrl_automaton.surrogate import start_success
 from torchrl_automaton.trainers import (
     TeacherFile,
     TeacherStart,
@@ -134,10 +134,8 @@ def teacher(cfg: Config, surrogate: Surrogate, dfa: DFA, logger=None) -> Teacher
         agent, experience, metrics = trained.agent, trained.replay_buffer[:], trained.metrics
     table = agent.policy[0].module.table.detach().clone()
     # Exact, not from a few greedy episodes: the surrogate is a known MDP.
-    start_law = model.start_distribution()
-    success = {
-        "exact": float(start_law @ success_probability(model, dfa, surrogate.time_limit, table.argmax(-1))[:, 0]),
-        "optimal": float(start_law @ success_probability(model, dfa, surrogate.time_limit)[:, 0])}
+    success = {"exact": start_success(model, dfa, surrogate.time_limit, table.argmax(-1)),
+               "optimal": start_success(model, dfa, surrogate.time_limit)}
     return TeacherFile(
         table=table, dfa=dfa, metrics=metrics, success=success, loss=agent.loss.state_dict(),
         automaton_q=AutomatonQ.from_experience(experience, agent.policy[0], dfa.num_states, dfa.alphabet_size,

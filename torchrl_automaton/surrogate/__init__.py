@@ -23,7 +23,7 @@ from torchrl_automaton.surrogate.abstraction import (
 )
 from torchrl_automaton.surrogate.env import SurrogateEnv, cumulative_table
 from torchrl_automaton.surrogate.fidelity import KernelFidelity, kernel_fidelity, true_abstract_kernel
-from torchrl_automaton.surrogate.success import success_probability
+from torchrl_automaton.surrogate.success import start_success, success_probability
 from torchrl_automaton.surrogate.transition_model import SUPPORTS, TransitionModel
 
 __all__ = [
@@ -39,6 +39,7 @@ __all__ = [
     "abstraction_from_dict",
     "cumulative_table",
     "kernel_fidelity",
+    "start_success",
     "success_probability",
     "true_abstract_kernel",
 ]
