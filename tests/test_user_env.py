@@ -204,3 +204,25 @@ def test_train_script_runs_a_user_env_from_a_config_dir(user_package, user_conf,
          "env.surrogate_source=teacher_env", f"hydra.run.dir={tmp_path / 'refused'}"],
         cwd=ROOT, env=env, capture_output=True, text=True, timeout=120)
     assert refused.returncode != 0 and "has none (its factory builds only the student)" in refused.stderr
+
+
+STAGE_ALONE = '''
+import sys
+from hydra import compose, initialize_config_dir
+from torchrl_automaton.pipeline import stages
+
+with initialize_config_dir(config_dir=sys.argv[1], version_base="1.3"):
+    cfg = compose("train", overrides=[f"hydra.searchpath=[file://{sys.argv[2]}]", "env=my_env", "algo=qlearning",
+                                      "dataset.episodes=40", "dataset.batch_size=20", "progress=false"])
+dataset = stages.collect(cfg)  # no pipeline.config.check before it
+print("episodes", dataset.num_episodes, "states", stages.surrogate(cfg, dataset).model.num_states)
+'''
+
+
+def test_a_stage_called_alone_in_a_fresh_process_knows_the_yaml_factory_env(user_package, user_conf):
+    root, _ = user_package
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(root), str(ROOT), os.environ.get("PYTHONPATH", "")]))
+    result = subprocess.run([sys.executable, "-c", STAGE_ALONE, str(ROOT / "conf"), str(user_conf)],
+                            cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert "episodes 40 states 16" in result.stdout

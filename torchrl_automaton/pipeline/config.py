@@ -41,8 +41,9 @@ from torchrl_automaton.trainers import QLearningConfig, TrainConfig, algorithm, 
 from torchrl_automaton.trainers.config import MAX_SEED
 
 __all__ = ["BASELINES", "DFA_SOURCES", "LOGGERS", "STAGES", "STUDENT_REWARDS", "TEACHER_METHODS", "TRANSFERS",
-           "Config", "DatasetConfig", "EnvConfig", "RewardConfig", "SurrogateConfig", "check", "override_keys",
-           "register_factory", "run_identity", "same_run", "sample_rho", "starts_from_teacher", "unknown_keys"]
+           "Config", "DatasetConfig", "EnvConfig", "RewardConfig", "SurrogateConfig", "check", "env_name",
+           "override_keys", "register_factory", "run_identity", "same_run", "sample_rho", "starts_from_teacher",
+           "unknown_keys"]
 
 BASELINES = ("automaton", "crm", "no_automaton", "qas")
 TEACHER_METHODS = ("planning", "qlearning")
@@ -164,8 +165,7 @@ def check(cfg: Config, env_group: str | None = None, overrides: Sequence[str] = 
     unknown = unknown_keys(cfg, Config)
     if unknown:
         raise ValueError(f"unknown config keys {unknown}: not in the schema (a typo, or a '+key' that nothing reads)")
-    if cfg.env.factory is not None:
-        register_factory(cfg.env.name, cfg.env.factory)
+    env_name(cfg)
     for name, value, choices in (("baseline", cfg.baseline, BASELINES), ("dfa_source", cfg.dfa_source, DFA_SOURCES),
                                  ("logger", cfg.logger, LOGGERS), ("env.name", cfg.env.name, registered_envs()),
                                  ("teacher_method", cfg.teacher_method, TEACHER_METHODS),
@@ -322,6 +322,14 @@ def starts_from_teacher(cfg: Config) -> bool:
     spec = algorithm(cfg.algo.algo, "algo.algo")
     return (cfg.transfer == "lifted" or not spec.start_reads_phi("paper")
             or source_role(cfg.env.surrogate_source) == "student")
+
+
+def env_name(cfg: Config) -> str:
+    """``cfg.env.name``, registered: an env yaml's ``factory:`` is registered on first use, so a
+    stage called alone (``stages.collect(cfg)`` in a fresh process) knows the user's env."""
+    if cfg.env.factory is not None:
+        register_factory(cfg.env.name, cfg.env.factory)
+    return cfg.env.name
 
 
 def register_factory(name: str, path: str) -> None:

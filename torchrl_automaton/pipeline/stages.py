@@ -35,7 +35,7 @@ from torchrl_automaton.data import BehaviourConfig, OfflineDataset, collect_data
 from torchrl_automaton.envs import make_env
 from torchrl_automaton.objectives import AutomatonQ, planned_experience, teacher_state_values, value_iteration
 from torchrl_automaton.pipeline.artifacts import Student, Surrogate
-from torchrl_automaton.pipeline.config import Config, sample_rho, starts_from_teacher
+from torchrl_automaton.pipeline.config import Config, env_name, sample_rho, starts_from_teacher
 from torchrl_automaton.pipeline.surrogate_data import build_surrogate, source_role
 from torchrl_automaton.surrogate import start_success
 from torchrl_automaton.trainers import (
@@ -81,7 +81,7 @@ def _behaviour(cfg: Config) -> BehaviourConfig:
 
 def collect(cfg: Config, path: str | os.PathLike | None = None) -> OfflineDataset:
     """Stage 1: ``dataset.episodes`` labelled episodes of the student env (saved to ``path``)."""
-    return collect_dataset(cfg.env.name, "student", cfg.dataset.episodes, batch_size=cfg.dataset.batch_size,
+    return collect_dataset(env_name(cfg), "student", cfg.dataset.episodes, batch_size=cfg.dataset.batch_size,
                            behaviour=_behaviour(cfg), seed=cfg.seed, path=path, **env_kwargs(cfg))
 
 
@@ -95,11 +95,11 @@ def surrogate(cfg: Config, dataset: OfflineDataset | None) -> Surrogate:
     """Stage 3: the surrogate teacher MDP from transition counts: of the student's ``dataset``
     through φ_s (``env.surrogate_source=student_abstracted``), or of ``surrogate.episodes`` new
     episodes in the env's teacher map (``teacher_env``; ``dataset`` unused)."""
-    source = cfg.env.surrogate_source
+    source, name = cfg.env.surrogate_source, env_name(cfg)
     data = dataset if source_role(source) == "student" else collect_dataset(
-        cfg.env.name, "teacher", cfg.surrogate.episodes, batch_size=cfg.dataset.batch_size, behaviour=_behaviour(cfg),
+        name, "teacher", cfg.surrogate.episodes, batch_size=cfg.dataset.batch_size, behaviour=_behaviour(cfg),
         seed=cfg.seed)
-    env = build_surrogate(cfg.env.name, source, dataset=data, seed=cfg.seed, alpha=cfg.surrogate.alpha,
+    env = build_surrogate(name, source, dataset=data, seed=cfg.seed, alpha=cfg.surrogate.alpha,
                           support=cfg.surrogate.support, factor=cfg.env.factor, grid_shape=cfg.env.grid_shape)
     return Surrogate(env.model, env.time_limit, source)
 
@@ -303,8 +303,10 @@ def _student_setup(cfg: Config, dfa: DFA | None, teacher: TeacherFile | None, su
         figures["advice"] = {"potential_min": round(float(advice.potential.min()), 6),
                              "potential_max": round(float(advice.potential.max()), 6)}
 
+    name = env_name(cfg)
+
     def student_env(batch_size: int, seed: int, start_anywhere: bool):
-        base = make_env(cfg.env.name, batch_size=[batch_size], seed=seed, **env_kwargs(cfg),
+        base = make_env(name, batch_size=[batch_size], seed=seed, **env_kwargs(cfg),
                         **({"random_start": True} if start_anywhere else {}))
         if not automaton_method:
             return make_agent_env(base, student_cfg)
@@ -338,7 +340,7 @@ def _teacher_start(cfg: Config, spec, teacher: TeacherFile, surrogate: Surrogate
     if not spec.tabular:
         positions = dataset.steps["position"]
         # seeded: observe() is deterministic, and an unseeded env would draw from torch's RNG
-        observation = make_env(cfg.env.name, seed=cfg.seed, **env_kwargs(cfg)).dynamics.observe(positions)
+        observation = make_env(env_name(cfg), seed=cfg.seed, **env_kwargs(cfg)).dynamics.observe(positions)
         cells = phi_s(positions)
     return TeacherStart(table=teacher.table, automaton_q=teacher.automaton_q, state_abstraction=phi_s,
                         action_abstraction=model.action_abstraction(), observation=observation, cells=cells,
