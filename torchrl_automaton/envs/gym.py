@@ -29,7 +29,9 @@ from gymnasium import spaces
 from tensordict import TensorDict, TensorDictBase
 from tensordict.utils import NestedKey, unravel_key
 from torchrl.data import Bounded, Categorical, Composite
-from torchrl.envs import Compose, DTypeCastTransform, GymEnv, SerialEnv, TransformedEnv
+from torchrl.data import Unbounded
+from torchrl.envs import Compose, DTypeCastTransform, GymEnv, GymWrapper, SerialEnv, TransformedEnv
+from torchrl.envs.gym_like import default_info_dict_reader
 from torchrl.envs.transforms import Transform
 
 from torchrl_automaton.automata import DFA
@@ -224,6 +226,52 @@ class _OneHotObservation(Transform):
         return observation_spec
 
 
+class _ThreadKeepingSerialEnv(SerialEnv):
+    """A ``SerialEnv`` whose ``close`` leaves torch's thread count as it found it: torchrl's
+    raises it back towards the count at torchrl's import, which undid an entry point's
+    ``torch.set_num_threads(1)`` and ran the rest of a run 2.5x slower on 2 cores."""
+
+    def close(self, *, raise_if_closed: bool = True) -> None:
+        threads = torch.get_num_threads()
+        super().close(raise_if_closed=raise_if_closed)
+        torch.set_num_threads(threads)
+
+
+class _InfoEntries(default_info_dict_reader):
+    """The gym env's ``info[key]`` as entries of the declared dtypes; python scalars too (a
+    wrapper's ``info["fuel"] = True``), which torchrl's own reader cannot take."""
+
+    def __init__(self, dtypes: dict[str, torch.dtype]) -> None:
+        super().__init__(list(dtypes), spec={key: Unbounded((), dtype=dtype) for key, dtype in dtypes.items()})
+        self.dtypes = dtypes
+
+    def __call__(self, info_dict: dict[str, Any], tensordict: TensorDictBase) -> TensorDictBase:
+        missing = [key for key in self.dtypes if key not in info_dict]
+        if missing:
+            raise ValueError(f"info_keys names {missing} but the gym env's info has {sorted(info_dict)}")
+        for key, dtype in self.dtypes.items():
+            tensordict.set(key, torch.as_tensor(np.asarray(info_dict[key])).to(dtype).reshape(()))
+        return tensordict
+
+
+def _gym_env(env: str | Callable[[], gymnasium.Env], info_keys: dict[str, torch.dtype], time_limit: int,
+             **gym_kwargs: Any):
+    """One TorchRL env of the gymnasium id or of the factory's ``gymnasium.Env``, truncated at
+    ``time_limit``."""
+    if isinstance(env, str):
+        out = GymEnv(env, categorical_action_encoding=True, **gym_kwargs)
+    else:
+        made = env()
+        if not isinstance(made, gymnasium.Env):
+            raise TypeError(f"the env factory must return a gymnasium.Env, got {type(made).__name__}")
+        own = getattr(made.spec, "max_episode_steps", None)
+        if own is not None and own != time_limit:
+            raise ValueError(f"time_limit={time_limit} but the factory's env truncates at max_episode_steps={own}")
+        out = GymWrapper(made if own is not None else gymnasium.wrappers.TimeLimit(made, time_limit),
+                         categorical_action_encoding=True)
+    return out.set_info_dict_reader(_InfoEntries(info_keys)) if info_keys else out
+
+
 class LabelledGymEnv(TransformedEnv):
     """A gymnasium env as a labelled env (build it with :func:`gym_labelled_env`): a
     ``TransformedEnv`` with the protocol's ``alphabet``, ``time_limit`` and, when given,
@@ -250,7 +298,7 @@ class LabelledGymEnv(TransformedEnv):
 
 
 def gym_labelled_env(
-    env_id: str,
+    env_id: str | Callable[[], gymnasium.Env],
     *,
     alphabet: Sequence[str],
     label: Callable[..., torch.Tensor],
@@ -262,6 +310,7 @@ def gym_labelled_env(
     position_keys: Sequence[NestedKey] = ("observation",),
     events: bool = True,
     time_limit: int | None = None,
+    info_keys: dict[str, torch.dtype] | None = None,
     task_dfa: DFA | None = None,
     batch_size: int | Sequence[int] = 1,
     seed: int | None = None,
@@ -269,7 +318,9 @@ def gym_labelled_env(
 ) -> LabelledGymEnv:
     """Turn gymnasium env ``env_id`` into a labelled env (the env protocol, ``docs/envs.md``).
 
-    ``batch_size`` copies of ``GymEnv(env_id, **gym_kwargs)`` run side by side (a ``SerialEnv``),
+    ``env_id`` is a gymnasium id, or a function that builds a ``gymnasium.Env`` (wrappers
+    included: one that remembers history can write it into ``info``). ``batch_size`` copies of
+    ``GymEnv(env_id, **gym_kwargs)`` (or ``GymWrapper(env_id())``) run side by side (a ``SerialEnv``),
     with index actions for a ``Discrete`` action space (``Categorical``, as the tabular agents
     need) and a float ``observation`` (one-hot ``[N, n]`` for a ``Discrete`` observation space).
     Three user functions add the protocol's keys, each reading the entries its
@@ -283,7 +334,14 @@ def gym_labelled_env(
     * ``position(*position_keys) -> long [N]`` in ``[0, num_positions)``, optional: the discrete
       state that tabular agents and the surrogate's φ_s use.
 
-    ``time_limit`` defaults to the gymnasium registration's ``max_episode_steps``.
+    ``info_keys`` (``{name: dtype}``) makes ``info[name]`` an entry of the step's output (and of
+    the reset's) that the three functions can read through their ``*_keys``: a success that
+    depends on history (fuel before delivery) is a wrapper that tracks it and writes it to
+    ``info``, then ``success_keys=("delivered",)`` (docs/envs.md, "Bring your own env").
+
+    ``time_limit`` defaults to the gymnasium registration's ``max_episode_steps`` (a factory's
+    env needs it given); given, it is applied (``max_episode_steps=time_limit``, a ``TimeLimit``
+    around a factory's env), and one that disagrees with the env's own limit is refused.
 
     Example:
         >>> import torch
@@ -302,8 +360,12 @@ def gym_labelled_env(
         >>> out["next", "position"][0].tolist(), out["next", "label"][0].tolist(), bool(out["next", "success"][0, -1])
         ([4, 8, 9, 13, 14, 15], [0, 0, 0, 0, 0, 1], True)
     """
-    if not isinstance(env_id, str):
-        raise TypeError(f"env_id must be a gymnasium id (str), got {type(env_id).__name__}")
+    if not isinstance(env_id, str) and not callable(env_id):
+        raise TypeError(f"env_id must be a gymnasium id (str) or a function building a gymnasium.Env, "
+                        f"got {type(env_id).__name__}")
+    info_keys = dict(info_keys or {})
+    if not all(isinstance(k, str) and isinstance(v, torch.dtype) for k, v in info_keys.items()):
+        raise TypeError(f"info_keys must map info names (str) to torch dtypes, got {info_keys!r}")
     batch = check_batch_size(batch_size)
     if len(batch) != 1:
         raise ValueError(f"batch_size must be one number of gym envs side by side (N or [N]), got {batch_size!r}")
@@ -313,15 +375,25 @@ def gym_labelled_env(
     if num_positions is not None and (isinstance(num_positions, bool) or not isinstance(num_positions, int)
                                       or num_positions < 1):
         raise ValueError(f"num_positions must be a positive int, got {num_positions!r}")
+    if isinstance(env_id, str):
+        registered = gymnasium.spec(env_id).max_episode_steps
+        steps = gym_kwargs.setdefault("max_episode_steps", registered if time_limit is None else time_limit)
+        if time_limit is not None and steps != time_limit:
+            raise ValueError(f"time_limit={time_limit} but max_episode_steps={steps}: the gym env would truncate "
+                             "at the other; pass one of them")
+        time_limit = steps
+    elif gym_kwargs:
+        raise ValueError(f"gym keyword arguments {sorted(gym_kwargs)} go to gymnasium.make, but env_id is a "
+                         "factory: give them to the factory")
     if time_limit is None:
-        time_limit = gymnasium.spec(env_id).max_episode_steps
-        if time_limit is None:
-            raise ValueError(f"{env_id!r} registers no max_episode_steps; pass time_limit")
+        raise ValueError(f"{env_id!r} has no max_episode_steps (a factory's env: none known before it is built); "
+                         "pass time_limit")
     check_time_limit(time_limit)
     alphabet = tuple(alphabet)
     if task_dfa is not None and tuple(task_dfa.alphabet) != alphabet:
         raise ValueError(f"task_dfa's alphabet {task_dfa.alphabet} differs from alphabet {alphabet}")
-    base = SerialEnv(batch[0], functools.partial(GymEnv, env_id, categorical_action_encoding=True, **gym_kwargs))
+    base = _ThreadKeepingSerialEnv(batch[0], functools.partial(_gym_env, env_id, info_keys, time_limit,
+                                                                      **gym_kwargs))
     # started now: an unstarted SerialEnv recurses on a lookup of an attribute it lacks (grid_shape, ...)
     base.start()
     transforms = []
