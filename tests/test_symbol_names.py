@@ -67,6 +67,24 @@ def test_a_labeller_and_a_dfa_must_agree_on_names():
         LabelingTransform(lambda obs: symbol[obs.argmax(-1)], ("none", "goal")), AutomatonTransform(dfa))).rollout(2)
 
 
+def test_a_labeller_given_a_symbol_count_feeds_a_named_dfa_by_position():
+    from torchrl.envs import GymEnv
+
+    symbol = torch.zeros(16, dtype=torch.long)
+    symbol[15] = 1
+    dfa = DFA.from_transitions(2, ("none", "goal"), {(0, 1): 1}, accepting=[1])
+    unnamed = LabelingTransform(lambda obs: symbol[obs.argmax(-1)], 2)
+    assert unnamed.alphabet is None and unnamed.num_symbols == 2
+    down, right = torch.tensor([0, 1, 0, 0]), torch.tensor([0, 0, 1, 0])
+    env = TransformedEnv(GymEnv("FrozenLake-v1", is_slippery=False), Compose(unnamed, AutomatonTransform(dfa)))
+    rollout = env.rollout(6, actions=torch.stack([down, down, right, down, right, right]))
+    assert rollout["next", "label"].tolist() == [0, 0, 0, 0, 0, 1]  # symbol 1 is the DFA's "goal"
+    assert rollout["next", "automaton_state"][-1].item() == 1
+    with pytest.raises(ValueError, match="takes 3 values but the DFA alphabet has only 2"):
+        TransformedEnv(GymEnv("FrozenLake-v1"), Compose(
+            LabelingTransform(lambda obs: symbol[obs.argmax(-1)], 3), AutomatonTransform(dfa))).observation_spec
+
+
 def test_a_dfa_file_with_permuted_names_is_read_by_name(tmp_path):
     truth = make_env("dungeon_quest").task_dfa()
     path = tmp_path / "dfa.json"

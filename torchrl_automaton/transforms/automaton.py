@@ -365,8 +365,9 @@ class AutomatonTransform(Transform):
 
     def _label_names(self) -> tuple[str, ...] | None:
         """The symbol names of whatever writes the label before this transform, where it says:
-        the nearest earlier transform with an ``alphabet`` that writes the label key (a
-        :class:`LabelingTransform`), else the base env's ``alphabet``."""
+        the nearest earlier transform that writes the label key and has an ``alphabet`` attribute
+        (a :class:`LabelingTransform`; ``None`` there is an unnamed labeller, matched by
+        position), else the base env's ``alphabet``."""
         parent = self.parent
         if parent is None:
             return None
@@ -374,8 +375,8 @@ class AutomatonTransform(Transform):
         earlier = list(getattr(transform, "transforms", [transform] if transform is not None else []))
         for other in reversed(earlier):
             writes_label = self.tensor_keys.label in getattr(other, "out_keys", ())
-            if writes_label and getattr(other, "alphabet", None) is not None:
-                return tuple(other.alphabet)
+            if writes_label and hasattr(other, "alphabet"):
+                return None if other.alphabet is None else tuple(other.alphabet)
         base = getattr(parent, "base_env", parent)
         # getattr_static: batched envs forward unknown attributes to their workers (SerialEnv's
         # __getattr__ recurses before they exist).

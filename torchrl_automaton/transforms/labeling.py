@@ -35,7 +35,10 @@ class LabelingTransform(Transform):
 
     Args:
         fn: callable from the ``in_keys`` tensors to integer symbols ``[*B]``.
-        alphabet: the symbol names (index 0 first, usually ``"none"``), or their number.
+        alphabet: the symbol names (index 0 first, usually ``"none"``), or their number. Names
+            are matched by name against a DFA's (:class:`AutomatonTransform` refuses other
+            names); a number names no symbols (``alphabet`` is then ``None``), and symbol ``i``
+            is the DFA's symbol ``i``, matched by position (docs/transform.md, "Symbol names").
         in_keys: entries passed to ``fn``, in order (a str or tuple is one nested key, as in
             TorchRL). Defaults to ``["observation"]``.
         out_key: where the label is written. Defaults to ``"label"``.
@@ -74,10 +77,14 @@ class LabelingTransform(Transform):
         if isinstance(alphabet, bool) or not isinstance(alphabet, (int, Sequence)) or isinstance(alphabet, str):
             raise TypeError(f"alphabet must be a sequence of symbol names or their number, got {alphabet!r}")
         if isinstance(alphabet, int):
-            alphabet = tuple(str(a) for a in range(alphabet))
-        alphabet = tuple(alphabet)
-        if len(alphabet) < 1 or not all(isinstance(a, str) for a in alphabet):
-            raise ValueError(f"alphabet must name at least one symbol with str names, got {alphabet!r}")
+            if alphabet < 1:
+                raise ValueError(f"alphabet must count at least one symbol, got {alphabet}")
+            num_symbols, alphabet = alphabet, None
+        else:
+            alphabet = tuple(alphabet)
+            if len(alphabet) < 1 or not all(isinstance(a, str) for a in alphabet):
+                raise ValueError(f"alphabet must name at least one symbol with str names, got {alphabet!r}")
+            num_symbols = len(alphabet)
         if in_keys is None:
             in_keys = ["observation"]
         elif isinstance(in_keys, (str, tuple)):
@@ -90,6 +97,7 @@ class LabelingTransform(Transform):
         super().__init__(in_keys=in_keys, out_keys=[out_key] + ([region_key] if events else []))
         self.fn = fn
         self.alphabet = alphabet
+        self.num_symbols = num_symbols
         self.out_key = out_key
         self.events = bool(events)
         self.region_key = region_key
@@ -113,9 +121,9 @@ class LabelingTransform(Transform):
             if symbols.shape != batch_shape and symbols.shape != (*batch_shape, 1):
                 raise ValueError(f"fn must return symbols of shape {tuple(batch_shape)} (the batch shape), "
                                  f"got {tuple(symbols.shape)}")
-            if symbols.numel() and bool(((symbols < 0) | (symbols >= len(self.alphabet))).any()):
+            if symbols.numel() and bool(((symbols < 0) | (symbols >= self.num_symbols)).any()):
                 raise ValueError(f"fn returned symbols in [{int(symbols.min())}, {int(symbols.max())}], "
-                                 f"expected [0, {len(self.alphabet)}) {self.alphabet}")
+                                 f"expected [0, {self.num_symbols})" + (f" {self.alphabet}" if self.alphabet else ""))
         return symbols.reshape(batch_shape).long()
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
@@ -159,7 +167,7 @@ class LabelingTransform(Transform):
         return tensordict
 
     def _spec(self, shape: torch.Size, device) -> Categorical:
-        return Categorical(len(self.alphabet), shape=shape, dtype=torch.long, device=device)
+        return Categorical(self.num_symbols, shape=shape, dtype=torch.long, device=device)
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
         shape, device = observation_spec.shape, observation_spec.device
@@ -181,4 +189,4 @@ class LabelingTransform(Transform):
 
     def __repr__(self) -> str:
         return (f"{type(self).__name__}(in_keys={self.in_keys}, out_key={self.out_key!r}, "
-                f"alphabet={self.alphabet}, events={self.events})")
+                f"alphabet={self.alphabet or self.num_symbols}, events={self.events})")
