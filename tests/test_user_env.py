@@ -226,3 +226,22 @@ def test_a_stage_called_alone_in_a_fresh_process_knows_the_yaml_factory_env(user
                             cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr[-3000:]
     assert "episodes 40 states 16" in result.stdout
+
+
+def test_a_user_env_yaml_without_reward_or_teacher_frames_gets_the_grids_defaults_and_no_warning(
+        user_package, tmp_path):
+    import warnings
+
+    _, module = user_package
+    conf = tmp_path / "bare_conf"
+    (conf / "env").mkdir(parents=True)
+    (conf / "env" / "my_env.yaml").write_text(f"name: my_env\nfactory: {module}:make_frozen_lake\n"
+                                              "surrogate_source: student_abstracted\nframes:\n  qlearning: 2048\n")
+    cfg = _compose(conf, "algo=qlearning")
+    grid = _compose(conf, "algo=qlearning", "env=officeworld")
+    assert cfg.reward == grid.reward and cfg.reward.shaping_scale == 0.9
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the planned teacher's 20000 frames need not be batches of 64
+        check(cfg)
+    with pytest.warns(UserWarning, match=r"teacher.total_frames \(env.teacher_frames\)=20000 is not a multiple"):
+        check(_compose(conf, "algo=qlearning", "teacher_method=qlearning"))

@@ -93,13 +93,15 @@ class RewardConfig:
     """The product reward's coefficients, given to the teacher in the surrogate and to the
     student alike: the option an env yaml chooses (``conf/reward/``, e.g.
     ``- /reward@_global_.reward: grid``; ``reward=NAME`` or ``reward.KEY=`` on the command line).
-    Like the other nodes' defaults, these are what runs made before a field existed had."""
+    Like the other nodes' defaults, these are what runs made before a field existed had, but
+    ``shaping_scale``: every stored reward node holds it, and its default is the grids' 0.9 so
+    that a user env's yaml without a reward line gets what the built-in grids get."""
 
     accept: float = 1.0                    # on entering an accepting DFA state (terminal)
     dead: float = -1.0                     # on entering a dead DFA state (terminal)
     step_cost: float = 0.01                # per non-terminal step
     shaping: bool = True                   # potential shaping from the DFA
-    shaping_scale: float = 1.0             # k of k·(γΦ(ω') − Φ(ω)) (conf/reward/grid.yaml: 0.9)
+    shaping_scale: float = 0.9             # k of k·(γΦ(ω') − Φ(ω)); a user env gets the grids' (continuous: 1.0)
 
 
 @dataclass
@@ -305,11 +307,15 @@ def check(cfg: Config, env_group: str | None = None, overrides: Sequence[str] = 
     if cfg.algo.algo not in cfg.env.frames:
         raise ValueError(f"env {cfg.env.name!r} has no student frame budget for algo={cfg.algo.algo!r} "
                          f"(env.frames has {sorted(cfg.env.frames)})")
-    for name in ("algo", "teacher"):
+    # A planned teacher runs no collector (its experience is rolled out whole), so its frames
+    # need not be batches: the schema's env.teacher_frames=20000 is not a multiple of 64.
+    collected = ("algo", "teacher") if cfg.distill and cfg.teacher_method == "qlearning" else ("algo",)
+    for name in collected:
         total, batch = cfg[name].total_frames, cfg[name].frames_per_batch
         if total % batch:
-            warnings.warn(f"{name}.total_frames={total} is not a multiple of {name}.frames_per_batch={batch}: the "
-                          f"collector runs {-(-total // batch) * batch} frames", stacklevel=2)
+            source = " (env.teacher_frames)" if name == "teacher" else ""
+            warnings.warn(f"{name}.total_frames{source}={total} is not a multiple of {name}.frames_per_batch={batch}: "
+                          f"the collector runs {-(-total // batch) * batch} frames", stacklevel=2)
 
 
 def starts_from_teacher(cfg: Config) -> bool:
