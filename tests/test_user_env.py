@@ -245,3 +245,57 @@ def test_a_user_env_yaml_without_reward_or_teacher_frames_gets_the_grids_default
         check(cfg)
     with pytest.warns(UserWarning, match=r"teacher.total_frames \(env.teacher_frames\)=20000 is not a multiple"):
         check(_compose(conf, "algo=qlearning", "teacher_method=qlearning"))
+
+
+def _readme_recipe(tmp_path):
+    """The README's "Bring your own environment" files, written as a reader would, and its command."""
+    import re
+
+    text = (ROOT / "README.md").read_text()
+    module = re.search(r"```python\n(# my_envs\.py.*?)```", text, re.DOTALL).group(1)
+    yaml = re.search(r"```yaml\n(# my_conf/env/(\w+)\.yaml.*?)```", text, re.DOTALL)
+    command = re.search(r"```bash\n(PYTHONPATH=\. python experiments/train\.py --config-dir my_conf .*?)\n```",
+                        text, re.DOTALL).group(1)
+    (tmp_path / "my_envs.py").write_text(module)
+    (tmp_path / "my_conf" / "env").mkdir(parents=True)
+    (tmp_path / "my_conf" / "env" / f"{yaml.group(2)}.yaml").write_text(yaml.group(1))
+    return command.split()[3:]  # the overrides after `python experiments/train.py`
+
+
+def _run_recipe(tmp_path, *extra):
+    overrides = _readme_recipe(tmp_path)
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tmp_path), str(ROOT), os.environ.get("PYTHONPATH", "")]))
+    result = subprocess.run([sys.executable, str(SCRIPT), *overrides, f"hydra.run.dir={tmp_path / 'run'}",
+                             "progress=false", *extra], cwd=tmp_path, env=env, capture_output=True, text=True,
+                            timeout=900)
+    assert result.returncode == 0, f"{result.stdout[-3000:]}\n{result.stderr[-3000:]}"
+    return json.loads((tmp_path / "run" / "summary.json").read_text())
+
+
+def test_the_readmes_own_env_recipe_runs_with_a_history_dependent_success(tmp_path):
+    # the files and the command as written; smaller budgets keep the default suite short
+    summary = _run_recipe(tmp_path, "dataset.episodes=200", "env.frames.qlearning=2048", "algo.eval_every=1024",
+                          "logger=none")
+    assert summary["config"]["env"]["name"] == "fuel_lake" and summary["surrogate"]["states"] == 16
+    assert summary["dfa"]["states"] >= 3  # fuel, then goal: at least start, fuelled and an outcome
+    assert 0.0 <= summary["student"]["success_rate"] <= 1.0
+
+
+@pytest.mark.slow
+def test_the_readmes_own_env_recipe_as_written_solves_the_task(tmp_path):
+    summary = _run_recipe(tmp_path)
+    assert summary["student"]["success_rate"] >= 0.9
+
+
+def test_pipeline_compose_takes_a_users_config_dir_as_train_py_does(user_conf, tmp_path):
+    from torchrl_automaton.pipeline import compose
+
+    cfg = compose(["env=my_env", "algo=qlearning"], config_dir=user_conf)
+    assert cfg == _compose(user_conf, "algo=qlearning")
+    check(cfg)
+    with pytest.raises(FileNotFoundError, match="has no train.yaml"):
+        compose(["env=my_env"], conf_dir=tmp_path)
+    with pytest.raises(FileNotFoundError, match="is not a directory"):
+        compose(["env=my_env"], config_dir=tmp_path / "nowhere")
+    with pytest.raises(TypeError, match="overrides must be a sequence"):
+        compose("env=my_env")

@@ -28,8 +28,7 @@ import torch
 from gymnasium import spaces
 from tensordict import TensorDict, TensorDictBase
 from tensordict.utils import NestedKey, unravel_key
-from torchrl.data import Bounded, Categorical, Composite
-from torchrl.data import Unbounded
+from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import Compose, DTypeCastTransform, GymEnv, GymWrapper, SerialEnv, TransformedEnv
 from torchrl.envs.gym_like import default_info_dict_reader
 from torchrl.envs.transforms import Transform

@@ -1,5 +1,7 @@
 """The method as library calls (DESIGN.md, "The pipeline").
 
+* :func:`compose` — the config as ``train.py`` composes it, from Python (``config_dir``: a
+  ``--config-dir`` of the user's groups);
 * :func:`run` — ``run(cfg, out) -> Summary``: the whole method in one run directory;
   :func:`run_seeds` — ``cfg.seeds`` in one process, one run directory each, the tabular
   students as one seed batch;
@@ -30,6 +32,7 @@ Example:
 """
 
 from torchrl_automaton.pipeline.artifacts import Student, Summary, Surrogate, curve_figures
+from torchrl_automaton.pipeline.composition import compose
 from torchrl_automaton.pipeline.planner import Plan, plan
 from torchrl_automaton.pipeline.restart import exits_kept, restart_count, resume_on_restart
 from torchrl_automaton.pipeline.run import code_version, make_logger, run, run_seeds, seed_dir
@@ -37,6 +40,6 @@ from torchrl_automaton.pipeline.run_dir import RunDirectory, RunRecord, differen
 from torchrl_automaton.pipeline.surrogate_data import SOURCES, build_surrogate, default_abstractions, source_role
 
 __all__ = ["SOURCES", "Plan", "RunDirectory", "RunRecord", "Student", "Summary", "Surrogate", "build_surrogate",
-           "code_version", "curve_figures", "default_abstractions", "differences", "digest", "exits_kept",
+           "code_version", "compose", "curve_figures", "default_abstractions", "differences", "digest", "exits_kept",
            "make_logger", "plan", "provenance", "restart_count", "resume_on_restart", "run", "run_seeds", "seed_dir",
            "source_role"]
