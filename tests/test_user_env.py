@@ -242,9 +242,11 @@ def test_a_user_env_yaml_without_reward_or_teacher_frames_gets_the_grids_default
     assert cfg.reward == grid.reward and cfg.reward.shaping_scale == 0.9
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # the planned teacher's 20000 frames need not be batches of 64
-        check(cfg)
+        check(_compose(conf, "algo=qlearning", "dataset.batch_size=64"))
     with pytest.warns(UserWarning, match=r"teacher.total_frames \(env.teacher_frames\)=20000 is not a multiple"):
-        check(_compose(conf, "algo=qlearning", "teacher_method=qlearning"))
+        check(_compose(conf, "algo=qlearning", "teacher_method=qlearning", "dataset.batch_size=64"))
+    with pytest.warns(UserWarning, match="dataset.batch_size=1024 collects with as many copies of the gym env"):
+        check(_compose(conf, "algo=qlearning"))
 
 
 def _readme_recipe(tmp_path):

@@ -32,7 +32,14 @@ from typing import Any
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, OmegaConf
 
-from torchrl_automaton.envs import ContinuousEnv, load_factory, make_env, register_env, registered_envs
+from torchrl_automaton.envs import (
+    ContinuousEnv,
+    LabelledGymEnv,
+    load_factory,
+    make_env,
+    register_env,
+    registered_envs,
+)
 from torchrl_automaton.envs.registry import env_factory, env_roles
 from torchrl_automaton.labelled_env import ground_truth_dfa
 from torchrl_automaton.pipeline.surrogate_data import SOURCES as SURROGATE_SOURCES
@@ -46,6 +53,8 @@ __all__ = ["BASELINES", "DFA_SOURCES", "LOGGERS", "STAGES", "STUDENT_REWARDS", "
            "unknown_keys"]
 
 BASELINES = ("automaton", "crm", "no_automaton", "qas")
+# Collection rows past which a gym env (copies in a SerialEnv) only costs construction time.
+GYM_COLLECTION_ROWS = 64
 TEACHER_METHODS = ("planning", "qlearning")
 # paper: §4.3's Q_avg blend + init; lifted: the teacher's table through φ_s as the start;
 # advice: potential-based advice Φ = V_T(φ_s(s), ω) in the reward (docs/distillation.md)
@@ -226,6 +235,10 @@ def check(cfg: Config, env_group: str | None = None, overrides: Sequence[str] = 
         raise ValueError(f"teacher.algo must be 'qlearning' (the teacher is a table over the surrogate's states), "
                          f"got {cfg.teacher.algo!r}")
     reference = make_env(cfg.env.name)
+    if isinstance(reference, LabelledGymEnv) and cfg.dataset.batch_size > GYM_COLLECTION_ROWS:
+        warnings.warn(f"dataset.batch_size={cfg.dataset.batch_size} collects with as many copies of the gym env "
+                      f"{cfg.env.name!r} side by side (1,024 took 39 s to build); a gym env is stepped one copy at "
+                      f"a time, so {GYM_COLLECTION_ROWS} collect as fast", stacklevel=2)
     continuous = isinstance(reference, ContinuousEnv)
     teacher_map = "teacher" in env_roles(cfg.env.name)
     if cfg.distill and source_role(cfg.env.surrogate_source) == "teacher" and not teacher_map:
