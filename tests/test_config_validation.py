@@ -20,9 +20,18 @@ from torchrl_automaton.transforms import ProductReward
     (("reward.step_cost=nan",), "reward.step_cost must be a finite number"),
     (("reward.shaping_scale=0",), "reward.shaping_scale must be > 0"),
     (("reward.shaping_scale=-0.5",), "reward.shaping_scale"),
-    (("algo.q_init=nan",), "algo: QLearningConfig.q_init must be finite"),
-    (("algo.q_init=inf",), "algo: QLearningConfig.q_init must be finite"),
-    (("teacher.lr=inf",), "teacher: QLearningConfig.lr must be finite"),
+    (("algo.q_init=nan",), "algo.q_init must be finite"),
+    (("algo.q_init=inf",), "algo.q_init must be finite"),
+    (("teacher.lr=inf",), "teacher.lr must be finite"),
+    # named as itself, not through the transfer_epsilon that defaults to it
+    (("algo.eps_end=-0.1",), r"algo.eps_end must lie in \[0, 1\], got -0.1"),
+    # one batched env of 10⁸ rows was an 8 GB allocation after collection
+    (("algo.eval_episodes=100000000",), "algo.eval_episodes must be at most MAX_ENV_ROWS=65,536"),
+    (("teacher.eval_episodes=100000000",), "teacher.eval_episodes must be at most"),
+    (("algo.num_envs=131072", "algo.frames_per_batch=131072"), "algo.num_envs must be at most"),
+    # φ_s that collapses the 10×10 grid into one abstract state, or does not fit it
+    (("env.factor=10",), r"env.factor=10 maps every state of 'dungeon_quest' to one abstract state"),
+    (("env.factor=20",), r"env.factor=20 does not fit the 10×10 grid of 'dungeon_quest'"),
     (("teacher.algo=dqn",), "teacher.algo must be 'qlearning'"),
     (("transfer_random_frames=-1",), "transfer_random_frames must be null or an int >= 0"),
     (("seed=-1",), "seed must be an int >= 0"),
@@ -159,3 +168,28 @@ def test_the_grid_configs_product_reward_has_no_wandering_equilibrium(env, algo)
                            shaping_scale=cfg.reward.shaping_scale)
     loiter = loiter_rewards(reward).double()
     assert loiter.numel() > 0 and (loiter < -1e-6).all() and (loiter / (1 - gamma) > -1).all()
+
+
+def test_a_state_abstraction_into_one_cell_is_refused_on_the_plane_and_not_without_a_teacher():
+    cfg = compose("env=dungeon_quest_continuous", "algo=td3", "env.grid_shape=[1,1]")
+    with pytest.raises(ValueError, match=r"env.grid_shape=\[1, 1\] maps every state"):
+        check(cfg)
+    check(compose(*TINY, "env.factor=5"))  # 2×2 cells: coarse, but a surrogate
+    check(compose(*TINY, "env.factor=20", "distill=false"))  # no surrogate reads φ_s
+
+
+@pytest.mark.parametrize("overrides, message", [
+    (("distill=false", "teacher_path=/runs/a/teacher.pt"),
+     r"teacher_path='/runs/a/teacher.pt' is given, but distill=false trains no teacher"),
+    (("dfa_source=ground_truth", "dfa_path=/runs/a/dfa.json"),
+     r"dfa_path='/runs/a/dfa.json' is given, but dfa_source=ground_truth uses the env's true DFA"),
+    (("distill=false", "baseline=qas", "dfa_path=/runs/a/dfa.json"), r"dfa_path=.* but baseline=qas uses no automaton"),
+    (("distill=false", "baseline=no_automaton", "dataset_path=/runs/a/dataset"),
+     r"dataset_path=.* but with baseline=no_automaton, dfa_source=learned, distill=False .* no stage reads"),
+])
+def test_a_given_artifact_the_method_never_reads_is_refused_as_a_contradiction(overrides, message):
+    cfg = compose(*TINY, *overrides)
+    with pytest.raises(ValueError, match=message):
+        check(cfg)
+    # stop_after only pauses a run (a resume goes on with the same inputs): not a contradiction
+    check(compose(*TINY, "stop_after=collect", "teacher_path=/runs/a/teacher.pt", "dfa_path=/runs/a/dfa.json"))

@@ -358,7 +358,7 @@ def test_an_env_algo_pair_specializes_only_itself_and_the_command_line_still_win
     (("baseline=qas",), "distill=false"),
     (("baseline=crw", "distill=false"), "baseline must be one of"),
     (("stop_after=student",), "stop_after"),
-    (("distill=false", "algo.lr=-1"), "TrainConfig.lr"),
+    (("distill=false", "algo.lr=-1"), "algo.lr must be > 0"),
     (("baseline=qas", "distill=false", "dfa_source=ground_truth"), "dfa_source"),
     (("env=dungeon_quest", "algo=td3", "env.surrogate_source=teacher_env"), "student_abstracted"),
 ])

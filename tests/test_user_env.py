@@ -46,6 +46,14 @@ def make_frozen_lake(role, batch_size, seed):
 
 
 NOT_CALLABLE = 3
+
+
+def make_broken(role, batch_size, seed):
+    raise RuntimeError("no display to open")
+
+
+def make_fixed_batch(role, batch_size, seed):
+    return make_frozen_lake(role, [3], seed)  # ignores the batch it is asked for
 '''
 
 ENV_YAML = '''
@@ -204,3 +212,27 @@ def test_train_script_runs_a_user_env_from_a_config_dir(user_package, user_conf,
          "env.surrogate_source=teacher_env", f"hydra.run.dir={tmp_path / 'refused'}"],
         cwd=ROOT, env=env, capture_output=True, text=True, timeout=120)
     assert refused.returncode != 0 and "has none (its factory builds only the student)" in refused.stderr
+
+
+def test_a_factory_that_ignores_batch_size_is_refused_when_the_env_is_built():
+    register_env("fixed_batch_test", lambda role, batch_size, seed: _corridor(role, [3], seed))
+    with pytest.raises(ValueError, match=r"env 'fixed_batch_test' .* was asked for batch_size \[4\] and returned an "
+                                         r"env of batch size \[3\]"):
+        make_env("fixed_batch_test", batch_size=[4], seed=0)
+    with pytest.raises(ValueError, match=r"asked for batch_size \[1\]"):
+        make_env("fixed_batch_test")
+    assert make_env("corridor_test", batch_size=5).batch_size == (5,)  # an int is [int]
+
+
+@pytest.mark.parametrize("factory, kind, message", [
+    ("make_broken", RuntimeError, r"RuntimeError: no display to open"),
+    ("make_fixed_batch", ValueError, r"was asked for batch_size \[1\] and returned an env of batch size \[3\]"),
+])
+def test_a_user_factory_that_fails_is_named_by_env_factory_with_its_error_as_the_cause(user_conf, user_package,
+                                                                                      factory, kind, message):
+    _, module = user_package
+    name = f"{factory}_env"
+    cfg = _compose(user_conf, "algo=qlearning", f"env.name={name}", f"env.factory={module}:{factory}")
+    with pytest.raises(kind, match=rf"env.factory='{module}:{factory}' \(env '{name}'\).*{message}") as info:
+        check(cfg)
+    assert info.value.__cause__ is not None

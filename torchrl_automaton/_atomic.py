@@ -5,12 +5,20 @@ from __future__ import annotations
 
 import errno
 import io
+import json
 import os
 import pickle
 import shutil
 import tempfile
 from pathlib import Path
 from typing import Any
+
+#: the largest JSON file the pipeline reads (its run.json, summary.json, a dataset's meta.json and
+#: a DFA file are kilobytes): checked before the file is read, so a huge one fails at once
+MAX_JSON_BYTES = 8 * 2**20
+#: the deepest nesting of objects and arrays in a JSON document the pipeline reads (its files nest
+#: a few levels; json itself fails with a bare RecursionError near Python's recursion limit)
+MAX_JSON_DEPTH = 32
 
 
 def _umask() -> int:
@@ -109,6 +117,43 @@ def torch_load_safe(path: str | os.PathLike, what: str) -> Any:
         raise ValueError(f"{os.fspath(path)!r} is not a readable {what}: {err}") from err
     except Exception as err:  # torch raises many types on a truncated or foreign file
         raise ValueError(f"{os.fspath(path)!r} is not a readable {what}: {type(err).__name__}: {err}") from err
+
+
+def json_loads_safe(text: str, what: str) -> Any:
+    """``json.loads(text)``, refusing with ``ValueError`` naming ``what`` a document that is not
+    JSON or nests deeper than :data:`MAX_JSON_DEPTH` (json's own RecursionError included)."""
+    try:
+        data = json.loads(text)
+    except (json.JSONDecodeError, RecursionError) as err:
+        reason = "it nests too deeply" if isinstance(err, RecursionError) else str(err)
+        raise ValueError(f"{what} is not valid JSON: {reason}") from err
+    # Iterative, not recursive: a deep document must not overflow this check either.
+    stack = [(data, 1)]
+    while stack:
+        node, depth = stack.pop()
+        if isinstance(node, (dict, list)):
+            if depth > MAX_JSON_DEPTH:
+                raise ValueError(f"{what} nests objects and arrays deeper than {MAX_JSON_DEPTH} levels")
+            stack.extend((child, depth + 1) for child in (node.values() if isinstance(node, dict) else node))
+    return data
+
+
+def json_load_safe(path: str | os.PathLike, what: str, max_bytes: int = MAX_JSON_BYTES) -> Any:
+    """The JSON document in ``path``; ``ValueError`` naming ``what`` and ``path`` when the file is
+    missing, not a file, larger than ``max_bytes`` (checked before it is read), not UTF-8 text or
+    not JSON (:func:`json_loads_safe`)."""
+    path = Path(path)
+    where = f"{what} {os.fspath(path)!r}"
+    if not path.is_file():
+        raise ValueError(f"{where} {'is not a file' if path.exists() else 'does not exist'}")
+    size = path.stat().st_size
+    if size > max_bytes:
+        raise ValueError(f"{where} has {size:,} bytes, more than the {max_bytes:,} a {what} may have")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as err:
+        raise ValueError(f"{where} is not readable JSON text: {err}") from err
+    return json_loads_safe(text, where)
 
 
 def savefig_atomic(fig: Any, path: str | os.PathLike, dpi: int) -> None:

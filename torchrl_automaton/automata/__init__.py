@@ -1,7 +1,7 @@
 """Pure automata, no RL: the three-output :class:`DFA`, :func:`rpni`, and trace extraction."""
 
-from torchrl_automaton.automata.dfa import DFA, Output
+from torchrl_automaton.automata.dfa import DFA, MAX_TRANSITIONS, Output
 from torchrl_automaton.automata.rpni import PrefixTree, rpni
 from torchrl_automaton.automata.traces import EpisodeEnd, episode_traces
 
-__all__ = ["DFA", "Output", "rpni", "PrefixTree", "EpisodeEnd", "episode_traces"]
+__all__ = ["DFA", "MAX_TRANSITIONS", "Output", "rpni", "PrefixTree", "EpisodeEnd", "episode_traces"]

@@ -17,12 +17,16 @@ from typing import Sequence
 
 import torch
 
-from torchrl_automaton._atomic import write_atomic
+from torchrl_automaton._atomic import json_load_safe, json_loads_safe, write_atomic
 
-__all__ = ["DFA", "Output"]
+__all__ = ["DFA", "MAX_TRANSITIONS", "Output"]
 
 JSON_FORMAT = "torchrl_automaton.dfa"
 JSON_VERSION = 1
+#: the most transitions (states × symbols) a DFA document may hold. Task automata have a few
+#: states (RPNI learns 3–10 here); a document past this is refused from its shape before any
+#: row is checked, since every later use (drawing, the product, the teacher's table) grows with it.
+MAX_TRANSITIONS = 100_000
 
 
 class Output(IntEnum):
@@ -291,11 +295,18 @@ class DFA:
         """Check that this is a task automaton as the product MDP reads it; return ``self``.
 
         A task's dead states are absorbing sinks (every symbol leads from a dead state to a dead
-        state) and its start state 0 is not dead (every episode would end at its first step).
-        Raises ``ValueError`` naming ``what`` and the states at fault.
+        state), its start state 0 is neither dead nor accepting (every episode would end at its
+        first step, failed or done) and some accepting state is reachable from it (else no episode
+        could ever succeed). Raises ``ValueError`` naming ``what`` and the states at fault.
         """
         if bool(self.dead[0]):
             raise ValueError(f"{what}: the start state 0 is dead, so every episode would end at once")
+        if bool(self.accepting[0]):
+            raise ValueError(f"{what}: the start state 0 is accepting, so every episode would succeed at once")
+        if int(self.distance_to_accept()[0]) < 0:
+            raise ValueError(f"{what}: no accepting state is reachable from the start state 0 "
+                             f"(accepting: {self.accepting.nonzero().flatten().tolist()}), so no episode could "
+                             "ever succeed")
         leaving = [q for q in self.dead.nonzero().flatten().tolist() if not bool(self.dead[self.delta[q]].all())]
         if leaving:
             raise ValueError(f"{what}: dead states {leaving} are not sinks (a symbol leads out of them); a task "
@@ -333,6 +344,45 @@ class DFA:
                     parent[succ] = (pair, symbol)
                     queue.append(succ)
         return None
+
+    def difference(self, other: "DFA") -> str | None:
+        """``None`` if ``other == self``, else what differs, in words, this DFA's value first: the
+        symbols, the number of states, the accepting or dead states or the first transition (in
+        state, then symbol order), and a shortest sequence on which their outputs differ (or that
+        there is none: the same automaton numbered otherwise).
+
+        Example:
+            >>> a = DFA.from_transitions(3, ("none", "a"), {(0, 1): 1, (1, 1): 2}, accepting=[2])
+            >>> b = DFA.from_transitions(3, ("none", "a"), {(0, 1): 2, (2, 1): 1}, accepting=[1])
+            >>> a.difference(b)
+            'accepting states [2] vs [1]; δ(0, a) = 1 vs 2; both give every sequence the same output'
+            >>> a.difference(DFA.from_transitions(2, ("none", "a"), {(0, 1): 1}, accepting=[1]))
+            "3 states vs 2; they differ on ['a']"
+        """
+        if not isinstance(other, DFA):
+            raise TypeError(f"other must be a DFA, got {type(other).__name__}")
+        if self == other:
+            return None
+        if sorted(self.alphabet) != sorted(other.alphabet):
+            return f"symbols {self.alphabet} vs {other.alphabet}"
+        parts = [] if other.alphabet == self.alphabet else [f"symbols in the order {self.alphabet} vs {other.alphabet}"]
+        other = other.relabel(self.alphabet)
+        if other.num_states != self.num_states:
+            parts.append(f"{self.num_states} states vs {other.num_states}")
+        else:
+            for name in ("accepting", "dead"):
+                mine, theirs = getattr(self, name), getattr(other, name)
+                if not torch.equal(mine, theirs):
+                    parts.append(f"{name} states {mine.nonzero().flatten().tolist()} vs "
+                                 f"{theirs.nonzero().flatten().tolist()}")
+            moved = (self.delta != other.delta).nonzero()
+            if len(moved):
+                q, a = moved[0].tolist()
+                parts.append(f"δ({q}, {self.alphabet[a]}) = {int(self.delta[q, a])} vs {int(other.delta[q, a])}")
+        word = self.equivalent(other)
+        parts.append("both give every sequence the same output" if word is None
+                     else f"they differ on {[self.alphabet[a] for a in word]}")
+        return "; ".join(parts)
 
     def distance_to_accept(self) -> torch.Tensor:
         """Long tensor ``[Q]``: fewest symbols from each state to an accepting state, ``-1`` if
@@ -395,6 +445,10 @@ class DFA:
         alphabet, delta = data["alphabet"], data["delta"]
         if not isinstance(alphabet, list) or not alphabet or not all(isinstance(a, str) for a in alphabet):
             raise ValueError("field 'alphabet' must be a non-empty list of strings")
+        if isinstance(delta, list) and len(delta) * len(alphabet) > MAX_TRANSITIONS:
+            raise ValueError(f"field 'delta' has {len(delta):,} states × {len(alphabet)} symbols = "
+                             f"{len(delta) * len(alphabet):,} transitions, more than MAX_TRANSITIONS="
+                             f"{MAX_TRANSITIONS:,} (a task automaton has a few states)")
         if (not isinstance(delta, list) or not delta
                 or not all(isinstance(row, list) and len(row) == len(alphabet) for row in delta)
                 or not all(type(t) is int and 0 <= t < len(delta) for row in delta for t in row)):
@@ -419,11 +473,7 @@ class DFA:
 
     @classmethod
     def from_json(cls, text: str) -> "DFA":
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as err:
-            raise ValueError(f"DFA document is not valid JSON: {err}") from err
-        return cls.from_dict(data)
+        return cls.from_dict(json_loads_safe(text, "DFA document"))
 
     def save(self, path: str | os.PathLike) -> None:
         """Write JSON atomically (a crash never leaves a half-written file)."""
@@ -432,16 +482,12 @@ class DFA:
     @classmethod
     def load(cls, path: str | os.PathLike) -> "DFA":
         """Read a file written by :meth:`save`; a missing, unreadable or malformed file raises
-        ``ValueError`` naming ``path``."""
-        path = Path(path)
-        if not path.is_file():
-            raise ValueError(f"DFA file {os.fspath(path)!r} {'is not a file' if path.exists() else 'does not exist'}")
+        ``ValueError`` naming ``path`` (a file too large to be a DFA of :data:`MAX_TRANSITIONS`
+        transitions is refused before it is read)."""
+        # indent=1 JSON: at most ~12 bytes per transition (an index, its line and indent)
+        data = json_load_safe(path, "DFA file", max_bytes=16 * MAX_TRANSITIONS + 4096)
         try:
-            text = path.read_text(encoding="utf-8")
-        except (OSError, UnicodeDecodeError) as err:
-            raise ValueError(f"DFA file {os.fspath(path)!r} is not readable JSON text: {err}") from err
-        try:
-            return cls.from_json(text)
+            return cls.from_dict(data)
         except ValueError as err:
             raise ValueError(f"DFA file {os.fspath(path)!r}: {err}") from err
 

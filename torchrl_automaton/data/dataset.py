@@ -35,14 +35,14 @@ import shutil
 import tempfile
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
+from pathlib import Path, PurePosixPath
 from typing import Any
 
 import torch
 from tensordict import TensorDict, TensorDictBase
 from torchrl.envs import EnvBase
 
-from torchrl_automaton._atomic import dir_mode, ensure_free_space, io_error, write_atomic
+from torchrl_automaton._atomic import dir_mode, ensure_free_space, io_error, json_load_safe, write_atomic
 from torchrl_automaton.automata import EpisodeEnd, episode_traces
 
 __all__ = ["FORMAT", "FORMAT_VERSION", "DatasetSummary", "OfflineDataset", "env_signature"]
@@ -165,6 +165,16 @@ def _file_digests(root: Path) -> dict[str, dict[str, Any]]:
 def _check_files(root: Path, expected: Mapping[str, Mapping[str, Any]], verify: bool) -> None:
     if not isinstance(expected, Mapping) or not expected:
         raise ValueError(f"corrupt dataset metadata in {root.parent}: no file table")
+    meta = root.parent / "meta.json"
+    # Every entry is checked before any file is looked at: a name must stay inside data/.
+    for name, info in expected.items():
+        if not isinstance(info, Mapping):
+            raise ValueError(f"corrupt dataset metadata {meta}: file entry {name!r} must be an object "
+                             f"{{'bytes': …, 'sha256': …}}, got {type(info).__name__} {info!r:.80}")
+        parts = PurePosixPath(name).parts
+        if not name or "\\" in name or PurePosixPath(name).is_absolute() or any(p in ("..", ".") for p in parts):
+            raise ValueError(f"corrupt dataset metadata {meta}: file entry {name!r} is not a relative path inside "
+                             "the dataset's data/ folder")
     for name, info in expected.items():
         file = root / name
         if not file.is_file():
@@ -440,8 +450,8 @@ class OfflineDataset:
         if not meta_path.is_file():
             raise ValueError(f"{path} is not an offline dataset: it has no meta.json")
         try:
-            meta = json.loads(meta_path.read_text())
-        except (UnicodeDecodeError, json.JSONDecodeError) as err:
+            meta = json_load_safe(meta_path, "dataset metadata")
+        except ValueError as err:
             raise ValueError(f"corrupt dataset metadata {meta_path}: {err}") from err
         if not isinstance(meta, dict) or meta.get("format") != FORMAT:
             raise ValueError(f"{meta_path} is not offline dataset metadata (format {FORMAT!r} expected)")

@@ -193,9 +193,19 @@ def make_env(
                         f"{sorted(options)}: {err}") from err
     except ValueError:  # no signature to inspect (a builtin): let the call itself decide
         pass
-    env = entry.factory(role, **options)
+    try:
+        env = entry.factory(role, **options)
+    except Exception as err:  # the factory may be a user's: say whose call failed, keep its error as the cause
+        kind = TypeError if isinstance(err, TypeError) else ValueError if isinstance(err, ValueError) else RuntimeError
+        raise kind(f"the factory of env {name!r} ({_describe(entry.factory)}) failed to build its {role} env: "
+                   f"{type(err).__name__}: {err}") from err
     if not isinstance(env, EnvBase):
         raise TypeError(f"the factory of env {name!r} returned a {type(env).__name__}, not a torchrl EnvBase")
+    asked = torch.Size([batch_size] if isinstance(batch_size, int) else batch_size)
+    if env.batch_size != asked:
+        raise ValueError(f"the factory of env {name!r} ({_describe(entry.factory)}) was asked for batch_size "
+                         f"{list(asked)} and returned an env of batch size {list(env.batch_size)}: a factory must "
+                         "build the batch it is given")
     return check_env_protocol(env)
 
 

@@ -24,7 +24,7 @@ from typing import Any
 
 import torch
 
-from torchrl_automaton._atomic import torch_load_safe, torch_save_atomic, write_atomic
+from torchrl_automaton._atomic import json_load_safe, torch_load_safe, torch_save_atomic, write_atomic
 from torchrl_automaton.surrogate import SurrogateEnv, TransitionModel
 
 __all__ = ["Student", "Summary", "Surrogate", "curve_figures", "read_csv", "write_csv", "write_json"]
@@ -160,8 +160,8 @@ class Summary(dict):
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> Summary:
-        with open(path) as f:
-            data = json.load(f)
+        """Read ``summary.json``; a missing, damaged or foreign file raises ``ValueError`` naming it."""
+        data = json_load_safe(path, "run summary")
         if not isinstance(data, dict):
             raise ValueError(f"{os.fspath(path)!r} is not a run summary (a JSON object expected)")
         return cls(data)

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -35,8 +36,10 @@ from omegaconf import MISSING, OmegaConf
 from torchrl_automaton.envs import ContinuousEnv, load_factory, make_env, register_env, registered_envs
 from torchrl_automaton.envs.registry import env_factory, env_roles
 from torchrl_automaton.labelled_env import ground_truth_dfa
+from torchrl_automaton.pipeline.planner import ARTIFACTS, MADE_BY, STAGES, method_stages
 from torchrl_automaton.pipeline.surrogate_data import SOURCES as SURROGATE_SOURCES
-from torchrl_automaton.pipeline.surrogate_data import source_role
+from torchrl_automaton.pipeline.surrogate_data import default_abstractions, source_role
+from torchrl_automaton.surrogate import GridCoarsening
 from torchrl_automaton.trainers import QLearningConfig, TrainConfig, algorithm, registered_algorithms
 from torchrl_automaton.trainers.config import MAX_SEED
 
@@ -51,7 +54,6 @@ TEACHER_METHODS = ("planning", "qlearning")
 TRANSFERS = ("paper", "lifted", "advice")
 STUDENT_REWARDS = ("product", "env")
 DFA_SOURCES = ("learned", "ground_truth")
-STAGES = ("collect", "rpni", "surrogate", "teacher", "student")
 # the product reward's keys in the env node of configs stored before the reward node existed
 REWARD_KEYS_BEFORE = ("step_cost", "shaping", "shaping_scale")
 LOGGERS = ("csv", "tensorboard", "none")
@@ -223,7 +225,14 @@ def check(cfg: Config, env_group: str | None = None, overrides: Sequence[str] = 
     if cfg.teacher.algo != "qlearning":
         raise ValueError(f"teacher.algo must be 'qlearning' (the teacher is a table over the surrogate's states), "
                          f"got {cfg.teacher.algo!r}")
-    reference = make_env(cfg.env.name)
+    # Each node on its own first: the checks below compare its fields (transfer_epsilon with
+    # algo.eps_end), and a bad field must be named as itself.
+    for name in ("algo", "teacher"):
+        try:
+            OmegaConf.to_object(cfg[name]).validate()
+        except (TypeError, ValueError) as err:
+            raise type(err)(_node_message(name, err)) from err
+    reference = _reference_env(cfg)
     continuous = isinstance(reference, ContinuousEnv)
     teacher_map = "teacher" in env_roles(cfg.env.name)
     if cfg.distill and source_role(cfg.env.surrogate_source) == "teacher" and not teacher_map:
@@ -253,6 +262,13 @@ def check(cfg: Config, env_group: str | None = None, overrides: Sequence[str] = 
     if cfg.distill and cfg.baseline == "crm" and cfg.transfer == "paper":
         raise ValueError("transfer=paper blends Q_avg into the automaton student's targets; with baseline=crm use "
                          "transfer=lifted or transfer=advice (or distill=false)")
+    needed = method_stages(cfg)
+    for artifact, key in ARTIFACTS.items():
+        if cfg[key] is not None and MADE_BY[artifact] not in needed:
+            raise ValueError(f"{key}={cfg[key]!r} is given, but {_unused_because(cfg, artifact)}, so it would be "
+                             f"ignored: drop {key}")
+    if cfg.distill:
+        _check_state_abstraction(cfg, continuous)
     if cfg.transfer_epsilon is not None and not (math.isfinite(cfg.transfer_epsilon)
                                                  and 0.0 <= cfg.transfer_epsilon <= 1.0):
         raise ValueError(f"transfer_epsilon must be null or a number in [0, 1], got {cfg.transfer_epsilon}")
@@ -297,11 +313,6 @@ def check(cfg: Config, env_group: str | None = None, overrides: Sequence[str] = 
         raise ValueError(f"distill_init=true for a {cfg.algo.algo} student fits its critic to the teacher's values "
                          "through φ_s of student states: it needs env.surrogate_source=student_abstracted, got "
                          f"{cfg.env.surrogate_source!r} (or set distill_init=false)")
-    for name in ("algo", "teacher"):
-        try:
-            OmegaConf.to_object(cfg[name]).validate()
-        except (TypeError, ValueError) as err:
-            raise type(err)(f"{name}: {err}") from err
     if cfg.algo.algo not in cfg.env.frames:
         raise ValueError(f"env {cfg.env.name!r} has no student frame budget for algo={cfg.algo.algo!r} "
                          f"(env.frames has {sorted(cfg.env.frames)})")
@@ -310,6 +321,52 @@ def check(cfg: Config, env_group: str | None = None, overrides: Sequence[str] = 
         if total % batch:
             warnings.warn(f"{name}.total_frames={total} is not a multiple of {name}.frames_per_batch={batch}: the "
                           f"collector runs {-(-total // batch) * batch} frames", stacklevel=2)
+
+
+def _node_message(name: str, err: Exception) -> str:
+    """A config class's validation message with the field named by its config key: ``algo.eps_end
+    must …`` for ``QLearningConfig.eps_end must …``."""
+    text, named = re.subn(r"^[A-Za-z]+Config\.", f"{name}.", str(err), count=1)
+    return text if named else f"{name}: {text}"
+
+
+def _reference_env(cfg: Config):
+    """One row of the student env, built by its factory; a user factory's failure names
+    ``env.factory``."""
+    try:
+        return make_env(cfg.env.name)
+    except (TypeError, ValueError, RuntimeError) as err:
+        if cfg.env.factory is None:
+            raise
+        raise type(err)(f"env.factory={cfg.env.factory!r} (env {cfg.env.name!r}) cannot build the env: {err}") from err
+
+
+def _unused_because(cfg: Config, artifact: str) -> str:
+    """Why ``cfg``'s method never reads ``artifact`` (one of ``ARTIFACTS``)."""
+    if artifact == "teacher.pt":
+        return "distill=false trains no teacher and reads none"
+    if artifact == "dfa.json":
+        return (f"dfa_source={cfg.dfa_source} uses the env's true DFA" if cfg.dfa_source != "learned"
+                else f"baseline={cfg.baseline} uses no automaton")
+    return (f"with baseline={cfg.baseline}, dfa_source={cfg.dfa_source}, distill={cfg.distill} and "
+            f"env.surrogate_source={cfg.env.surrogate_source} no stage reads the student's data")
+
+
+def _check_state_abstraction(cfg: Config, continuous: bool) -> None:
+    """Refuse a φ_s that does not fit the env's grid or maps every state to one abstract state:
+    the surrogate, and so the teacher, would not know where the agent is."""
+    phi_s, _ = default_abstractions(cfg.env.name, cfg.env.surrogate_source, factor=cfg.env.factor,
+                                    grid_shape=cfg.env.grid_shape)
+    coarsening = isinstance(phi_s, GridCoarsening)
+    if coarsening and cfg.env.factor > min(phi_s.fine_shape):
+        raise ValueError(f"env.factor={cfg.env.factor} does not fit the {phi_s.fine_shape[0]}×{phi_s.fine_shape[1]} "
+                         f"grid of {cfg.env.name!r}: a coarse cell would be larger than the grid (at most "
+                         f"{min(phi_s.fine_shape)})")
+    if phi_s.size <= 1:
+        option = (f"env.factor={cfg.env.factor}" if coarsening
+                  else f"env.grid_shape={list(cfg.env.grid_shape)}" if continuous else "the env's abstractions()")
+        raise ValueError(f"{option} maps every state of {cfg.env.name!r} to one abstract state ({phi_s!r}): the "
+                         "surrogate and its teacher would not know where the agent is")
 
 
 def starts_from_teacher(cfg: Config) -> bool:

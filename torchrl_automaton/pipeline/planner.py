@@ -18,13 +18,15 @@ from collections.abc import Collection
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from torchrl_automaton.pipeline.config import STAGES
 from torchrl_automaton.pipeline.surrogate_data import source_role
 
-__all__ = ["ARTIFACTS", "Plan", "plan"]
+__all__ = ["ARTIFACTS", "MADE_BY", "STAGES", "Plan", "method_stages", "plan"]
 
+STAGES = ("collect", "rpni", "surrogate", "teacher", "student")
 #: each reusable artifact and the config key that names a given one
 ARTIFACTS = {"dataset": "dataset_path", "dfa.json": "dfa_path", "teacher.pt": "teacher_path"}
+#: the stage that makes (or, given, reads) each reusable artifact
+MADE_BY = {"dataset": "collect", "dfa.json": "rpni", "teacher.pt": "teacher"}
 
 
 @dataclass(frozen=True)
@@ -41,14 +43,7 @@ def plan(cfg, out: Path | None = None, resumable: Collection[str] = ()) -> Plan:
     without distillation, no data or DFA for ``no_automaton``/``qas`` or with
     ``dfa_source=ground_truth`` and no distillation. ``resumable``: the artifacts of ``out`` that
     resume verified as this run's own; a path the config gives wins over them."""
-    if cfg.stop_after is not None:
-        stages = STAGES[:STAGES.index(cfg.stop_after) + 1]
-    else:
-        learned = cfg.baseline in ("automaton", "crm") and cfg.dfa_source == "learned"
-        abstracted = source_role(cfg.env.surrogate_source) == "student"
-        needed = {"collect": learned or (cfg.distill and abstracted), "rpni": learned, "surrogate": cfg.distill,
-                  "teacher": cfg.distill, "student": True}
-        stages = tuple(stage for stage in STAGES if needed[stage])
+    stages = STAGES[:STAGES.index(cfg.stop_after) + 1] if cfg.stop_after is not None else method_stages(cfg)
     reused = {}
     for name, key in ARTIFACTS.items():
         given = getattr(cfg, key)
@@ -57,3 +52,13 @@ def plan(cfg, out: Path | None = None, resumable: Collection[str] = ()) -> Plan:
         elif name in resumable and out is not None:
             reused[name] = out / name
     return Plan(tuple(stages), reused)
+
+
+def method_stages(cfg) -> tuple[str, ...]:
+    """The stages ``cfg``'s method needs to train its student, whatever ``stop_after`` says: a
+    given artifact whose stage is not among them would be ignored."""
+    learned = cfg.baseline in ("automaton", "crm") and cfg.dfa_source == "learned"
+    abstracted = source_role(cfg.env.surrogate_source) == "student"
+    needed = {"collect": learned or (cfg.distill and abstracted), "rpni": learned, "surrogate": cfg.distill,
+              "teacher": cfg.distill, "student": True}
+    return tuple(stage for stage in STAGES if needed[stage])

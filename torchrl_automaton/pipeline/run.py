@@ -21,20 +21,19 @@ from typing import Any
 from omegaconf import OmegaConf
 
 import torchrl_automaton
-from torchrl_automaton.automata import DFA
-from torchrl_automaton.data import OfflineDataset
 from torchrl_automaton.envs import make_env
 from torchrl_automaton.labelled_env import ground_truth_dfa
 from torchrl_automaton.pipeline import stages as stage
 from torchrl_automaton.pipeline.artifacts import Summary, curve_figures, write_csv, write_json
 from torchrl_automaton.pipeline.config import Config, check, run_identity, same_run
+from torchrl_automaton.pipeline.inputs import check_teacher_dfa, load_dataset, load_dfa, load_teacher, source_name
 from torchrl_automaton.pipeline.planner import ARTIFACTS, plan
 from torchrl_automaton.pipeline.restart import exits_kept, resume_on_restart
 from torchrl_automaton.pipeline.run_dir import RunDirectory, RunRecord, differences, digest, provenance
-from torchrl_automaton.trainers import QLearningConfig, TeacherFile, algorithm
+from torchrl_automaton.trainers import QLearningConfig, algorithm
 from torchrl_automaton.trainers.curves import plot_runs
 
-__all__ = ["code_version", "load_dfa", "make_logger", "report_paragraph", "run", "run_seeds", "seed_dir"]
+__all__ = ["code_version", "make_logger", "report_paragraph", "run", "run_seeds", "seed_dir"]
 
 # summary["dfa"]["equivalent_to_truth"] in words; None: the env has no ground-truth DFA
 VERDICTS = {True: "equivalent to the true one", False: "different from the true one", None: "no true one to compare"}
@@ -78,14 +77,6 @@ def make_logger(kind: str, out: Path, name: str):
     from torchrl.record.loggers import CSVLogger
 
     return CSVLogger(exp_name=name, log_dir=str(out / "logs"))
-
-
-def load_dfa(path: str | Path, env) -> DFA:
-    """A DFA file for ``env``: its symbols matched to the env's by name, and a task automaton."""
-    try:
-        return DFA.load(path).relabel(env.alphabet).check_task(f"DFA file {str(path)!r}")
-    except ValueError as err:
-        raise ValueError(f"dfa_path={str(path)!r}: {err}") from err
 
 
 def schema_defaults(cfg: Config) -> dict[str, Any]:
@@ -191,7 +182,13 @@ def _stages(cfg: Config, out: Path):
     if inputs:  # a run built from reused artifacts says so, with their content hashes
         summary["inputs"] = inputs
     if cfg.skip_done and (out / "summary.json").exists():
-        done = Summary.load(out / "summary.json")
+        # Refused rather than taken as not done: summary.json is written atomically, so a damaged
+        # one was damaged by something else, and running on would replace the run's record.
+        try:
+            done = Summary.load(out / "summary.json")
+        except ValueError as err:
+            raise ValueError(f"skip_done=true cannot tell whether {out} holds this run: {err}; remove the damaged "
+                             "summary.json (and rerun) or look into what wrote it") from err
         defaults = json.loads(json.dumps(schema_defaults(cfg)))  # as JSON would store them
         if (same_run(run_identity(done.get("config")), run_identity(summary["config"]), run_identity(defaults))
                 and done.get("inputs", {}) == inputs):
@@ -229,13 +226,14 @@ def _stages(cfg: Config, out: Path):
     the_plan = plan(cfg, out, resumable)
     # Every artifact the run is given is read and checked before the first stage.
     reused = the_plan.reused
-    given_dataset = OfflineDataset.load(reused["dataset"], env=reference) if "dataset" in reused else None
-    given_dfa = load_dfa(reused["dfa.json"], reference) if "dfa.json" in reused else None
-    given_teacher = TeacherFile.load(reused["teacher.pt"]) if "teacher.pt" in reused else None
-    if given_teacher is not None and given_teacher.dfa.alphabet != reference.alphabet:
-        where = f"teacher_path={cfg.teacher_path!r}" if cfg.teacher_path is not None else str(reused["teacher.pt"])
-        raise ValueError(f"{where} was trained over the symbols "
-                         f"{given_teacher.dfa.alphabet}, but {cfg.env.name!r} labels steps with {reference.alphabet}")
+    where = {name: source_name(key, getattr(cfg, key), reused[name]) for name, key in ARTIFACTS.items()
+             if name in reused}
+    given_dataset = load_dataset(reused["dataset"], where["dataset"], cfg, reference) if "dataset" in reused else None
+    given_dfa = load_dfa(reused["dfa.json"], where["dfa.json"], reference) if "dfa.json" in reused else None
+    # This run's DFA before any stage, where it is not learned here: the teacher is checked against it now.
+    known_dfa = truth if cfg.dfa_source == "ground_truth" else given_dfa
+    given_teacher = (load_teacher(reused["teacher.pt"], where["teacher.pt"], cfg, reference, known_dfa)
+                     if "teacher.pt" in reused else None)
 
     # 1. offline data from the student env
     dataset = None
@@ -273,9 +271,8 @@ def _stages(cfg: Config, out: Path):
             print(f"[rpni] {learned.num_states} states ({truth.num_states} in the true task DFA), {verdict}")
         if cfg.dfa_source == "learned":
             dfa = learned
-    if "teacher" in the_plan.stages and given_teacher is not None and given_teacher.dfa != dfa:
-        raise ValueError(f"{reused['teacher.pt']} was trained with another automaton ({given_teacher.dfa}) than "
-                         f"this run's ({dfa})")
+    if "teacher" in the_plan.stages and given_teacher is not None:
+        check_teacher_dfa(given_teacher, dfa, where["teacher.pt"])
 
     # 3. the surrogate teacher MDP
     surrogate = None
@@ -293,13 +290,7 @@ def _stages(cfg: Config, out: Path):
     if "teacher" in the_plan.stages:
         start = time.perf_counter()
         teacher = given_teacher
-        if teacher is not None:
-            model = surrogate.model
-            if tuple(teacher.table.shape[::2]) != (model.num_states, model.num_actions):
-                raise ValueError(f"{reused['teacher.pt']} holds a table over {teacher.table.shape[0]} states × "
-                                 f"{teacher.table.shape[2]} actions, but this run's surrogate has "
-                                 f"{model.num_states} × {model.num_actions}")
-        else:
+        if teacher is None:
             learned = cfg.teacher_method == "qlearning"  # a planned teacher logs nothing
             teacher = stage.teacher(cfg, surrogate, dfa, logger=make_logger(cfg.logger, out, "teacher") if learned
                                     else None)

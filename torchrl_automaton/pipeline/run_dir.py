@@ -18,7 +18,7 @@ import shutil
 from pathlib import Path
 from typing import Any
 
-from torchrl_automaton._atomic import write_atomic
+from torchrl_automaton._atomic import json_load_safe, write_atomic
 
 __all__ = ["RunDirectory", "RunRecord", "digest", "provenance", "differences"]
 
@@ -88,10 +88,7 @@ class RunRecord:
     @classmethod
     def load(cls, path: str | os.PathLike) -> RunRecord:
         """Read ``run.json``; anything else raises ``ValueError`` naming ``path``."""
-        try:
-            data = json.loads(Path(path).read_text(encoding="utf-8"))
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
-            raise ValueError(f"run record {os.fspath(path)!r} is not readable JSON: {err}") from err
+        data = json_load_safe(path, "run record")
         if not isinstance(data, dict) or data.get("format") != _FORMAT or data.get("version") != _VERSION:
             raise ValueError(f"{os.fspath(path)!r} is not a run record (format {_FORMAT!r} version {_VERSION})")
         identity, artifacts = data.get("identity"), data.get("artifacts")

@@ -10,10 +10,16 @@ from dataclasses import dataclass
 
 from torchrl_automaton.trainers.registry import algorithm
 
-__all__ = ["BASELINES", "MAX_SEED", "EpsilonGreedyConfig", "TrainConfig", "check_fields", "check_hidden"]
+__all__ = ["BASELINES", "MAX_ENV_ROWS", "MAX_SEED", "EpsilonGreedyConfig", "TrainConfig", "check_fields",
+           "check_hidden"]
 
 #: the largest seed: numpy's generators take seeds below 2**32, and runs add frame counts to it
 MAX_SEED = 2**31 - 1
+
+#: the most rows of one batched env (``num_envs``, ``eval_episodes``): every row's state lives in
+#: one set of tensors, so 10⁸ evaluation rows meant an 8 GB allocation after the earlier stages
+#: had run; the configs use 16
+MAX_ENV_ROWS = 65_536
 
 #: valid :attr:`TrainConfig.baseline` values
 BASELINES: tuple[str, ...] = ("distill", "no_distill", "no_automaton", "qas", "crm")
@@ -74,7 +80,8 @@ class TrainConfig:
         target_update: ``"hard"`` (every ``hard_update_period`` gradient steps), ``"soft"``
             (Polyak ``tau``) or ``"none"`` (target = online network; what ``qlearning`` uses).
         eval_every: frames between greedy evaluations (0: only at the end).
-        eval_episodes: M, the eval env's batch size (one episode per row).
+        eval_episodes: M, the eval env's batch size (one episode per row); ``num_envs`` and it are
+            at most :data:`MAX_ENV_ROWS`.
         seed: seeds torch, the training env and the eval env (eval env uses ``seed + 1``).
         progress: show a tqdm progress bar.
 
@@ -127,6 +134,10 @@ class TrainConfig:
                      positive_ints=("total_frames", "frames_per_batch", "num_envs", "buffer_size", "batch_size", "utd",
                                     "hard_update_period", "eval_episodes"),
                      reals=("lr",), unit=("gamma", "tau"))
+        for name in ("num_envs", "eval_episodes"):
+            if getattr(self, name) > MAX_ENV_ROWS:
+                raise ValueError(f"{type(self).__name__}.{name} must be at most MAX_ENV_ROWS={MAX_ENV_ROWS:,} (the "
+                                 f"rows of one batched env), got {getattr(self, name):,}")
         if self.frames_per_batch % self.num_envs:
             raise ValueError(f"TrainConfig.frames_per_batch ({self.frames_per_batch}) must be a multiple of "
                              f"num_envs ({self.num_envs}): the collector steps all rows together")
