@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 from omegaconf import OmegaConf
 from test_transforms import loiter_rewards
-from train_helpers import TINY, compose, run
+from train_helpers import ROOT, TINY, compose, run
 
 from torchrl_automaton.envs import make_env
 from torchrl_automaton.pipeline.config import check, sample_rho
@@ -193,3 +193,11 @@ def test_a_given_artifact_the_method_never_reads_is_refused_as_a_contradiction(o
         check(cfg)
     # stop_after only pauses a run (a resume goes on with the same inputs): not a contradiction
     check(compose(*TINY, "stop_after=collect", "teacher_path=/runs/a/teacher.pt", "dfa_path=/runs/a/dfa.json"))
+
+
+@pytest.mark.parametrize("env", sorted(p.stem for p in (ROOT / "conf" / "env").glob("*.yaml")))
+@pytest.mark.parametrize("algo", sorted(p.stem for p in (ROOT / "conf" / "algo").glob("*.yaml")))
+def test_every_shipped_env_and_algo_passes_the_checks(env, algo):
+    # what the conf groups ship, with and without a teacher, stays valid as the checks grow
+    check(compose(f"env={env}", f"algo={algo}"))
+    check(compose(f"env={env}", f"algo={algo}", "distill=false"))

@@ -215,6 +215,7 @@ def test_train_script_runs_a_user_env_from_a_config_dir(user_package, user_conf,
 
 
 def test_a_factory_that_ignores_batch_size_is_refused_when_the_env_is_built():
+    register_env("corridor_test", _corridor)  # as the test above registers it: nothing happens if it did
     register_env("fixed_batch_test", lambda role, batch_size, seed: _corridor(role, [3], seed))
     with pytest.raises(ValueError, match=r"env 'fixed_batch_test' .* was asked for batch_size \[4\] and returned an "
                                          r"env of batch size \[3\]"):
