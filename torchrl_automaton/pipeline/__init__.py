@@ -7,6 +7,8 @@
   ``learn_automaton``, ``surrogate``, ``teacher``, ``student``), each returning a typed artifact
   (:mod:`~torchrl_automaton.pipeline.artifacts`) with ``save``/``load`` in a safe format;
 * :func:`plan` — which stages a method needs and which artifacts a run reads instead;
+  :mod:`~torchrl_automaton.pipeline.inputs` — those artifacts read and checked against the run
+  before its first stage;
 * :mod:`~torchrl_automaton.pipeline.config` — the config schema (Hydra's ``train_schema``) and
   its validation; :func:`build_surrogate` — a registered env's surrogate from one ``source``;
 * the run directory a run owns (one process at a time, a record of its identity and artifacts,
