@@ -46,6 +46,14 @@ def make_frozen_lake(role, batch_size, seed):
 
 
 NOT_CALLABLE = 3
+
+
+def make_broken(role, batch_size, seed):
+    raise RuntimeError("no display to open")
+
+
+def make_fixed_batch(role, batch_size, seed):
+    return make_frozen_lake(role, [3], seed)  # ignores the batch it is asked for
 '''
 
 ENV_YAML = '''
@@ -276,10 +284,10 @@ def _run_recipe(tmp_path, *extra):
 
 def test_the_readmes_own_env_recipe_runs_with_a_history_dependent_success(tmp_path):
     # the files and the command as written; smaller budgets keep the default suite short
-    summary = _run_recipe(tmp_path, "dataset.episodes=200", "env.frames.qlearning=2048", "algo.eval_every=1024",
+    summary = _run_recipe(tmp_path, "dataset.episodes=300", "env.frames.qlearning=2048", "algo.eval_every=1024",
                           "logger=none")
     assert summary["config"]["env"]["name"] == "fuel_lake" and summary["surrogate"]["states"] == 16
-    assert summary["dfa"]["states"] >= 3  # fuel, then goal: at least start, fuelled and an outcome
+    assert summary["dfa"]["states"] >= 3  # seed 0, 300 episodes: start, fuelled and the goal told apart
     assert 0.0 <= summary["student"]["success_rate"] <= 1.0
 
 
@@ -301,3 +309,28 @@ def test_pipeline_compose_takes_a_users_config_dir_as_train_py_does(user_conf, t
         compose(["env=my_env"], config_dir=tmp_path / "nowhere")
     with pytest.raises(TypeError, match="overrides must be a sequence"):
         compose("env=my_env")
+
+
+def test_a_factory_that_ignores_batch_size_is_refused_when_the_env_is_built():
+    register_env("corridor_test", _corridor)  # as the test above registers it: nothing happens if it did
+    register_env("fixed_batch_test", lambda role, batch_size, seed: _corridor(role, [3], seed))
+    with pytest.raises(ValueError, match=r"env 'fixed_batch_test' .* was asked for batch_size \[4\] and returned an "
+                                         r"env of batch size \[3\]"):
+        make_env("fixed_batch_test", batch_size=[4], seed=0)
+    with pytest.raises(ValueError, match=r"asked for batch_size \[1\]"):
+        make_env("fixed_batch_test")
+    assert make_env("corridor_test", batch_size=5).batch_size == (5,)  # an int is [int]
+
+
+@pytest.mark.parametrize("factory, kind, message", [
+    ("make_broken", RuntimeError, r"RuntimeError: no display to open"),
+    ("make_fixed_batch", ValueError, r"was asked for batch_size \[1\] and returned an env of batch size \[3\]"),
+])
+def test_a_user_factory_that_fails_is_named_by_env_factory_with_its_error_as_the_cause(user_conf, user_package,
+                                                                                      factory, kind, message):
+    _, module = user_package
+    name = f"{factory}_env"
+    cfg = _compose(user_conf, "algo=qlearning", f"env.name={name}", f"env.factory={module}:{factory}")
+    with pytest.raises(kind, match=rf"env.factory='{module}:{factory}' \(env '{name}'\).*{message}") as info:
+        check(cfg)
+    assert info.value.__cause__ is not None
