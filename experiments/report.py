@@ -253,6 +253,21 @@ def load_runs(roots: list[Path]) -> list[dict]:
     return runs
 
 
+def unfinished_runs(roots: list[Path]) -> list[str]:
+    """The run directories under ``roots`` that a run started (``run.json``) and never finished
+    (no ``summary.json``: killed, failed or still running): the tables leave them out."""
+    return sorted(str(path.parent) for root in roots for path in root.rglob("run.json")
+                  if not (path.parent / "summary.json").exists())
+
+
+def unfinished_note(dirs: list[str]) -> str:
+    """The report's line naming the runs it left out unfinished ('' when there are none)."""
+    if not dirs:
+        return ""
+    return (f"Left out: {len(dirs)} unfinished run{'s' * (len(dirs) > 1)} (a `run.json` but no `summary.json`: killed, "
+            "failed or still running; `resume=true` continues one):\n\n" + "\n".join(f"* {d}" for d in dirs) + "\n")
+
+
 def fmt(centre: float, low: float, high: float, digits: int = 2, thousands: bool = False) -> str:
     if thousands:
         return f"{centre / 1e3:.0f}k [{low / 1e3:.0f}k, {high / 1e3:.0f}k]"
@@ -357,11 +372,11 @@ def main(argv: list[str] | None = None) -> int:
     for root in args.roots:
         if not root.is_dir():
             parser.error(f"{root} is not a directory")
-    runs = load_runs(args.roots)
+    runs, unfinished = load_runs(args.roots), unfinished_runs(args.roots)
     if not runs:
         parser.error("no finished train.py run (summary.json with a student stage) under "
-                     f"{[str(r) for r in args.roots]}")
-    text = tables(runs)
+                     f"{[str(r) for r in args.roots]}" + (f"; unfinished: {unfinished}" if unfinished else ""))
+    text = tables(runs) + ("\n" + unfinished_note(unfinished) if unfinished else "")
     print(text)
     if args.out is not None:
         write_atomic(args.out, text.encode())

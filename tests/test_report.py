@@ -304,3 +304,22 @@ def test_method_names_say_a_continuous_students_grid_and_actor_start():
     # DDPG keeps the paper's grid and the actor greedy on the critic in every transfer
     ddpg = {**before, "algo": {"algo": "ddpg", "actor_penalty": 0.01, "init_random_frames": 5000}}
     assert report.method_name(ddpg) == "lifted (planned teacher)"
+
+
+def test_report_names_the_runs_it_leaves_out_unfinished(tmp_path, capsys):
+    plain = {"baseline": "automaton", "distill": False}
+    for seed in range(2):
+        fake_run(tmp_path / "sweep", "dungeon_quest", plain, seed, [0.0, 1.0])
+    killed = tmp_path / "sweep" / "killed"  # started (run.json), never finished (no summary.json)
+    killed.mkdir()
+    (killed / "run.json").write_text("{}")
+    (tmp_path / "sweep" / "dungeon_quest-automaton-False-0" / "run.json").write_text("{}")  # finished: not named
+    out = tmp_path / "tables.md"
+    assert report.main([str(tmp_path / "sweep"), "--out", str(out)]) == 0
+    text = out.read_text()
+    assert "| dungeon_quest | qlearning | no_distill | 2 |" in text
+    left_out = text.split("Left out: 1 unfinished run (a `run.json` but no `summary.json`")[1]
+    assert f"* {killed}\n" in left_out and "dungeon_quest-automaton-False-0" not in left_out
+    with pytest.raises(SystemExit):  # nothing finished: the error names the unfinished run
+        report.main([str(killed)])
+    assert str(killed) in capsys.readouterr().err
