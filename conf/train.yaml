@@ -58,6 +58,7 @@ stop_after: null          # collect | rpni | surrogate | teacher: run the stages
 logger: csv               # csv | tensorboard | none (torchrl.record.loggers, under logs/)
 checkpoint_every: 50000   # student frames between resumable checkpoints
 resume: false            # continue the run in this run directory from its student checkpoint
+overwrite: false         # a fresh run may replace another run's artifacts in this run directory
 skip_done: false         # return at once if this run directory's summary.json has this config
 progress: true            # tqdm bar per training stage
 

@@ -11,7 +11,6 @@ import re
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -22,7 +21,7 @@ from train_helpers import ROOT, SCRIPT, TINY, compose, error_text, read_csv, run
 from torchrl_automaton.automata import DFA
 from torchrl_automaton.data import OfflineDataset
 from torchrl_automaton.objectives import AutomatonQ
-from torchrl_automaton.pipeline import code_version, curve_figures, digest, make_logger
+from torchrl_automaton.pipeline import HOLD, code_version, curve_figures, digest, make_logger
 from torchrl_automaton.pipeline.artifacts import Student
 from torchrl_automaton.pipeline.config import Config, check, run_identity, same_run
 from torchrl_automaton.pipeline.run import schema_defaults
@@ -383,18 +382,26 @@ def test_resume_after_sigkill_counts_every_frame_once(tmp_path):
                  "env.frames.qlearning=16000", "checkpoint_every=2048", "progress=false",
                  f"hydra.run.dir={tmp_path}")
     checkpoint = tmp_path / "student_checkpoint.pt"
-    process = subprocess.Popen([sys.executable, str(SCRIPT), *overrides], cwd=ROOT, stdout=subprocess.DEVNULL,
-                               stderr=subprocess.PIPE, text=True, start_new_session=True)
+    # The run waits after its first checkpoint while the hold file exists: killed mid-student by
+    # construction, however fast the student is.
+    hold = tmp_path.parent / f"{tmp_path.name}.hold"
+    hold.touch()
+    process = subprocess.Popen([sys.executable, str(SCRIPT), *overrides], cwd=ROOT, stdout=subprocess.PIPE,
+                               stderr=subprocess.STDOUT, text=True, start_new_session=True,
+                               env={**os.environ, HOLD: str(hold)})
     try:
-        deadline = time.monotonic() + 240
-        while not checkpoint.exists() and process.poll() is None and time.monotonic() < deadline:
-            time.sleep(0.2)
-        assert process.poll() is None, f"the run ended before its first checkpoint:\n{process.stderr.read()[-2000:]}"
+        output = []
+        for line in process.stdout:
+            output.append(line)
+            if line.startswith(f"holding after {checkpoint}"):
+                break
+        assert process.poll() is None, f"the run ended without holding:\n{''.join(output)[-2000:]}"
         os.killpg(process.pid, signal.SIGKILL)
     finally:
         process.wait()
+        hold.unlink()
     killed_at = load_checkpoint(checkpoint)["counters"]
-    assert 0 < killed_at["frames"] < 16_000
+    assert killed_at["frames"] == 2048  # the first checkpoint
     assert not (tmp_path / "summary.json").exists()
 
     run(*overrides, "resume=true")

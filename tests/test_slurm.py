@@ -23,7 +23,7 @@ from tensordict import TensorDict
 from tensordict.nn import TensorDictParams
 from train_helpers import ROOT, SCRIPT, TINY, read_csv, run
 
-from torchrl_automaton.pipeline import exits_kept, restart_count, resume_on_restart
+from torchrl_automaton.pipeline import HOLD, RunRecord, exits_kept, restart_count, resume_on_restart
 from torchrl_automaton.trainers import load_checkpoint
 
 CLUSTER = ROOT / "scripts" / "local_slurm.sh"
@@ -94,7 +94,9 @@ def first_attempt(out: Path) -> dict[str, object]:
     """What a restart must reuse: the dataset's and the teacher's files untouched (modification
     times), the DFA and the run record with the same content."""
     kept = {str(p.relative_to(out)): p.stat().st_mtime_ns for p in [*(out / "dataset").rglob("*"), out / "teacher.pt"]}
-    return {**kept, "dfa.json": (out / "dfa.json").read_bytes(), "run.json": (out / "run.json").read_bytes()}
+    record = RunRecord.load(out / "run.json")
+    record.artifacts.pop("student_checkpoint.pt")
+    return {**kept, "dfa.json": (out / "dfa.json").read_bytes(), "run.json": (record.identity, record.artifacts)}
 
 
 def tail(log) -> str:
@@ -190,13 +192,22 @@ def test_a_requeued_job_continues_from_its_student_checkpoint(cluster, tmp_path)
     plain = subprocess.Popen([sys.executable, str(SCRIPT), *overrides, f"hydra.run.dir={tmp_path / 'plain'}"],
                              cwd=ROOT, stdout=plain_log, stderr=subprocess.STDOUT)
     out = tmp_path / "sweep" / "run"
+    # The job waits after its first student checkpoint while this file exists
+    # (pipeline.hold_after_checkpoint): it is requeued mid-student by construction, however fast
+    # the student is.
+    hold = tmp_path / "hold"
+    hold.touch()
     start = time.monotonic()
     sweep = subprocess.Popen([sys.executable, str(SCRIPT), *SLURM, *overrides, f"hydra.sweep.dir={out.parent}",
-                              "hydra.sweep.subdir=run"], cwd=ROOT, env={**cluster, "SUBMITIT_LOG_LEVEL": "ERROR"},
+                              "hydra.sweep.subdir=run"], cwd=ROOT,
+                             env={**cluster, "SUBMITIT_LOG_LEVEL": "ERROR", HOLD: str(hold)},
                              stdout=sweep_log, stderr=subprocess.STDOUT)
     try:
-        wait_for(lambda: (out / "student_checkpoint.pt").exists() or sweep.poll() is not None,
-                 "the job's first student checkpoint")
+        def holding() -> bool:
+            logs = "".join(p.read_text() for p in (out.parent / ".submitit").rglob("*_log.out"))
+            return f"holding after {out / 'student_checkpoint.pt'}" in logs or sweep.poll() is not None
+
+        wait_for(holding, "the job to hold after its first student checkpoint")
         assert sweep.poll() is None, f"the sweep ended before the student's first checkpoint:\n{tail(sweep_log)}"
         job = squeue(cluster, "-o", "%i")
         assert job and "\n" not in job, f"expected one job, squeue says {job!r}"
@@ -205,6 +216,7 @@ def test_a_requeued_job_continues_from_its_student_checkpoint(cluster, tmp_path)
         wait_for(lambda: squeue(cluster, "-j", job, "-o", "%T") == "PENDING", "the requeued job to be pending")
         killed_at = load_checkpoint(out / "student_checkpoint.pt")["counters"]
         written = first_attempt(out)
+        hold.unlink()  # the restarted job does not wait
         # SLURM holds a requeued job back for a while (its BeginTime); let it start now.
         subprocess.run(["scontrol", "update", f"jobid={job}", "StartTime=now"], env=cluster, check=True, timeout=60)
         assert sweep.wait(timeout=900) == 0, tail(sweep_log)
@@ -218,9 +230,10 @@ def test_a_requeued_job_continues_from_its_student_checkpoint(cluster, tmp_path)
         plain_log.close()
         sweep_log.close()
 
-    assert 0 < killed_at["frames"] < frames, f"requeued at {killed_at['frames']} frames, not mid-student"
+    assert killed_at["frames"] == 1024, f"requeued at {killed_at['frames']} frames, not at the first checkpoint"
     # It did not start over: the first attempt's dataset and teacher are reused, not redone (the
-    # DFA and the run record are written again, with the same content).
+    # DFA and the run record are written again, with the same content but for the student
+    # checkpoint's digest, which the restart's checkpoints replace).
     assert first_attempt(out) == written
     rows, uninterrupted = read_csv(out / "student_metrics.csv"), read_csv(tmp_path / "plain" / "student_metrics.csv")
     # The same evaluation frames as the uninterrupted run: none lost, none repeated.

@@ -77,13 +77,18 @@ def write_atomic(path: str | os.PathLike, data: bytes, what: str | None = None) 
         raise
 
 
-def torch_save_atomic(obj: Any, path: str | os.PathLike, what: str | None = None) -> None:
-    """``torch.save(obj)`` to ``path`` atomically (serialized in memory, then :func:`write_atomic`)."""
+def torch_bytes(obj: Any) -> bytes:
+    """What ``torch.save(obj)`` writes, in memory."""
     import torch
 
     buffer = io.BytesIO()
     torch.save(obj, buffer)
-    write_atomic(path, buffer.getvalue(), what)
+    return buffer.getvalue()
+
+
+def torch_save_atomic(obj: Any, path: str | os.PathLike, what: str | None = None) -> None:
+    """``torch.save(obj)`` to ``path`` atomically (serialized in memory, then :func:`write_atomic`)."""
+    write_atomic(path, torch_bytes(obj), what)
 
 
 def torch_load_safe(path: str | os.PathLike, what: str) -> Any:

@@ -31,12 +31,12 @@ Example:
 
 from torchrl_automaton.pipeline.artifacts import Student, Summary, Surrogate, curve_figures
 from torchrl_automaton.pipeline.planner import Plan, plan
-from torchrl_automaton.pipeline.restart import exits_kept, restart_count, resume_on_restart
+from torchrl_automaton.pipeline.restart import HOLD, exits_kept, hold_after_checkpoint, restart_count, resume_on_restart
 from torchrl_automaton.pipeline.run import code_version, make_logger, run, run_seeds, seed_dir
 from torchrl_automaton.pipeline.run_dir import RunDirectory, RunRecord, differences, digest, provenance
 from torchrl_automaton.pipeline.surrogate_data import SOURCES, build_surrogate, default_abstractions, source_role
 
-__all__ = ["SOURCES", "Plan", "RunDirectory", "RunRecord", "Student", "Summary", "Surrogate", "build_surrogate",
-           "code_version", "curve_figures", "default_abstractions", "differences", "digest", "exits_kept",
-           "make_logger", "plan", "provenance", "restart_count", "resume_on_restart", "run", "run_seeds", "seed_dir",
-           "source_role"]
+__all__ = ["HOLD", "SOURCES", "Plan", "RunDirectory", "RunRecord", "Student", "Summary", "Surrogate",
+           "build_surrogate", "code_version", "curve_figures", "default_abstractions", "differences", "digest",
+           "exits_kept", "hold_after_checkpoint", "make_logger", "plan", "provenance", "restart_count",
+           "resume_on_restart", "run", "run_seeds", "seed_dir", "source_role"]

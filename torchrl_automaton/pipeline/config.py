@@ -148,6 +148,7 @@ class Config:
     logger: str = "csv"
     checkpoint_every: int = 50_000
     resume: bool = False
+    overwrite: bool = False  # a fresh run may replace another run's artifacts in its directory
     skip_done: bool = False
     progress: bool = True
 
@@ -176,6 +177,9 @@ def check(cfg: Config, env_group: str | None = None, overrides: Sequence[str] = 
                                  ("surrogate.support", cfg.surrogate.support, ("all", "observed"))):
         if value not in choices:
             raise ValueError(f"{name} must be one of {list(choices)}, got {value!r}")
+    if cfg.overwrite and cfg.resume:
+        raise ValueError("overwrite=true and resume=true contradict each other: resume continues the run in the run "
+                         "directory, overwrite replaces it with a fresh one; give one of them")
     if env_group is not None and env_group != cfg.env.name:
         raise ValueError(f"env.name={cfg.env.name!r} does not match env={env_group!r}: the env group sets the "
                          f"domain's settings; choose the domain with env={cfg.env.name} instead")

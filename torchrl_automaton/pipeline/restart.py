@@ -12,16 +12,24 @@ At its time limit submitit requeues the job from a signal handler and then calls
 wherever the run is. The ``SystemExit`` must reach submitit as itself: submitit then writes no
 result, and the restarted job's result is the one the sweep waits for. ``exits_kept`` sees to it
 where a library turns the exit into another error (see there).
+
+A test that must stop a job while its student trains sets ``TORCHRL_AUTOMATON_HOLD`` to a file
+that exists: the run then waits after each student checkpoint while the file exists
+(:func:`hold_after_checkpoint`), so the job is interrupted mid-student by construction rather
+than by timing.
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
+import time
 from collections.abc import Iterator, Mapping
 from pathlib import Path
 
-__all__ = ["exits_kept", "restart_count", "resume_on_restart"]
+__all__ = ["HOLD", "exits_kept", "hold_after_checkpoint", "restart_count", "resume_on_restart"]
+
+HOLD = "TORCHRL_AUTOMATON_HOLD"
 
 
 def restart_count(environ: Mapping[str, str] | None = None) -> int:
@@ -72,6 +80,26 @@ def resume_on_restart(resume: bool, out: str | os.PathLike, environ: Mapping[str
     print(f"SLURM restarted job {environ.get('SLURM_JOB_ID', '?')} ({count} restart{'s' * (count > 1)}): "
           f"resuming {os.fspath(out)} as resume=true would")
     return True
+
+
+def hold_after_checkpoint(checkpoint: str | os.PathLike, environ: Mapping[str, str] | None = None) -> None:
+    """Wait while the file ``$TORCHRL_AUTOMATON_HOLD`` names exists (a test's hold on a run just
+    after it wrote its ``checkpoint``); return at once without the variable or the file.
+
+    Example:
+        >>> import tempfile
+        >>> from pathlib import Path
+        >>> from torchrl_automaton.pipeline import hold_after_checkpoint
+        >>> with tempfile.TemporaryDirectory() as tmp:
+        ...     hold_after_checkpoint(f"{tmp}/student_checkpoint.pt", {"TORCHRL_AUTOMATON_HOLD": f"{tmp}/absent"})
+    """
+    environ = os.environ if environ is None else environ
+    hold = environ.get(HOLD)
+    if not hold or not os.path.exists(hold):
+        return
+    print(f"holding after {os.fspath(checkpoint)} while {hold} exists ({HOLD})", flush=True)
+    while os.path.exists(hold):
+        time.sleep(0.1)
 
 
 @contextlib.contextmanager

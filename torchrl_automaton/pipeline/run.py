@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import hashlib
 import json
 import subprocess
 import time
@@ -21,6 +22,7 @@ from typing import Any
 from omegaconf import OmegaConf
 
 import torchrl_automaton
+from torchrl_automaton._atomic import write_atomic
 from torchrl_automaton.automata import DFA
 from torchrl_automaton.data import OfflineDataset
 from torchrl_automaton.envs import make_env
@@ -29,8 +31,15 @@ from torchrl_automaton.pipeline import stages as stage
 from torchrl_automaton.pipeline.artifacts import Summary, curve_figures, write_csv, write_json
 from torchrl_automaton.pipeline.config import Config, check, run_identity, same_run
 from torchrl_automaton.pipeline.planner import ARTIFACTS, plan
-from torchrl_automaton.pipeline.restart import exits_kept, resume_on_restart
-from torchrl_automaton.pipeline.run_dir import RunDirectory, RunRecord, differences, digest, provenance
+from torchrl_automaton.pipeline.restart import exits_kept, hold_after_checkpoint, resume_on_restart
+from torchrl_automaton.pipeline.run_dir import (
+    RunDirectory,
+    RunRecord,
+    differences,
+    digest,
+    provenance,
+    remove_artifacts,
+)
 from torchrl_automaton.trainers import QLearningConfig, TeacherFile, algorithm
 from torchrl_automaton.trainers.curves import plot_runs
 
@@ -39,9 +48,14 @@ __all__ = ["code_version", "load_dfa", "make_logger", "report_paragraph", "run",
 # summary["dfa"]["equivalent_to_truth"] in words; None: the env has no ground-truth DFA
 VERDICTS = {True: "equivalent to the true one", False: "different from the true one", None: "no true one to compare"}
 # where artifacts come from and how runs are logged change no number: not in summary["config"]
-UNRECORDED = ("dataset_path", "dfa_path", "teacher_path", "resume", "progress", "checkpoint_every", "logger",
-              "skip_done", "seeds")
+UNRECORDED = ("dataset_path", "dfa_path", "teacher_path", "resume", "overwrite", "progress", "checkpoint_every",
+              "logger", "skip_done", "seeds")
 CHECKPOINT = "student_checkpoint.pt"
+# Every file and folder a run writes into its directory besides run.json and .lock: what a fresh
+# run removes (Hydra's .hydra/ and train.log are Hydra's, and anything else is the user's).
+RUN_FILES = ("dataset", "dataset_summary.json", "dfa.json", "dfa.dot", "dfa.png", "surrogate_model.pt", "teacher.pt",
+             "teacher_metrics.csv", "teacher_curves.png", "automaton_q.pt", "automaton_q.txt", "student.pt",
+             "student_metrics.csv", "curves.png", CHECKPOINT, "summary.json", "timings.json", "logs")
 
 
 def code_version(root: Path = Path(torchrl_automaton.__file__).resolve().parent.parent) -> dict[str, Any]:
@@ -190,11 +204,11 @@ def _stages(cfg: Config, out: Path):
             inputs[key] = provenance(path)
     if inputs:  # a run built from reused artifacts says so, with their content hashes
         summary["inputs"] = inputs
+    defaults = run_identity(json.loads(json.dumps(schema_defaults(cfg))))  # as JSON would store them
     if cfg.skip_done and (out / "summary.json").exists():
         done = Summary.load(out / "summary.json")
-        defaults = json.loads(json.dumps(schema_defaults(cfg)))  # as JSON would store them
-        if (same_run(run_identity(done.get("config")), run_identity(summary["config"]), run_identity(defaults))
-                and done.get("inputs", {}) == inputs):
+        if same_run(run_identity(done.get("config")), run_identity(summary["config"]), defaults) \
+                and done.get("inputs", {}) == inputs:
             print(f"skip_done: {out} already holds this configuration's summary.json")
             return done
 
@@ -212,18 +226,31 @@ def _stages(cfg: Config, out: Path):
             raise ValueError(f"cannot resume {out}: the configuration differs from the interrupted run's "
                              f"({'; '.join(changed)})")
         resumable = {name for name in ARTIFACTS if record.verified(out, name)}
+        record.verified(out, CHECKPOINT)  # the student continues only from the checkpoint this run wrote
     elif cfg.resume and any((out / name).exists() for name in (*ARTIFACTS, CHECKPOINT)):
         raise ValueError(f"cannot resume {out}: it holds artifacts but no run.json, so nothing says which run wrote "
                          "them; start afresh without resume=true")
     else:
+        _clear_for_a_fresh_run(cfg, out, identity, defaults)
         record = RunRecord(identity)
-        record.save(record_path)
+    summary["code"] = code_version()
+    # The code of each attempt: a resumed run made by other code than its start says so.
+    if not record.code or record.code[-1] != summary["code"]:
+        record.code.append(summary["code"])
+    earlier = [version for version in record.code if version != summary["code"]]
+    if earlier:
+        summary["resumed_from_code"] = earlier
+    record.save(record_path)
 
     def wrote(name: str) -> None:
         record.artifacts[name] = digest(out / name)
         record.save(record_path)
 
-    summary["code"] = code_version()
+    def upstream(name: str) -> str | None:
+        """The SHA-256 of the reusable artifact ``name`` (``ARTIFACTS``) this run reads, if any."""
+        key = ARTIFACTS[name]
+        return inputs[key]["sha256"] if key in inputs else record.artifacts.get(name)
+
     reference = make_env(cfg.env.name, **stage.env_kwargs(cfg))  # one row: the true DFA, dataset checks
     truth = ground_truth_dfa(reference)  # None: a user env without task_dfa()
     the_plan = plan(cfg, out, resumable)
@@ -258,7 +285,7 @@ def _stages(cfg: Config, out: Path):
         learned = given_dfa if given_dfa is not None else stage.learn_automaton(cfg, dataset)
         learned.save(out / "dfa.json")
         wrote("dfa.json")
-        (out / "dfa.dot").write_text(learned.to_dot())
+        write_atomic(out / "dfa.dot", learned.to_dot().encode())
         learned.draw(out / "dfa.png")
         counterexample = None if truth is None else learned.equivalent(truth)
         summary["dfa"] = {"states": learned.num_states, "true_states": None if truth is None else truth.num_states,
@@ -293,6 +320,10 @@ def _stages(cfg: Config, out: Path):
     if "teacher" in the_plan.stages:
         start = time.perf_counter()
         teacher = given_teacher
+        if teacher is not None and cfg.teacher_path is None and teacher.sources.get("dataset") != upstream("dataset"):
+            raise ValueError(f"{reused['teacher.pt']} was trained from another dataset than this run's (SHA-256 "
+                             f"{teacher.sources.get('dataset', 'not recorded')} ≠ {upstream('dataset')}): remove it "
+                             "or start the run afresh without resume=true")
         if teacher is not None:
             model = surrogate.model
             if tuple(teacher.table.shape[::2]) != (model.num_states, model.num_actions):
@@ -303,10 +334,11 @@ def _stages(cfg: Config, out: Path):
             learned = cfg.teacher_method == "qlearning"  # a planned teacher logs nothing
             teacher = stage.teacher(cfg, surrogate, dfa, logger=make_logger(cfg.logger, out, "teacher") if learned
                                     else None)
+            teacher.sources = {"dataset": upstream("dataset")} if upstream("dataset") is not None else {}
             teacher.save(out / "teacher.pt")
             wrote("teacher.pt")
         teacher.automaton_q.save(out / "automaton_q.pt")
-        (out / "automaton_q.txt").write_text(teacher.automaton_q.to_table(dfa.alphabet) + "\n")
+        write_atomic(out / "automaton_q.txt", (teacher.automaton_q.to_table(dfa.alphabet) + "\n").encode())
         write_csv(out / "teacher_metrics.csv", teacher.metrics)
         if len(teacher.metrics) > 1:  # a planned teacher has one evaluation: no curve to draw
             plot_runs({"teacher": teacher.metrics}, out / "teacher_curves.png",
@@ -326,7 +358,11 @@ def _stages(cfg: Config, out: Path):
     if "student" in the_plan.stages:
         student, seconds["student"], batch = yield stage.StudentRequest(
             cfg, dfa, teacher=teacher, surrogate=surrogate, dataset=dataset,
-            logger=make_logger(cfg.logger, out, "student"), checkpoint_path=out / CHECKPOINT, resume=cfg.resume)
+            logger=make_logger(cfg.logger, out, "student"), checkpoint_path=out / CHECKPOINT, resume=cfg.resume,
+            # what the checkpoint was trained from: this run's identity and every input it read
+            checkpoint_identity={"run": hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest(),
+                                 **{name: upstream(name) for name in ARTIFACTS if upstream(name) is not None}},
+            checkpoint_log=_RecordedCheckpoint(record, record_path, out / CHECKPOINT))
         summary.update(student.figures)
         student.save(out)
         label = f"{cfg.algo.algo} {cfg.baseline}" + (f" + {cfg.transfer} transfer" if cfg.distill else "")
@@ -342,6 +378,52 @@ def _stages(cfg: Config, out: Path):
     write_json(out / "timings.json", {**{k: round(v, 3) for k, v in seconds.items()}, **batched})
     print(report_paragraph(cfg, summary, seconds, out))
     return summary
+
+
+class _RecordedCheckpoint:
+    """The student checkpoint's digest in ``run.json``, in step with the file: the next digest is
+    recorded before the file is replaced, with the one on disk kept as ``replacing`` until it
+    is (a kill in between leaves a file that run.json names). A test may hold the run after a
+    checkpoint (:func:`~torchrl_automaton.pipeline.restart.hold_after_checkpoint`)."""
+
+    def __init__(self, record: RunRecord, record_path: Path, path: Path) -> None:
+        self.record, self.record_path, self.path = record, record_path, path
+
+    def writing(self, sha256: str) -> None:
+        if self.path.exists() and CHECKPOINT in self.record.artifacts:
+            self.record.replacing[CHECKPOINT] = self.record.artifacts[CHECKPOINT]
+        self.record.artifacts[CHECKPOINT] = sha256
+        self.record.save(self.record_path)
+
+    def written(self, sha256: str) -> None:
+        self.record.replacing.pop(CHECKPOINT, None)
+        self.record.save(self.record_path)
+        hold_after_checkpoint(self.path)
+
+
+def _clear_for_a_fresh_run(cfg: Config, out: Path, identity: dict[str, Any], defaults: dict[str, Any]) -> None:
+    """A fresh run starts in an empty run directory: what an earlier run left there (``RUN_FILES``
+    only) is removed first. Refused unless ``overwrite=true`` when that was another run (its
+    ``run.json`` names another configuration or other inputs, or nothing says which run it was)."""
+    left = [name for name in RUN_FILES if (out / name).exists()]
+    if not left:
+        return
+    if not cfg.overwrite:
+        why = "there is no run.json to say which run wrote them"
+        if (out / "run.json").exists():
+            earlier = RunRecord.load(out / "run.json")
+            stored = {**earlier.identity, "config": run_identity(earlier.identity.get("config"))}
+            same = same_run(stored["config"], identity["config"], defaults) and \
+                stored.get("inputs", {}) == identity["inputs"]
+            # this run again: its earlier attempt's files are replaced without asking
+            why = None if same else "; ".join(differences(stored, identity)) or "run.json names another run"
+        if why is not None:
+            raise ValueError(f"{out} holds another run's artifacts ({', '.join(left)}; {why}): a fresh run would "
+                             "replace them. Pass overwrite=true to replace them, resume=true to continue that run, "
+                             "or choose another run directory")
+    removed = remove_artifacts(out, left)
+    print(f"a fresh run{' (overwrite=true)' * cfg.overwrite}: removed the earlier run's {', '.join(removed)} "
+          f"from {out}")
 
 
 def report_paragraph(cfg: Config, summary: dict, seconds: dict[str, float], out: Path) -> str:

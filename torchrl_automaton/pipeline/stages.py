@@ -39,6 +39,7 @@ from torchrl_automaton.pipeline.config import Config, sample_rho, starts_from_te
 from torchrl_automaton.pipeline.surrogate_data import build_surrogate, source_role
 from torchrl_automaton.surrogate import success_probability
 from torchrl_automaton.trainers import (
+    CheckpointLog,
     TeacherFile,
     TeacherStart,
     algorithm,
@@ -167,6 +168,8 @@ class StudentRequest:
     logger: Any = None
     checkpoint_path: str | os.PathLike | None = None
     resume: bool = False
+    checkpoint_identity: dict[str, str] | None = None
+    checkpoint_log: CheckpointLog | None = None
 
 
 @dataclasses.dataclass
@@ -180,18 +183,22 @@ class _StudentSetup:
 
 def student(cfg: Config, dfa: DFA | None, *, teacher: TeacherFile | None = None,
             surrogate: Surrogate | None = None, dataset: OfflineDataset | None = None, logger=None,
-            checkpoint_path: str | os.PathLike | None = None, resume: bool = False) -> Student:
+            checkpoint_path: str | os.PathLike | None = None, resume: bool = False,
+            checkpoint_identity: dict[str, str] | None = None, checkpoint_log: CheckpointLog | None = None) -> Student:
     """Stage 5: the student in the real env (⊗ ``dfa`` for the automaton baselines), with the
     teacher's knowledge when ``distill=true`` by the ``transfer`` mode: ``paper`` (the
     DistillationEstimator's ``Q_avg`` blend + init), ``lifted`` (the teacher's table through φ_s
     as the start) or ``advice`` (Φ = V_T(φ_s(s), ω) in the reward). A network student's prior is
-    fitted on the ``dataset``'s positions. ``checkpoint_path``/``resume``: a resumable run."""
+    fitted on the ``dataset``'s positions. ``checkpoint_path``/``resume``: a resumable run, its
+    checkpoint marked with ``checkpoint_identity`` and reported to ``checkpoint_log``
+    (:func:`~torchrl_automaton.trainers.train`'s)."""
     setup = _student_setup(cfg, dfa, teacher, surrogate, dataset)
     student_cfg = setup.cfg
     eval_env = setup.env_fn(student_cfg.eval_episodes, student_cfg.seed + 1, False)
     trained = train(setup.env, student_cfg, eval_env=eval_env, agent=setup.agent, logger=logger,
                     description="student", checkpoint_path=checkpoint_path,
                     checkpoint_every=cfg.checkpoint_every if checkpoint_path is not None else 0, resume=resume,
+                    checkpoint_identity=checkpoint_identity, checkpoint_log=checkpoint_log,
                     keep_experience=False)  # no later stage reads a student's experience
     return Student(loss=trained.agent.loss.state_dict(), config=dataclasses.asdict(student_cfg),
                    metrics=trained.metrics, figures=setup.figures)
@@ -233,7 +240,8 @@ def students(requests: Sequence[StudentRequest]) -> Iterator[tuple[int, tuple[St
         for i, r in zip(group, batch):
             start = time.perf_counter()
             one = student(r.cfg, r.dfa, teacher=r.teacher, surrogate=r.surrogate, dataset=r.dataset, logger=r.logger,
-                          checkpoint_path=r.checkpoint_path, resume=r.resume)
+                          checkpoint_path=r.checkpoint_path, resume=r.resume,
+                          checkpoint_identity=r.checkpoint_identity, checkpoint_log=r.checkpoint_log)
             yield i, (one, time.perf_counter() - start, None)
 
 

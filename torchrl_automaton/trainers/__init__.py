@@ -28,7 +28,7 @@ from torchrl_automaton.trainers.baselines import (
     make_agent_env,
 )
 from torchrl_automaton.trainers.builders import Agent, ConcatMLP, agent_in_keys, build_agent
-from torchrl_automaton.trainers.checkpoint import load_checkpoint
+from torchrl_automaton.trainers.checkpoint import CheckpointLog, load_checkpoint
 from torchrl_automaton.trainers.config import BASELINES, EpsilonGreedyConfig, TrainConfig
 from torchrl_automaton.trainers.loop import EVAL_METRICS, TrainResult, evaluate, evaluate_blocks, train
 from torchrl_automaton.trainers.registry import (
@@ -47,6 +47,7 @@ __all__ = [
     "EVAL_METRICS",
     "Agent",
     "Algorithm",
+    "CheckpointLog",
     "ConcatMLP",
     "DDPGConfig",
     "DQNConfig",

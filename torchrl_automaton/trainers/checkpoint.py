@@ -3,25 +3,28 @@
 A checkpoint holds the loss module's ``state_dict`` (networks, target networks, the
 distillation tables and η), every optimizer, the exploration module (ε / σ annealing), the
 target updater's counter, the replay buffer, the frame and gradient-step counts, the evaluation
-records so far and the torch RNG state. It is written atomically (a kill while writing leaves
-the previous checkpoint intact) and refuses to resume a run with a different configuration.
+records so far and the torch RNG state, and the caller's ``identity`` of what the run was
+trained from (a pipeline run: a hash of its configuration and the SHA-256 of its dataset, DFA
+and teacher). It is written atomically (a kill while writing leaves the previous checkpoint
+intact) and refuses to resume a run with a different configuration or identity.
 """
 
 from __future__ import annotations
 
+import hashlib
 import os
 from dataclasses import asdict, fields
-from typing import Any
+from typing import Any, Protocol
 
 import torch
 from torchrl.data import TensorDictReplayBuffer
 
-from torchrl_automaton._atomic import torch_load_safe, torch_save_atomic
+from torchrl_automaton._atomic import torch_bytes, torch_load_safe, write_atomic
 from torchrl_automaton.trainers.builders import Agent
 from torchrl_automaton.trainers.config import TrainConfig
 from torchrl_automaton.trainers.registry import algorithm, registered_algorithms
 
-__all__ = ["load_checkpoint", "restore_checkpoint", "save_checkpoint"]
+__all__ = ["CheckpointLog", "load_checkpoint", "restore_checkpoint", "save_checkpoint"]
 
 _FORMAT = "torchrl_automaton.train_checkpoint"
 _VERSION = 1
@@ -38,14 +41,26 @@ def _config_dict(cfg: TrainConfig) -> dict[str, Any]:
     return data
 
 
+class CheckpointLog(Protocol):
+    """Told the SHA-256 of each checkpoint before the file is replaced and after (a run record
+    that must name the file on disk whenever the process is killed)."""
+
+    def writing(self, sha256: str) -> None: ...
+
+    def written(self, sha256: str) -> None: ...
+
+
 def save_checkpoint(path: str | os.PathLike, cfg: TrainConfig, agent: Agent, buffer: TensorDictReplayBuffer | None,
-                    counters: dict[str, Any]) -> None:
+                    counters: dict[str, Any], identity: dict[str, str] | None = None,
+                    log: CheckpointLog | None = None) -> None:
     """Write the resumable state of a run to ``path`` atomically.
 
     ``buffer`` is ``None`` for a run that keeps no experience (``train(keep_experience=False)``).
 
     ``counters`` holds the loop's own state (``frames``, ``grad_steps``, ``metrics``,
-    ``last_eval``, ...); it is returned as is by :func:`restore_checkpoint`.
+    ``last_eval``, ...); it is returned as is by :func:`restore_checkpoint`. ``identity``: what
+    the run was trained from, which :func:`restore_checkpoint` compares. ``log``: told the file's
+    SHA-256 before and after it is replaced.
     """
     updater = agent.target_updater
     state = {
@@ -59,8 +74,15 @@ def save_checkpoint(path: str | os.PathLike, cfg: TrainConfig, agent: Agent, buf
         "buffer": None if buffer is None else buffer.state_dict(),
         "counters": counters,
         "torch_rng": torch.get_rng_state(),
+        "identity": identity,
     }
-    torch_save_atomic(state, path, "training checkpoint")
+    data = torch_bytes(state)
+    sha256 = hashlib.sha256(data).hexdigest()
+    if log is not None:
+        log.writing(sha256)
+    write_atomic(path, data, "training checkpoint")
+    if log is not None:
+        log.written(sha256)
 
 
 def load_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
@@ -79,12 +101,13 @@ def load_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
 
 
 def restore_checkpoint(state: dict[str, Any], cfg: TrainConfig, agent: Agent,
-                       buffer: TensorDictReplayBuffer | None) -> dict[str, Any]:
+                       buffer: TensorDictReplayBuffer | None, identity: dict[str, str] | None = None) -> dict[str, Any]:
     """Load a checkpoint into a freshly built ``agent`` and ``buffer``; return its counters.
 
     Raises ``ValueError`` naming the fields if ``cfg`` differs from the checkpoint's
-    configuration (a resumed run must be the run that was interrupted), and if ``buffer`` is to
-    be restored from a checkpoint that kept no experience (``buffer=None`` ignores a stored one).
+    configuration or ``identity`` (when given) from the one it was saved with (a resumed run
+    must be the run that was interrupted), and if ``buffer`` is to be restored from a checkpoint
+    that kept no experience (``buffer=None`` ignores a stored one).
     """
     current = _config_dict(cfg)
     # a checkpoint written before each algorithm had its own node holds every algorithm's fields
@@ -94,6 +117,16 @@ def restore_checkpoint(state: dict[str, Any], cfg: TrainConfig, agent: Agent,
     if changed:
         detail = ", ".join(f"{k}: {saved.get(k)!r} → {current.get(k)!r}" for k in changed)
         raise ValueError(f"cannot resume: the configuration differs from the checkpoint's ({detail})")
+    if identity is not None:
+        saved = state.get("identity")
+        if not isinstance(saved, dict):
+            raise ValueError("cannot resume: the checkpoint does not record what it was trained from (written "
+                             "before checkpoints recorded it); remove it to train the student afresh")
+        changed = sorted(k for k in saved.keys() | identity.keys() if saved.get(k) != identity.get(k))
+        if changed:
+            detail = ", ".join(f"{k}: {saved.get(k)!r} → {identity.get(k)!r}" for k in changed)
+            raise ValueError(f"cannot resume: the checkpoint was trained from another run's inputs ({detail}); "
+                             "remove it to train the student afresh")
     if buffer is not None and state["buffer"] is None:  # refused before anything is loaded into the agent
         raise ValueError("cannot resume: the checkpoint kept no experience (keep_experience=False) and this run "
                          "keeps a replay buffer; resume it with keep_experience=False or start afresh")

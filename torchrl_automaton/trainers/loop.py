@@ -29,7 +29,7 @@ from torchrl_automaton.trainers.baselines import (
     reward_transforms_after,
 )
 from torchrl_automaton.trainers.builders import Agent, build_agent
-from torchrl_automaton.trainers.checkpoint import load_checkpoint, restore_checkpoint, save_checkpoint
+from torchrl_automaton.trainers.checkpoint import CheckpointLog, load_checkpoint, restore_checkpoint, save_checkpoint
 from torchrl_automaton.trainers.config import TrainConfig
 
 __all__ = ["EVAL_METRICS", "TrainResult", "evaluate", "evaluate_blocks", "train"]
@@ -203,6 +203,8 @@ def train(
     checkpoint_path: str | os.PathLike | None = None,
     checkpoint_every: int = 0,
     resume: bool = False,
+    checkpoint_identity: dict[str, str] | None = None,
+    checkpoint_log: CheckpointLog | None = None,
     description: str | None = None,
     keep_experience: bool = True,
 ) -> TrainResult:
@@ -233,6 +235,10 @@ def train(
             or lost. The env restarts its episodes at the checkpoint (reseeded with
             ``cfg.seed + frames``), so a resumed run is reproducible for a given kill point but
             not bit-identical to an uninterrupted one.
+        checkpoint_identity: what the run is trained from (strings), stored in each checkpoint;
+            resume refuses a checkpoint saved with another.
+        checkpoint_log: told each checkpoint's SHA-256 before and after it is written
+            (:class:`~torchrl_automaton.trainers.checkpoint.CheckpointLog`).
         description: the progress bar's label.
         keep_experience: keep the last ``cfg.buffer_size`` collected transitions in
             ``result.replay_buffer`` (a teacher's experience, for
@@ -303,7 +309,7 @@ def train(
     result = TrainResult(agent=agent, replay_buffer=buffer)
     counters = None
     if resume and os.path.exists(checkpoint_path):
-        counters = restore_checkpoint(load_checkpoint(checkpoint_path), cfg, agent, buffer)
+        counters = restore_checkpoint(load_checkpoint(checkpoint_path), cfg, agent, buffer, checkpoint_identity)
         result.frames, result.grad_steps = counters["frames"], counters["grad_steps"]
         result.metrics = list(counters["metrics"])
         env.set_seed(cfg.seed + result.frames)
@@ -311,7 +317,7 @@ def train(
     def save(last_eval: int) -> None:
         save_checkpoint(checkpoint_path, cfg, agent, buffer, {
             "frames": result.frames, "grad_steps": result.grad_steps, "metrics": result.metrics,
-            "last_eval": last_eval})
+            "last_eval": last_eval}, checkpoint_identity, checkpoint_log)
 
     _learn(env, eval_env, cfg, agent, [result], automaton, crm_rewards, copies, buffer=buffer, loggers=[logger],
            eval_reward_key=eval_reward_key, description=description,

@@ -38,6 +38,10 @@ class TeacherFile:
             in the surrogate and the surrogate's optimum, or ``None``.
         loss: the teacher's loss ``state_dict``.
         config: the teacher's training configuration as a plain dict.
+        sources: the SHA-256 of the data the teacher was trained from (``{"dataset": sha}``, as
+            :func:`~torchrl_automaton.pipeline.digest` computes it), so that a run that reuses
+            the teacher can check it is its data; ``{}`` where unknown (a teacher with no
+            dataset, or one saved before teachers recorded it).
 
     Example:
         >>> import tempfile, torch
@@ -62,6 +66,7 @@ class TeacherFile:
     success: dict[str, float] | None = None
     loss: dict[str, torch.Tensor] = field(default_factory=dict)
     config: dict[str, Any] = field(default_factory=dict)
+    sources: dict[str, str] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if not isinstance(self.table, torch.Tensor) or not self.table.is_floating_point() or self.table.ndim != 3:
@@ -94,13 +99,16 @@ class TeacherFile:
             raise ValueError("loss must be a state dict of tensors")
         if not isinstance(self.config, dict):
             raise ValueError(f"config must be a dict, got {type(self.config).__name__}")
+        if not isinstance(self.sources, dict) or not all(isinstance(k, str) and isinstance(v, str)
+                                                         for k, v in self.sources.items()):
+            raise ValueError(f"sources must be a dict of SHA-256 strings, got {self.sources!r}")
 
     def save(self, path: str | os.PathLike) -> None:
         """Write ``teacher.pt`` atomically (plain tensors and containers only)."""
         torch_save_atomic({"format": _FORMAT, "version": _VERSION, "table": self.table,
                            "automaton_q": self.automaton_q.state_dict(), "dfa": self.dfa.to_dict(),
                            "metrics": self.metrics, "success": self.success, "loss": dict(self.loss),
-                           "config": self.config}, path, "the teacher")
+                           "config": self.config, "sources": self.sources}, path, "the teacher")
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> TeacherFile:
@@ -120,7 +128,8 @@ class TeacherFile:
         try:
             return cls(table=data["table"], automaton_q=AutomatonQ.from_state_dict(data["automaton_q"], source=source),
                        dfa=DFA.from_dict(data["dfa"]), metrics=data["metrics"], success=data["success"],
-                       loss=data["loss"], config=data["config"])
+                       loss=data["loss"], config=data["config"],
+                       sources=data.get("sources", {}))  # absent in a teacher.pt saved before it was recorded
         except (TypeError, ValueError) as err:
             raise ValueError(f"corrupt teacher file {source!r}: {err}") from err
 
