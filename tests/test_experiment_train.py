@@ -103,11 +103,11 @@ def test_skip_done_skips_only_a_finished_run_of_the_same_config(tiny_run, tmp_pa
     result = run(*TINY, "skip_done=true", f"hydra.run.dir={tiny_run}")
     assert "skip_done:" in result.stdout and "[student]" not in result.stdout
     assert done.stat().st_mtime_ns == before
-    # another seed in the same directory is a different run: it trains and replaces the summary
+    # another seed in the same directory is a different run: it trains and, with overwrite=true, replaces the summary
     other = tmp_path / "other"
     other.mkdir()
     (other / "summary.json").write_text(done.read_text())
-    result = run(*TINY, "seed=1", "skip_done=true", "stop_after=rpni", f"hydra.run.dir={other}")
+    result = run(*TINY, "seed=1", "skip_done=true", "stop_after=rpni", "overwrite=true", f"hydra.run.dir={other}")
     assert "skip_done:" not in result.stdout
     assert json.loads((other / "summary.json").read_text())["config"]["seed"] == 1
 

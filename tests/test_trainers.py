@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 
 import pytest
 import torch
@@ -569,6 +570,38 @@ def test_resume_refuses_another_configuration(tmp_path):
         train(env_factory("dungeon_quest", cfg), cfg, checkpoint_path=tmp_path / "junk.pt", resume=True)
     with pytest.raises(ValueError, match="checkpoint_path"):
         train(env_factory("dungeon_quest", cfg), cfg, resume=True)
+
+
+def test_resume_refuses_a_checkpoint_of_another_identity_and_logs_each_write(tmp_path):
+    cfg = DQNConfig(**TINY)
+    path = tmp_path / "checkpoint.pt"
+
+    def digest(file):
+        return hashlib.sha256(file.read_bytes()).hexdigest()
+
+    class Log:
+        def __init__(self):
+            self.calls = []
+
+        def writing(self, sha256):
+            self.calls.append(("writing", sha256, digest(path) if path.exists() else None))
+
+        def written(self, sha256):
+            self.calls.append(("written", sha256, digest(path)))
+
+    log = Log()
+    train(env_factory("dungeon_quest", cfg), cfg, checkpoint_path=path, checkpoint_identity={"dataset": "a" * 64},
+          checkpoint_log=log)
+    # told each digest before the file holds it, and after
+    assert [c[0] for c in log.calls] == ["writing", "written"] and log.calls[0][2] is None
+    assert log.calls[1][1] == log.calls[1][2] == digest(path)
+    with pytest.raises(ValueError, match=r"another run's inputs \(dataset: 'a+' → 'b+'\)"):
+        train(env_factory("dungeon_quest", cfg), cfg, checkpoint_path=path, resume=True,
+              checkpoint_identity={"dataset": "b" * 64})
+    train(env_factory("dungeon_quest", cfg), cfg, checkpoint_path=tmp_path / "bare.pt")  # saved without one
+    with pytest.raises(ValueError, match="does not record what it was trained from"):
+        train(env_factory("dungeon_quest", cfg), cfg, checkpoint_path=tmp_path / "bare.pt", resume=True,
+              checkpoint_identity={"dataset": "b" * 64})
 
 
 @pytest.mark.parametrize("baseline", ["no_distill", "crm"])

@@ -137,6 +137,11 @@ def test_a_planted_artifact_in_a_resumed_run_is_refused_even_with_its_digest_rec
 def test_planted_student_checkpoint_in_a_resumed_run_is_refused(finished, tmp_path, marker):
     out = killed_copy(finished, tmp_path)
     quiet(finished / "student_checkpoint.pt", out / "student_checkpoint.pt", marker)
+    with pytest.raises(ValueError, match="student_checkpoint.pt changed since this run wrote it"):
+        run_pipeline(out, "resume=true")
+    record = RunRecord.load(out / "run.json")  # also with its digest recorded: read safely, refused
+    record.artifacts["student_checkpoint.pt"] = digest(out / "student_checkpoint.pt")
+    record.save(out / "run.json")
     with pytest.raises(ValueError, match="not a readable training checkpoint.*could run code"):
         run_pipeline(out, "resume=true")
 
