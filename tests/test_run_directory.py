@@ -239,8 +239,20 @@ def test_a_fresh_run_in_another_runs_directory_is_refused_unless_overwrite(finis
     left = sorted(p.name for p in out.iterdir())
     assert left == [".hydra", ".lock", "dataset", "dataset_summary.json", "dfa.dot", "dfa.json", "dfa.png",
                     "notes.txt", "run.json", "summary.json", "timings.json"]
-    # the same run again needs no overwrite: its earlier attempt's files are its own
-    assert run_pipeline(out, "dataset.episodes=1400", "stop_after=rpni") == summary
+    # the same run again (stop_after is not part of what a run is) needs no overwrite
+    assert run_pipeline(out, "dataset.episodes=1400", "stop_after=collect")["dataset"] == summary["dataset"]
+    assert not (out / "dfa.json").exists()
+
+
+def test_overwrite_removes_nothing_when_an_input_is_refused(finished, tmp_path):
+    out = tmp_path / "run"
+    shutil.copytree(finished, out)
+    (tmp_path / "dfa.json").write_text("not json")
+    before = sorted(p.name for p in out.iterdir())
+    with pytest.raises(ValueError, match=r"dfa_path=.*dfa\.json"):
+        run_pipeline(out, "overwrite=true", f"dfa_path={tmp_path / 'dfa.json'}")
+    assert sorted(p.name for p in out.iterdir()) == before
+    assert (out / "run.json").read_bytes() == (finished / "run.json").read_bytes()
 
 
 def test_a_directory_with_artifacts_but_no_run_record_needs_overwrite_for_a_fresh_run(tmp_path):

@@ -228,7 +228,10 @@ def test_a_batch_writes_each_seeds_files_and_drops_a_stale_checkpoint(tmp_path):
     stale = seed_dir(tmp_path / "batch", 1) / "student_checkpoint.pt"
     stale.parent.mkdir(parents=True)
     stale.write_bytes(b"an earlier run's checkpoint")
-    run_seeds(compose(*TINY, "distill=false", "logger=none", "seeds=[0,1]"), tmp_path / "batch")
+    # refused for that seed (the others run: run_seeds' rule for a seed that fails before its student)
+    with pytest.raises(RuntimeError, match=r"seed1 holds another run.s artifacts \(student_checkpoint\.pt; "):
+        run_seeds(compose(*TINY, "distill=false", "logger=none", "seeds=[0,1]"), tmp_path / "batch")
+    run_seeds(compose(*TINY, "distill=false", "logger=none", "seeds=[0,1]", "overwrite=true"), tmp_path / "batch")
     assert not stale.exists()  # a later resume=true must not restore it
     run(compose(*TINY, "distill=false", "logger=none", "seed=1"), tmp_path / "single")
     mine, theirs = seed_dir(tmp_path / "batch", 1), tmp_path / "single"

@@ -227,11 +227,12 @@ def _stages(cfg: Config, out: Path):
                              f"({'; '.join(changed)})")
         resumable = {name for name in ARTIFACTS if record.verified(out, name)}
         record.verified(out, CHECKPOINT)  # the student continues only from the checkpoint this run wrote
-    elif cfg.resume and any((out / name).exists() for name in (*ARTIFACTS, CHECKPOINT)):
+    elif cfg.resume and any((out / name).exists() for name in RUN_FILES):
         raise ValueError(f"cannot resume {out}: it holds artifacts but no run.json, so nothing says which run wrote "
                          "them; start afresh without resume=true")
-    else:
-        _clear_for_a_fresh_run(cfg, out, identity, defaults)
+    earlier_files = []  # what an earlier run left that this fresh one removes before its first stage
+    if not (cfg.resume and record_path.exists()):  # a fresh run (resume=true in an empty directory is one)
+        earlier_files = _earlier_run_files(cfg, out, identity, defaults)
         record = RunRecord(identity)
     summary["code"] = code_version()
     # The code of each attempt: a resumed run made by other code than its start says so.
@@ -240,7 +241,6 @@ def _stages(cfg: Config, out: Path):
     earlier = [version for version in record.code if version != summary["code"]]
     if earlier:
         summary["resumed_from_code"] = earlier
-    record.save(record_path)
 
     def wrote(name: str) -> None:
         record.artifacts[name] = digest(out / name)
@@ -263,6 +263,13 @@ def _stages(cfg: Config, out: Path):
         where = f"teacher_path={cfg.teacher_path!r}" if cfg.teacher_path is not None else str(reused["teacher.pt"])
         raise ValueError(f"{where} was trained over the symbols "
                          f"{given_teacher.dfa.alphabet}, but {cfg.env.name!r} labels steps with {reference.alphabet}")
+
+    # Only now, with every given artifact read and checked, is the earlier run's work removed.
+    if earlier_files:
+        removed = remove_artifacts(out, earlier_files)
+        print(f"a fresh run{' (overwrite=true)' * cfg.overwrite}: removed the earlier run's {', '.join(removed)} "
+              f"from {out}")
+    record.save(record_path)
 
     # 1. offline data from the student env
     dataset = None
@@ -401,29 +408,23 @@ class _RecordedCheckpoint:
         hold_after_checkpoint(self.path)
 
 
-def _clear_for_a_fresh_run(cfg: Config, out: Path, identity: dict[str, Any], defaults: dict[str, Any]) -> None:
-    """A fresh run starts in an empty run directory: what an earlier run left there (``RUN_FILES``
-    only) is removed first. Refused unless ``overwrite=true`` when that was another run (its
-    ``run.json`` names another configuration or other inputs, or nothing says which run it was)."""
+def _earlier_run_files(cfg: Config, out: Path, identity: dict[str, Any], defaults: dict[str, Any]) -> list[str]:
+    """What an earlier run left in ``out`` (``RUN_FILES`` only), which a fresh run removes: it
+    starts in an empty run directory. Refused unless ``overwrite=true`` when that was another run
+    (its ``run.json`` names another configuration or other inputs, or nothing says which run)."""
     left = [name for name in RUN_FILES if (out / name).exists()]
-    if not left:
-        return
-    if not cfg.overwrite:
-        why = "there is no run.json to say which run wrote them"
-        if (out / "run.json").exists():
-            earlier = RunRecord.load(out / "run.json")
-            stored = {**earlier.identity, "config": run_identity(earlier.identity.get("config"))}
-            same = same_run(stored["config"], identity["config"], defaults) and \
-                stored.get("inputs", {}) == identity["inputs"]
-            # this run again: its earlier attempt's files are replaced without asking
-            why = None if same else "; ".join(differences(stored, identity)) or "run.json names another run"
-        if why is not None:
-            raise ValueError(f"{out} holds another run's artifacts ({', '.join(left)}; {why}): a fresh run would "
-                             "replace them. Pass overwrite=true to replace them, resume=true to continue that run, "
-                             "or choose another run directory")
-    removed = remove_artifacts(out, left)
-    print(f"a fresh run{' (overwrite=true)' * cfg.overwrite}: removed the earlier run's {', '.join(removed)} "
-          f"from {out}")
+    if not left or cfg.overwrite:
+        return left
+    why = "there is no run.json to say which run wrote them"
+    if (out / "run.json").exists():
+        earlier = RunRecord.load(out / "run.json")
+        stored = {**earlier.identity, "config": run_identity(earlier.identity.get("config"))}
+        if same_run(stored["config"], identity["config"], defaults) and stored.get("inputs", {}) == identity["inputs"]:
+            return left  # this run again: its earlier attempt's files are replaced without asking
+        why = "; ".join(differences(stored, identity)) or "run.json names another run"
+    raise ValueError(f"{out} holds another run's artifacts ({', '.join(left)}; {why}): a fresh run would replace "
+                     "them. Pass overwrite=true to replace them, resume=true to continue that run, or choose another "
+                     "run directory")
 
 
 def report_paragraph(cfg: Config, summary: dict, seconds: dict[str, float], out: Path) -> str:
