@@ -237,9 +237,12 @@ def test_method_names_say_a_phi_s_or_starting_epsilon_that_is_not_todays():
     assert report.method_name({**paper, "env": {**paper["env"], "factor": 1}}) == "distill (planned teacher, φ_s 1×1)"
     # a user env (no conf/env yaml): its lifted start at its own eps_end is today's default too
     user = {**today, "env": {"name": "doorkey", "surrogate_source": "student_abstracted", "factor": 2},
-            "reward": {"shaping": True, "shaping_scale": 1.0}}  # the schema's k: a user env's yaml is not read
+            "reward": {"shaping": True, "shaping_scale": 0.9}}  # the schema's k: a user env's yaml is not read
     assert report.method_name(user) == "lifted (planned teacher)"
     assert report.method_name({**user, "transfer_epsilon": 0.5}) == "lifted (planned teacher, ε₀=0.5)"
+    # a user env's run from before its k followed the grids' (the schema's 1.0 then)
+    assert report.method_name({**user, "reward": {"shaping": True, "shaping_scale": 1.0}}) == \
+        "lifted (planned teacher, shaping ×1)"
 
 
 def test_offline_frames_add_the_teacher_maps_frames_and_only_those():
@@ -278,7 +281,7 @@ def test_method_names_say_a_continuous_students_grid_and_actor_start():
     # conf/env_algo/dungeon_quest_continuous_td3.yaml: the state-level transfers read a 10×10 φ_s
     # and clone the actor; the paper's keeps 5×5 and the actor greedy on the critic
     base = {"baseline": "automaton", "distill": True, "dfa_source": "learned", "teacher_method": "planning",
-            "reward": {"shaping": True}, "transfer": "lifted",
+            "reward": {"shaping": True, "shaping_scale": 1.0}, "transfer": "lifted",  # conf/reward/continuous.yaml's
             "env": {"name": "dungeon_quest_continuous", "surrogate_source": "student_abstracted",
                     "grid_shape": [10, 10]},
             "algo": {"algo": "td3", "actor_penalty": 0.01, "actor_penalty_margin": 1.5, "actor_start": "clone",
