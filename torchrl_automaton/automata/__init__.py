@@ -1,7 +1,8 @@
-"""Pure automata, no RL: the three-output :class:`DFA`, :func:`rpni`, and trace extraction."""
+"""Pure automata, no RL: the three-output :class:`DFA`, :func:`rpni` and :func:`edsm`, and trace extraction."""
 
 from torchrl_automaton.automata.dfa import DFA, Output
+from torchrl_automaton.automata.edsm import edsm
 from torchrl_automaton.automata.rpni import PrefixTree, rpni
 from torchrl_automaton.automata.traces import EpisodeEnd, episode_traces
 
-__all__ = ["DFA", "Output", "rpni", "PrefixTree", "EpisodeEnd", "episode_traces"]
+__all__ = ["DFA", "Output", "rpni", "edsm", "PrefixTree", "EpisodeEnd", "episode_traces"]

@@ -695,13 +695,9 @@ def rpni(
         >>> dfa.num_states, dfa.accepts([[1, 1, 1, 2]]).tolist()
         (4, [True])
     """
-    if backend not in BACKENDS:
-        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
-    if backend == "numba" and numba is None:
-        raise ValueError("backend='numba' needs numba (pip install torchrl-automaton[fast]); "
-                         "backend='auto' falls back to the pure-Python loop")
+    use_numba = _use_numba(backend)
     samples = samples if isinstance(samples, (list, tuple)) else list(samples)
-    if backend == "python" or numba is None:
+    if not use_numba:
         tree = PrefixTree(samples, alphabet_size)
         size = tree.alphabet_size
         _check_alphabet(alphabet, size)
@@ -712,40 +708,63 @@ def rpni(
         delta = torch.tensor([[index[c] if c >= 0 else i for c in row] for i, row in enumerate(rows)],
                              dtype=torch.long)
         outputs = torch.tensor([max(output[node], int(Output.NEUTRAL)) for node in red], dtype=torch.long)
-    else:
-        flat = _flat_samples(samples, alphabet_size)
-        bad = -1
-        if flat is not None:
-            symbols, lengths, finals, prefix, size = flat
-            flat = True
-            child, output, bad = _compiled_tree(symbols, lengths, finals, prefix, size)
-            del symbols, lengths, finals, prefix
-        if flat is None or bad >= 0:
-            tree = PrefixTree(samples, alphabet_size)  # names the bad sample (raises) where bad >= 0
-            if bad >= 0:  # pragma: no cover - the two builders agree on conflicts (tested)
-                raise AssertionError(f"the compiled prefix tree found a conflict at sample {bad} that "
-                                     "PrefixTree did not")
-            size = tree.alphabet_size
-            child = _int32_array(tree.child)
-            output = np.frombuffer(tree.output, dtype=np.int8).copy()
-            del tree
-        _check_alphabet(alphabet, size)
-        nodes = output.shape[0]
-        red = _red_blue_compiled(child, output, size, np.empty(nodes, np.int32), np.zeros(nodes, np.bool_))
-        # Every slot of a red state now holds a red state or nothing (a self-loop).
-        rows = child.reshape(-1, size)[red].astype(np.int64)
-        order = np.argsort(red)
-        positions = order[np.searchsorted(red[order], np.maximum(rows, 0))]
-        own = np.arange(red.shape[0], dtype=np.int64)[:, None]
-        rows, outputs = _minimal_canonical(np.where(rows >= 0, positions, own).tolist(),
-                                           np.maximum(output[red], int(Output.NEUTRAL)).tolist())
-        outputs = torch.tensor(outputs, dtype=torch.long)
         names = tuple(alphabet) if alphabet is not None else None
-        return DFA(torch.tensor(rows, dtype=torch.long), outputs == int(Output.ACCEPT),
-                   outputs == int(Output.DEAD), names)
+        dfa = DFA(delta, outputs == int(Output.ACCEPT), outputs == int(Output.DEAD), names)
+        return dfa.minimize()
+    child, output, size = tree_arrays(samples, alphabet_size)
+    _check_alphabet(alphabet, size)
+    nodes = output.shape[0]
+    red = _red_blue_compiled(child, output, size, np.empty(nodes, np.int32), np.zeros(nodes, np.bool_))
+    return red_dfa(child, output, size, red, alphabet)
+
+
+def _use_numba(backend: str) -> bool:
+    """Whether ``backend`` (one of :data:`BACKENDS`) runs the compiled loops here."""
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    if backend == "numba" and numba is None:
+        raise ValueError("backend='numba' needs numba (pip install torchrl-automaton[fast]); "
+                         "backend='auto' falls back to the pure-Python loop")
+    return backend != "python" and numba is not None
+
+
+def tree_arrays(samples: list | tuple, alphabet_size: int | None) -> tuple[np.ndarray, np.ndarray, int]:
+    """The prefix tree as int32 ``child [nodes · Σ]`` and int8 ``output [nodes]`` arrays, and Σ:
+    built in compiled code from flat arrays where the samples allow (numba needed), else by
+    :class:`PrefixTree` (which checks and names any bad sample)."""
+    flat = _flat_samples(samples, alphabet_size) if numba is not None else None
+    bad = -1
+    if flat is not None:
+        symbols, lengths, finals, prefix, size = flat
+        child, output, bad = _compiled_tree(symbols, lengths, finals, prefix, size)
+        del symbols, lengths, finals, prefix
+        if bad < 0:
+            return child, output, size
+    tree = PrefixTree(samples, alphabet_size)  # names the bad sample (raises) where bad >= 0
+    if bad >= 0:  # pragma: no cover - the two builders agree on conflicts (tested)
+        raise AssertionError(f"the compiled prefix tree found a conflict at sample {bad} that "
+                             "PrefixTree did not")
+    size = tree.alphabet_size
+    child = _int32_array(tree.child)
+    output = np.frombuffer(tree.output, dtype=np.int8).copy()
+    return child, output, size
+
+
+def red_dfa(child: np.ndarray, output: np.ndarray, size: int, red: np.ndarray,
+            alphabet: Sequence[str] | None) -> DFA:
+    """The minimal DFA of a finished red-blue loop: the red nodes ``red`` (root first) of the
+    merged tree ``child``/``output``, an empty slot a self-loop, an unlabelled state NEUTRAL."""
+    # Every slot of a red state now holds a red state or nothing (a self-loop).
+    rows = child.reshape(-1, size)[red].astype(np.int64)
+    order = np.argsort(red)
+    positions = order[np.searchsorted(red[order], np.maximum(rows, 0))]
+    own = np.arange(red.shape[0], dtype=np.int64)[:, None]
+    rows, outputs = _minimal_canonical(np.where(rows >= 0, positions, own).tolist(),
+                                       np.maximum(output[red], int(Output.NEUTRAL)).tolist())
+    outputs = torch.tensor(outputs, dtype=torch.long)
     names = tuple(alphabet) if alphabet is not None else None
-    dfa = DFA(delta, outputs == int(Output.ACCEPT), outputs == int(Output.DEAD), names)
-    return dfa.minimize()
+    return DFA(torch.tensor(rows, dtype=torch.long), outputs == int(Output.ACCEPT),
+               outputs == int(Output.DEAD), names)
 
 
 def _minimal_canonical(delta: list[list[int]], outputs: list[int]) -> tuple[list[list[int]], list[int]]:
