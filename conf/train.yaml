@@ -31,6 +31,8 @@ dataset:
   batch_size: 1024        # env rows collecting in parallel
   explorer_fraction: 0.75 # share of episodes driven by the subgoal explorer (rest: uniform)
   epsilon: 0.3            # random-action rate of explorer episodes
+automaton:
+  learner: rpni           # the rpni stage's learner: rpni | edsm (evidence-driven state merging; docs/RESULTS.md, identification curves)
 collapse_repeats: false   # RPNI traces: merge repeated symbols
 surrogate:
   episodes: 2000          # teacher-map episodes when env.surrogate_source=teacher_env

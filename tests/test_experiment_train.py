@@ -152,6 +152,16 @@ def test_the_teacher_method_is_part_of_a_runs_identity_only_when_it_distils():
 
 
 
+def test_a_run_made_before_the_learner_option_is_the_same_run_only_with_rpni():
+    current = OmegaConf.to_container(compose(*TINY, "automaton.learner=rpni"), resolve=True)
+    stored = {k: v for k, v in current.items() if k != "automaton"}  # made before automaton.learner existed
+    defaults = run_identity(json.loads(json.dumps(dataclasses.asdict(Config()))))
+    assert same_run(run_identity(stored), run_identity(current), defaults)
+    other = {**current, "automaton": {"learner": "edsm"}}
+    assert not same_run(run_identity(stored), run_identity(other), defaults)
+    assert not same_run(run_identity(current), run_identity(other), defaults)
+
+
 def test_a_planned_teachers_identity_leaves_out_the_learned_teachers_schedule():
     # the teacher's update batch changed 1 → 64: value iteration never reads it, Q-learning does
     stored = {"distill": True, "teacher_method": "planning", "env": {"name": "officeworld"},

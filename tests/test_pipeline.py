@@ -12,6 +12,7 @@ import torch
 from train_helpers import TINY, compose
 
 import torchrl_automaton
+from torchrl_automaton.automata import edsm, rpni
 from torchrl_automaton.pipeline import Student, Summary, Surrogate, plan, run, stages
 from torchrl_automaton.surrogate import TransitionModel
 from torchrl_automaton.trainers import TeacherFile
@@ -97,6 +98,17 @@ def test_stages_alone_give_what_run_gives(tmp_path):
     assert Summary.load(tmp_path / "run" / "summary.json") == summary
     with pytest.raises(ValueError, match="needs the teacher"):
         stages.student(cfg, dfa, dataset=dataset)
+
+
+def test_the_automaton_is_learned_by_the_configured_learner():
+    dataset = stages.collect(compose(*TINY, "dataset.episodes=250"))  # where the two learners disagree
+    by = {name: function(dataset.traces(), alphabet_size=len(dataset.alphabet), alphabet=dataset.alphabet)
+          for name, function in (("rpni", rpni), ("edsm", edsm))}
+    assert by["rpni"] != by["edsm"]
+    for name, dfa in by.items():
+        assert stages.learn_automaton(compose(*TINY, "dataset.episodes=250", f"automaton.learner={name}"),
+                                      dataset) == dfa
+    assert stages.learn_automaton(compose(*TINY, "dataset.episodes=250"), dataset) == by["rpni"]  # the default
 
 
 def test_a_transition_model_without_a_surrogates_record_is_refused(tmp_path):

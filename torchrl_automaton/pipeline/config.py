@@ -40,9 +40,10 @@ from torchrl_automaton.pipeline.surrogate_data import source_role
 from torchrl_automaton.trainers import QLearningConfig, TrainConfig, algorithm, registered_algorithms
 from torchrl_automaton.trainers.config import MAX_SEED
 
-__all__ = ["BASELINES", "DFA_SOURCES", "LOGGERS", "STAGES", "STUDENT_REWARDS", "TEACHER_METHODS", "TRANSFERS",
-           "Config", "DatasetConfig", "EnvConfig", "RewardConfig", "SurrogateConfig", "check", "override_keys",
-           "register_factory", "run_identity", "same_run", "sample_rho", "starts_from_teacher", "unknown_keys"]
+__all__ = ["BASELINES", "DFA_SOURCES", "LEARNERS", "LOGGERS", "STAGES", "STUDENT_REWARDS", "TEACHER_METHODS",
+           "TRANSFERS", "AutomatonConfig", "Config", "DatasetConfig", "EnvConfig", "RewardConfig", "SurrogateConfig",
+           "check", "override_keys", "register_factory", "run_identity", "same_run", "sample_rho",
+           "starts_from_teacher", "unknown_keys"]
 
 BASELINES = ("automaton", "crm", "no_automaton", "qas")
 TEACHER_METHODS = ("planning", "qlearning")
@@ -51,6 +52,8 @@ TEACHER_METHODS = ("planning", "qlearning")
 TRANSFERS = ("paper", "lifted", "advice")
 STUDENT_REWARDS = ("product", "env")
 DFA_SOURCES = ("learned", "ground_truth")
+# the state-merging learner of the rpni stage (automata.rpni, automata.edsm)
+LEARNERS = ("rpni", "edsm")
 STAGES = ("collect", "rpni", "surrogate", "teacher", "student")
 # the product reward's keys in the env node of configs stored before the reward node existed
 REWARD_KEYS_BEFORE = ("step_cost", "shaping", "shaping_scale")
@@ -110,6 +113,11 @@ class DatasetConfig:
 
 
 @dataclass
+class AutomatonConfig:
+    learner: str = "rpni"  # runs made before the option learned with RPNI
+
+
+@dataclass
 class SurrogateConfig:
     episodes: int = 2000
     alpha: float = 0.0
@@ -139,6 +147,7 @@ class Config:
     teacher_method: str = "qlearning"
     teacher_gap_warning: float = 0.01
     dataset: DatasetConfig = field(default_factory=DatasetConfig)
+    automaton: AutomatonConfig = field(default_factory=AutomatonConfig)
     collapse_repeats: bool = False
     surrogate: SurrogateConfig = field(default_factory=SurrogateConfig)
     dataset_path: str | None = None
@@ -168,6 +177,7 @@ def check(cfg: Config, env_group: str | None = None, overrides: Sequence[str] = 
         register_factory(cfg.env.name, cfg.env.factory)
     for name, value, choices in (("baseline", cfg.baseline, BASELINES), ("dfa_source", cfg.dfa_source, DFA_SOURCES),
                                  ("logger", cfg.logger, LOGGERS), ("env.name", cfg.env.name, registered_envs()),
+                                 ("automaton.learner", cfg.automaton.learner, LEARNERS),
                                  ("teacher_method", cfg.teacher_method, TEACHER_METHODS),
                                  ("transfer", cfg.transfer, TRANSFERS),
                                  ("student_reward", cfg.student_reward, STUDENT_REWARDS),

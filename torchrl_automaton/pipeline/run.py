@@ -261,16 +261,19 @@ def _stages(cfg: Config, out: Path):
         (out / "dfa.dot").write_text(learned.to_dot())
         learned.draw(out / "dfa.png")
         counterexample = None if truth is None else learned.equivalent(truth)
+        how = "dfa_path" if given_dfa is not None else cfg.automaton.learner
         summary["dfa"] = {"states": learned.num_states, "true_states": None if truth is None else truth.num_states,
                           "equivalent_to_truth": None if truth is None else counterexample is None,
                           "counterexample": counterexample}
         seconds["rpni"] = time.perf_counter() - start
         if truth is None:
-            print(f"[rpni] {learned.num_states} states (the env has no ground-truth DFA to compare with)")
+            print(f"[rpni] {how}: {learned.num_states} states (the env has no ground-truth DFA to "
+                  "compare with)")
         else:
             verdict = "equivalent to the ground truth" if counterexample is None else \
                 f"differs from the ground truth on {[learned.alphabet[a] for a in counterexample]}"
-            print(f"[rpni] {learned.num_states} states ({truth.num_states} in the true task DFA), {verdict}")
+            print(f"[rpni] {how}: {learned.num_states} states ({truth.num_states} in the true task "
+                  f"DFA), {verdict}")
         if cfg.dfa_source == "learned":
             dfa = learned
     if "teacher" in the_plan.stages and given_teacher is not None and given_teacher.dfa != dfa:

@@ -30,7 +30,7 @@ from typing import Any
 import torch
 from omegaconf import OmegaConf
 
-from torchrl_automaton.automata import DFA, rpni
+from torchrl_automaton.automata import DFA, edsm, rpni
 from torchrl_automaton.data import BehaviourConfig, OfflineDataset, collect_dataset
 from torchrl_automaton.envs import make_env
 from torchrl_automaton.objectives import AutomatonQ, planned_experience, teacher_state_values, value_iteration
@@ -85,10 +85,16 @@ def collect(cfg: Config, path: str | os.PathLike | None = None) -> OfflineDatase
                            behaviour=_behaviour(cfg), seed=cfg.seed, path=path, **env_kwargs(cfg))
 
 
+#: the functions of ``automaton.learner``'s choices (config.LEARNERS)
+LEARNERS = {"rpni": rpni, "edsm": edsm}
+
+
 def learn_automaton(cfg: Config, dataset: OfflineDataset) -> DFA:
-    """Stage 2: the task DFA, by RPNI from the dataset's labelled traces."""
-    return rpni(dataset.traces(collapse_repeats=cfg.collapse_repeats), alphabet_size=len(dataset.alphabet),
-                alphabet=dataset.alphabet)
+    """Stage 2: the task DFA from the dataset's labelled traces, by ``automaton.learner``
+    (RPNI, or evidence-driven state merging)."""
+    learner = LEARNERS[cfg.automaton.learner]
+    return learner(dataset.traces(collapse_repeats=cfg.collapse_repeats), alphabet_size=len(dataset.alphabet),
+                   alphabet=dataset.alphabet)
 
 
 def surrogate(cfg: Config, dataset: OfflineDataset | None) -> Surrogate:
