@@ -105,6 +105,18 @@ def rates(rows: list[dict]) -> dict:
             for d, learners in out.items()}
 
 
+def smaller_bound(rows: list[dict]) -> dict:
+    """``{domain: {episodes: share of seeds}}`` where no learner found a DFA with fewer states than
+    the task's. Every learned DFA is consistent with its data, so elsewhere the smallest DFA
+    consistent with the data is not the task's: no learner that returns one (an exact, SAT-style
+    learner) identifies it either. An upper bound on such a learner's curve."""
+    smaller: dict = {}
+    for r in rows:
+        seeds = smaller.setdefault(r["domain"], {}).setdefault(r["episodes"], {})
+        seeds[r["seed"]] = seeds.get(r["seed"], False) or r["states"] < r["true_states"]
+    return {d: {e: 1 - sum(v.values()) / len(v) for e, v in sorted(by.items())} for d, by in smaller.items()}
+
+
 def needed(curve: dict[int, float]) -> int | None:
     """The fewest episodes from which on (every larger size too) the rate is at least TARGET_RATE."""
     best = None
@@ -115,9 +127,11 @@ def needed(curve: dict[int, float]) -> int | None:
     return best
 
 
-def table(curves: dict, episodes: tuple[int, ...], seeds: int) -> str:
+def table(curves: dict, bound: dict, episodes: tuple[int, ...], seeds: int) -> str:
     lines = [f"Share of {seeds} seeds whose learned DFA identifies the task (env-feasible equivalence), "
-             f"by dataset episodes; last column: the fewest episodes from which on ≥ {TARGET_RATE:.0%} do.", "",
+             f"by dataset episodes; last column: the fewest episodes from which on ≥ {TARGET_RATE:.0%} do. "
+             "*minimum DFA, at most*: the share of seeds where no learner found a consistent DFA smaller than "
+             "the task's (a learner of the minimum consistent DFA identifies on no other seed).", "",
              "| domain | learner | " + " | ".join(str(e) for e in episodes) + f" | ≥ {TARGET_RATE:.0%} from |",
              "|---|---|" + "---|" * (len(episodes) + 1)]
     for domain, learners in curves.items():
@@ -125,6 +139,9 @@ def table(curves: dict, episodes: tuple[int, ...], seeds: int) -> str:
             at = needed(curve)
             lines.append(f"| {domain} | {name} | " + " | ".join(f"{curve[e]:.0%}" for e in episodes)
                          + f" | {at if at is not None else '> ' + str(max(episodes))} |")
+        at = needed(bound[domain])
+        lines.append(f"| {domain} | *minimum DFA, at most* | " + " | ".join(f"{bound[domain][e]:.0%}" for e in episodes)
+                     + f" | {at if at is not None else '> ' + str(max(episodes))} |")
     return "\n".join(lines) + "\n"
 
 
@@ -165,16 +182,16 @@ def main() -> None:
         raise ValueError(f"--seeds and --episodes must be positive, got {seeds} and {episodes}")
     start = time.perf_counter()
     rows = [r for domain in args.domains for r in run_domain(domain, episodes, seeds)]
-    curves = rates(rows)
+    curves, bound = rates(rows), smaller_bound(rows)
     meta = {"command": " ".join(["python", "benchmarks/identification.py", *sys.argv[1:]]),
             "machine": f"{platform.processor() or platform.machine()}, python {platform.python_version()}, "
                        f"torch {torch.__version__}, numba {getattr(numba, '__version__', 'not installed')}",
             "seconds": time.perf_counter() - start, "episodes": list(episodes), "seeds": seeds}
     needs = {d: {name: needed(curve) for name, curve in learners.items()} for d, learners in curves.items()}
     args.out.mkdir(parents=True, exist_ok=True)
-    write_atomic(args.out / "identification.json", (json.dumps(
-        {"meta": meta, "rates": curves, "needed": needs, "runs": rows}, indent=1) + "\n").encode())
-    text = table(curves, episodes, seeds)
+    record = {"meta": meta, "rates": curves, "needed": needs, "minimum_dfa_bound": bound, "runs": rows}
+    write_atomic(args.out / "identification.json", (json.dumps(record, indent=1) + "\n").encode())
+    text = table(curves, bound, episodes, seeds)
     write_atomic(args.out / "identification.md", text.encode())
     figure(curves, args.out / "identification.png")
     print(text)

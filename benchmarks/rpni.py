@@ -11,6 +11,10 @@
     AALpy (Moore mode) as one sample per distinct labelled prefix, its native format.
     "raw" keeps symbol 0 in the traces; "dropped 0" is what the pipeline feeds RPNI.
 
+A second table puts this project's EDSM (``automata/edsm.py``) beside its RPNI on the same
+sets, like with like: the default backends (numba where installed) and the pure-Python ones,
+timed alike; both EDSM backends must give the identical DFA too.
+
 "ours" runs the default backend (the prefix tree and the merge loop compiled by numba where
 installed: the ``fast`` extra), "ours, Python" the pure-Python backend; both must give the identical DFA (the
 script stops otherwise). numba compiles on the first call of a fresh install (its cache then
@@ -39,7 +43,7 @@ import tracemalloc
 
 import torch
 
-from torchrl_automaton.automata import DFA, Output, rpni
+from torchrl_automaton.automata import DFA, Output, edsm, rpni
 from torchrl_automaton.automata.rpni import numba
 from torchrl_automaton.automata.samples import random_dfa
 
@@ -181,14 +185,27 @@ def same_dfa(a: DFA, b: DFA) -> bool:
             and torch.equal(a.dead, b.dead))
 
 
-def learn(samples, **kwargs):
-    """Our RPNI with the default backend, and the pure-Python seconds; both DFAs must be equal."""
-    dfa, seconds, memory = measure(lambda: rpni(samples, **kwargs))
-    python_seconds = timed(lambda: rpni(samples, **kwargs, backend="python"))
-    python = rpni(samples, **kwargs, backend="python")
+def learn(samples, learner=rpni, **kwargs):
+    """``learner`` with the default backend, and the pure-Python seconds; both DFAs must be equal."""
+    dfa, seconds, memory = measure(lambda: learner(samples, **kwargs))
+    python_seconds = timed(lambda: learner(samples, **kwargs, backend="python"))
+    python = learner(samples, **kwargs, backend="python")
     if not same_dfa(dfa, python):
-        raise AssertionError("the numba and the pure-Python merge loops learned different DFAs")
+        raise AssertionError(f"the numba and the pure-Python loops of {learner.__name__} learned different DFAs")
     return dfa, seconds, memory, python_seconds
+
+
+#: the EDSM table's rows, printed after the main table
+EDSM_ROWS: list[str] = []
+
+
+def edsm_row(name, samples, kwargs, rpni_result, accuracy):
+    """EDSM on ``samples`` beside RPNI's ``(dfa, seconds, Python seconds)``; ``accuracy(dfa)``."""
+    dfa, t_edsm, _, t_edsm_python = learn(samples, edsm, **kwargs)
+    theirs, t_rpni, t_rpni_python = rpni_result
+    EDSM_ROWS.append(f"| {name} | {seconds(t_rpni)} | {seconds(t_edsm)} | **{t_edsm / t_rpni:.2f}×** | "
+                     f"{seconds(t_rpni_python)} | {seconds(t_edsm_python)} | {t_edsm_python / t_rpni_python:.2f}× | "
+                     f"{theirs.num_states} / {dfa.num_states} | {accuracy(theirs):.3f} / {accuracy(dfa):.3f} |")
 
 
 def bench_abbadingo(states, symbols, count, seed):
@@ -199,8 +216,12 @@ def bench_abbadingo(states, symbols, count, seed):
     model, t_them, m_them = measure(lambda: run_aalpy(train, "dfa"))
     acc_ours = sum(bool(dfa.accepts([s])[0]) == label for s, label in test) / len(test)
     acc_them = sum(aalpy_predict(model, s) == label for s, label in test) / len(test)
-    row(f"(a) {states} st / Σ={symbols}, {count:,} strings", (dfa.num_states, acc_ours, t_ours, m_ours), t_python,
+    name = f"(a) {states} st / Σ={symbols}, {count:,} strings"
+    row(name, (dfa.num_states, acc_ours, t_ours, m_ours), t_python,
         (len(model.states), acc_them, t_them, m_them), pta_nodes(train))
+    edsm_row(name, train, {"alphabet_size": symbols}, (dfa, t_ours, t_python),
+             lambda learned: sum(bool(out) == label for out, (_, label) in
+                                 zip(learned.accepts([s for s, _ in test]).tolist(), test)) / len(test))
 
 
 def bench_traces(count, seed, raw):
@@ -220,6 +241,10 @@ def bench_traces(count, seed, raw):
     row(f"(b) {count:,} episodes, {'raw' if raw else 'dropped 0'} ({equal})",
         (dfa.num_states, acc_ours, t_ours, m_ours), t_python, (len(model.states), acc_them, t_them, m_them),
         pta_nodes(episodes))
+    edsm_row(f"(b) {count:,} episodes, {'raw' if raw else 'dropped 0'}", episodes,
+             {"alphabet_size": alphabet_size, "alphabet": ALPHABET}, (dfa, t_ours, t_python),
+             lambda learned: sum(o == label for o, (_, label) in zip(
+                 learned.output([s for s, _ in prefixes]).tolist(), prefixes)) / len(prefixes))
 
 
 def main():
@@ -230,6 +255,7 @@ def main():
     torch.set_num_threads(1)
     start = time.perf_counter()
     rpni([([1], True)])  # numba: compile, or load the compiled loop from its cache
+    edsm([([1], True)])
     backend = f"numba {numba.__version__}" if numba is not None else "pure Python (numba not installed)"
     print(f"machine: {platform.processor() or platform.machine()}, {platform.python_version()}, "
           f"torch {torch.__version__}, seed {args.seed}; default backend {backend}, first call "
@@ -244,6 +270,10 @@ def main():
     episodes = 500 if args.quick else 5000
     bench_traces(episodes, args.seed, raw=True)
     bench_traces(episodes, args.seed, raw=False)
+    print("\n| set | RPNI (s) | EDSM (s) | EDSM / RPNI | RPNI, Python (s) | EDSM, Python (s) | EDSM / RPNI, Python "
+          "| states RPNI / EDSM | held-out acc RPNI / EDSM |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    print("\n".join(EDSM_ROWS))
 
 
 if __name__ == "__main__":

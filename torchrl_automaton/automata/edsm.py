@@ -13,9 +13,11 @@ node numbers never order anything, so the result does not depend on the order or
 the samples.
 
 A refusal stays a refusal (a later hypothesis is a quotient of this one, so the conflict is
-still there), so every blue node remembers the red states that refused it (the first 63 of
+still there), so every blue node remembers the red states that refused it (the first 256 of
 them, as bits) and none of those is folded again; a promotion changes no fold's outcome, so the
-scores of the pairs already folded are kept until the next merge.
+scores of the pairs already folded are kept until the next merge. Once a blue node has a
+compatible red state, the rest are folded only while the labelled nodes of its subtree (a
+bound on any of its scores) exceed the best score so far.
 
 Identification: on any sample that contains :func:`~torchrl_automaton.automata.samples.
 characteristic_sample` of a minimal target (with per-prefix labels, so every kernel word's
@@ -31,6 +33,7 @@ random targets by hypothesis (``tests/test_edsm.py``).
 
 from __future__ import annotations
 
+import types
 from typing import Iterable, Sequence
 
 import numpy as np
@@ -42,8 +45,9 @@ from torchrl_automaton.automata.rpni import _check_alphabet, _use_numba, numba, 
 __all__ = ["edsm"]
 
 UNKNOWN = -1
-#: the red states whose refusal a blue node remembers (bits of one int64)
-REMEMBERED = 63
+#: the red states whose refusal a blue node remembers: the bits of WORDS int64 words per node
+WORDS = 4
+REMEMBERED = 64 * WORDS
 
 
 def _fold(child, output, size, target, source, stack_q, stack_n, changed_slots, changed_outputs, keep):
@@ -89,22 +93,44 @@ def _fold(child, output, size, target, source, stack_q, stack_n, changed_slots, 
     return score
 
 
+def _labelled(child, output, size, root, stack):
+    """The labelled nodes below and at ``root`` (not red: its slots lead to tree nodes only), a
+    bound on any fold's score of it, whose pairs each hold one of its nodes."""
+    stack[0] = root
+    top, count = 1, 0
+    while top > 0:
+        top -= 1
+        n = stack[top]
+        if output[n] != UNKNOWN:
+            count += 1
+        for k in range(n * size, (n + 1) * size):
+            if child[k] >= 0:
+                stack[top] = child[k]
+                top += 1
+    return count
+
+
 def _edsm_loop(child, output, size, red, is_red, refused, stack_q, stack_n, changed_slots, changed_outputs):
     """The blue-fringe EDSM loop on the prefix tree, in place; returns the number of red
     states (``red[:count]``, in order). ``child``/``output`` as :func:`~torchrl_automaton.
     automata.rpni.tree_arrays` (or lists of them); the rest is work space of one entry per
-    node (``stack_*``: one more), zeros where read before written."""
+    node (``refused``: WORDS per node; ``stack_*``: one more), zeros where read before written."""
     red[0] = 0
     is_red[0] = 1
     num_red = 1
     width = REMEMBERED
-    # the score of (blue slot, red state) since the last merge; -2: not folded since then
-    scores = np.full(16 * width, -2, np.int64)
+    # the score of (blue slot, red state), valid where its stamp is the number of merges made
+    scores = np.zeros(16 * width, np.int64)
+    stamps = np.full(16 * width, -1, np.int64)
+    merges = 0
     while True:
         if num_red * size * width > scores.shape[0]:
-            bigger = np.full(2 * num_red * size * width, -2, np.int64)
+            bigger = np.zeros(2 * num_red * size * width, np.int64)
             bigger[:scores.shape[0]] = scores
             scores = bigger
+            later = np.full(scores.shape[0], -1, np.int64)
+            later[:stamps.shape[0]] = stamps
+            stamps = later
         best, best_slot, best_red, promote = -1, -1, -1, -1
         for position in range(num_red * size):
             slot = red[position // size] * size + position % size
@@ -112,20 +138,28 @@ def _edsm_loop(child, output, size, red, is_red, refused, stack_q, stack_n, chan
             if blue < 0 or is_red[blue]:
                 continue
             mergeable = False
+            limit = -1  # _labelled of this blue node, once needed
             for j in range(num_red):
-                if j < REMEMBERED and (refused[blue] >> j) & 1:
+                if j < REMEMBERED and (refused[blue * WORDS + (j >> 6)] >> (j & 63)) & 1:
                     continue
-                score = scores[position * width + j] if j < REMEMBERED else -2
-                if score == -2:
+                cached = j < REMEMBERED and stamps[position * width + j] == merges
+                score = scores[position * width + j] if cached else -2
+                if not cached:
+                    if mergeable:  # only a better score matters now, and none can beat the bound
+                        if limit < 0:
+                            limit = _labelled(child, output, size, blue, stack_n)
+                        if limit <= best:
+                            break
                     child[slot] = red[j]
                     score = _fold(child, output, size, red[j], blue, stack_q, stack_n, changed_slots,
                                   changed_outputs, False)
                     child[slot] = blue
                     if j < REMEMBERED:
                         if score < 0:
-                            refused[blue] |= 1 << j
+                            refused[blue * WORDS + (j >> 6)] |= 1 << (j & 63)
                         else:
                             scores[position * width + j] = score
+                            stamps[position * width + j] = merges
                 if score >= 0:
                     mergeable = True
                     if score > best:
@@ -141,13 +175,17 @@ def _edsm_loop(child, output, size, red, is_red, refused, stack_q, stack_n, chan
             blue = child[best_slot]
             child[best_slot] = red[best_red]
             _fold(child, output, size, red[best_red], blue, stack_q, stack_n, changed_slots, changed_outputs, True)
-            scores[:] = -2  # the hypothesis changed: every kept score is stale
+            merges += 1  # the hypothesis changed: every kept score is stale
         else:
             return num_red
 
 
+# The pure-Python loop calls the pure-Python helpers (a copy of the globals before numba rebinds
+# their names; calling the compiled ones from Python converts every argument, list by list).
+_edsm_python = types.FunctionType(_edsm_loop.__code__, dict(globals()), "_edsm_python")
 if numba is not None:
     _fold = numba.njit(cache=True)(_fold)
+    _labelled = numba.njit(cache=True)(_labelled)
     _edsm_compiled = numba.njit(cache=True)(_edsm_loop)
 
 
@@ -180,14 +218,14 @@ def edsm(
     child, output, size = tree_arrays(samples, alphabet_size)
     _check_alphabet(alphabet, size)
     nodes = output.shape[0]
-    work = (np.zeros(nodes, np.int32), np.zeros(nodes, np.bool_), np.zeros(nodes, np.int64),
+    work = (np.zeros(nodes, np.int32), np.zeros(nodes, np.bool_), np.zeros(nodes * WORDS, np.int64),
             *(np.zeros(nodes + 1, np.int64) for _ in range(4)))
     if compiled:
         num_red = _edsm_compiled(child, output, size, *work)
     else:  # lists index several times faster than arrays in pure Python
         as_lists = child.tolist(), output.tolist()
         lists = [w.tolist() for w in work]
-        num_red = _edsm_loop(*as_lists, size, *lists)
+        num_red = _edsm_python(*as_lists, size, *lists)
         child, output = np.asarray(as_lists[0], np.int32), np.asarray(as_lists[1], np.int8)
         work = (np.asarray(lists[0], np.int32),)
     return red_dfa(child, output, size, work[0][:num_red], alphabet)
