@@ -145,7 +145,10 @@ def table(curves: dict, bound: dict, episodes: tuple[int, ...], seeds: int) -> s
     return "\n".join(lines) + "\n"
 
 
-def figure(curves: dict, path: Path) -> None:
+STYLES = {"rpni": ("o", "-"), "edsm": ("s", "--"), "aalpy_rpni": ("^", ":")}
+
+
+def figure(curves: dict, bound: dict, path: Path) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -154,7 +157,10 @@ def figure(curves: dict, path: Path) -> None:
     fig, axes = plt.subplots(1, len(curves), figsize=(4 * len(curves), 3.4), squeeze=False)
     for ax, (domain, learners) in zip(axes[0], curves.items()):
         for name, curve in learners.items():
-            ax.plot(list(curve), list(curve.values()), marker="o", label=name)
+            marker, line = STYLES[name]
+            ax.plot(list(curve), list(curve.values()), marker=marker, ls=line, label=name, alpha=0.85)
+        ax.plot(list(bound[domain]), list(bound[domain].values()), color="black", lw=0.8, ls="-.",
+                label="minimum DFA, at most")
         ax.axhline(TARGET_RATE, color="grey", lw=0.8, ls="--")
         ax.set_xscale("log")
         ax.set_title(domain)
@@ -193,7 +199,7 @@ def main() -> None:
     write_atomic(args.out / "identification.json", (json.dumps(record, indent=1) + "\n").encode())
     text = table(curves, bound, episodes, seeds)
     write_atomic(args.out / "identification.md", text.encode())
-    figure(curves, args.out / "identification.png")
+    figure(curves, bound, args.out / "identification.png")
     print(text)
     print(f"{meta['seconds']:.0f} s; wrote {args.out}/identification.{{json,md,png}}")
 
