@@ -199,12 +199,18 @@ def learn(samples, learner=rpni, **kwargs):
 EDSM_ROWS: list[str] = []
 
 
-def edsm_row(name, samples, kwargs, rpni_result, accuracy):
-    """EDSM on ``samples`` beside RPNI's ``(dfa, seconds, Python seconds)``; ``accuracy(dfa)``."""
-    dfa, t_edsm, _, t_edsm_python = learn(samples, edsm, **kwargs)
+def edsm_row(name, samples, kwargs, rpni_result, accuracy, python=True):
+    """EDSM on ``samples`` beside RPNI's ``(dfa, seconds, Python seconds)``; ``accuracy(dfa)``.
+    ``python=False`` leaves out EDSM's pure-Python backend (minutes on the raw traces)."""
     theirs, t_rpni, t_rpni_python = rpni_result
+    if python:
+        dfa, t_edsm, _, t_edsm_python = learn(samples, edsm, **kwargs)
+        slow = f"{seconds(t_edsm_python)} | {t_edsm_python / t_rpni_python:.2f}×"
+    else:
+        dfa, t_edsm, _ = measure(lambda: edsm(samples, **kwargs))
+        slow = "not run | "
     EDSM_ROWS.append(f"| {name} | {seconds(t_rpni)} | {seconds(t_edsm)} | **{t_edsm / t_rpni:.2f}×** | "
-                     f"{seconds(t_rpni_python)} | {seconds(t_edsm_python)} | {t_edsm_python / t_rpni_python:.2f}× | "
+                     f"{seconds(t_rpni_python)} | {slow} | "
                      f"{theirs.num_states} / {dfa.num_states} | {accuracy(theirs):.3f} / {accuracy(dfa):.3f} |")
 
 
@@ -244,7 +250,7 @@ def bench_traces(count, seed, raw):
     edsm_row(f"(b) {count:,} episodes, {'raw' if raw else 'dropped 0'}", episodes,
              {"alphabet_size": alphabet_size, "alphabet": ALPHABET}, (dfa, t_ours, t_python),
              lambda learned: sum(o == label for o, (_, label) in zip(
-                 learned.output([s for s, _ in prefixes]).tolist(), prefixes)) / len(prefixes))
+                 learned.output([s for s, _ in prefixes]).tolist(), prefixes)) / len(prefixes), python=not raw)
 
 
 def main():
