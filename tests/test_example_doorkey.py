@@ -84,7 +84,9 @@ def test_the_whole_pipeline_runs_on_doorkey_from_the_example_config_dir(doorkey,
     # DoorKey's walls force key → door → goal, so no trace tells RPNI that "goal" alone is not the
     # task: it learns "goal seen" (2 states), which differs from the 4-state truth only on words
     # the env cannot produce, such as ["goal"].
-    assert summary["dfa"] == {"states": 2, "true_states": 4, "equivalent_to_truth": False, "counterexample": [3]}
+    # A gym env has no move table, so whether ["goal"] is feasible is not decided here.
+    assert summary["dfa"] == {"states": 2, "true_states": 4, "equivalent_to_truth": False, "counterexample": [3],
+                              "equivalent_on_feasible": None, "feasible_counterexample": None}
     assert summary["surrogate"]["source"] == "student_abstracted" and summary["surrogate"]["states"] == 400
     assert summary["teacher"]["success_rate"] == 1.0  # planned in a deterministic surrogate that saw the goal
     student = summary["student"]

@@ -47,7 +47,7 @@ def test_whole_pipeline_writes_every_artifact_and_is_reproducible(tiny_run, tmp_
     assert dataset.num_episodes == 1500 == json.loads((out / "dataset_summary.json").read_text())["episodes"]
     dfa = DFA.load(out / "dfa.json")
     assert summary["dfa"] == {"states": dfa.num_states, "true_states": 8, "equivalent_to_truth": True,
-                              "counterexample": None}
+                              "counterexample": None, "equivalent_on_feasible": True, "feasible_counterexample": None}
     assert (out / "dfa.dot").read_text().startswith("digraph")
     # the default transfer (lifted) reads the student's own 10×10 cells: φ_s the identity
     assert TransitionModel.load(out / "surrogate_model.pt").num_states == 100

@@ -55,3 +55,21 @@ def test_bad_input_is_refused():
         feasible_counterexample(env, DFA(torch.zeros(1, 2, dtype=torch.long), [False], [False]))
     with pytest.raises(TypeError, match="grid env"):
         feasible_counterexample(object(), env.task_dfa())
+
+
+def test_the_summary_says_whether_the_env_can_produce_the_counterexample(tmp_path):
+    from train_helpers import run_pipeline
+
+    truth = make_env("dungeon_quest").task_dfa()
+    accept = int(truth.accepting.nonzero()[0])
+    delta = truth.delta.clone()
+    delta[accept] = 0  # differs from the truth only past the episode's end
+    DFA(delta, truth.accepting, truth.dead, truth.alphabet).save(tmp_path / "after.json")
+    summary = run_pipeline(tmp_path / "after", f"dfa_path={tmp_path / 'after.json'}", "stop_after=rpni")["dfa"]
+    assert summary["equivalent_to_truth"] is False and summary["counterexample"] is not None
+    assert summary["equivalent_on_feasible"] is True and summary["feasible_counterexample"] is None
+    # key and chest exchanged: another task, on sequences the map does produce
+    names = ["chest" if n == "key" else "key" if n == "chest" else n for n in truth.alphabet]
+    DFA(truth.delta, truth.accepting, truth.dead, names).save(tmp_path / "swapped.json")
+    summary = run_pipeline(tmp_path / "swapped", f"dfa_path={tmp_path / 'swapped.json'}", "stop_after=rpni")["dfa"]
+    assert summary["equivalent_on_feasible"] is False and summary["feasible_counterexample"]

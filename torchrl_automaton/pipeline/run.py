@@ -23,7 +23,9 @@ from omegaconf import OmegaConf
 
 import torchrl_automaton
 from torchrl_automaton._atomic import write_atomic
+from torchrl_automaton.automata import DFA
 from torchrl_automaton.envs import make_env
+from torchrl_automaton.envs.feasible import feasible_counterexample
 from torchrl_automaton.labelled_env import ground_truth_dfa
 from torchrl_automaton.pipeline import stages as stage
 from torchrl_automaton.pipeline.artifacts import Summary, curve_figures, write_csv, write_json
@@ -55,6 +57,18 @@ CHECKPOINT = "student_checkpoint.pt"
 RUN_FILES = ("dataset", "dataset_summary.json", "dfa.json", "dfa.dot", "dfa.png", "surrogate_model.pt", "teacher.pt",
              "teacher_metrics.csv", "teacher_curves.png", "automaton_q.pt", "automaton_q.txt", "student.pt",
              "student_metrics.csv", "curves.png", CHECKPOINT, "summary.json", "timings.json", "logs")
+
+
+def _feasible_difference(env, learned: DFA, truth: DFA | None, counterexample: list[int] | None) -> dict[str, Any]:
+    """Whether ``learned`` and ``truth`` differ on a label sequence ``env`` can produce in an
+    episode (``envs.feasible``): a grid env's move table decides; elsewhere it is not known
+    (``None``), unless they differ on no sequence at all."""
+    if truth is None or counterexample is None:
+        return {"equivalent_on_feasible": None if truth is None else True, "feasible_counterexample": None}
+    if not hasattr(getattr(env, "dynamics", None), "next_cell"):
+        return {"equivalent_on_feasible": None, "feasible_counterexample": None}
+    feasible = feasible_counterexample(env, learned, truth)
+    return {"equivalent_on_feasible": feasible is None, "feasible_counterexample": feasible}
 
 
 def code_version(root: Path = Path(torchrl_automaton.__file__).resolve().parent.parent) -> dict[str, Any]:
@@ -293,17 +307,22 @@ def _stages(cfg: Config, out: Path):
         write_atomic(out / "dfa.dot", learned.to_dot().encode())
         learned.draw(out / "dfa.png")
         counterexample = None if truth is None else learned.equivalent(truth)
+        feasible = _feasible_difference(reference, learned, truth, counterexample)
         how = "dfa_path" if given_dfa is not None else cfg.automaton.learner
         summary["dfa"] = {"states": learned.num_states, "true_states": None if truth is None else truth.num_states,
                           "equivalent_to_truth": None if truth is None else counterexample is None,
-                          "counterexample": counterexample}
+                          "counterexample": counterexample, **feasible}
         seconds["rpni"] = time.perf_counter() - start
         if truth is None:
             print(f"[rpni] {how}: {learned.num_states} states (the env has no ground-truth DFA to "
                   "compare with)")
         else:
             verdict = "equivalent to the ground truth" if counterexample is None else \
-                f"differs from the ground truth on {[learned.alphabet[a] for a in counterexample]}"
+                f"differs from the ground truth on {[learned.alphabet[a] for a in counterexample]}" + {
+                    True: ", a sequence the env cannot produce: equivalent on every one it can",
+                    False: ", which the env can produce",
+                    None: " (whether the env can produce it is not known: it has no move table)",
+                }[feasible["equivalent_on_feasible"]]
             print(f"[rpni] {how}: {learned.num_states} states ({truth.num_states} in the true task "
                   f"DFA), {verdict}")
         if cfg.dfa_source == "learned":
