@@ -336,7 +336,7 @@ def gym_labelled_env(
     ``info_keys`` (``{name: dtype}``) makes ``info[name]`` an entry of the step's output (and of
     the reset's) that the three functions can read through their ``*_keys``: a success that
     depends on history (fuel before delivery) is a wrapper that tracks it and writes it to
-    ``info``, then ``success_keys=("delivered",)`` (docs/envs.md, "Bring your own env").
+    ``info``, then ``success_keys=("delivered",)`` (docs/envs.md, "Designing events").
 
     ``time_limit`` defaults to the gymnasium registration's ``max_episode_steps`` (a factory's
     env needs it given); given, it is applied (``max_episode_steps=time_limit``, a ``TimeLimit``
