@@ -6,6 +6,7 @@ defaults:
   - env: officeworld
   - algo: dqn
   - _self_
+  - loop: once        # once | rounds (the bidirectional loop: the student's episodes re-learn the DFA and the surrogate); after _self_: rounds sets its dataset size
   - optional env_algo: ${env}_${algo}   # conf/env_algo/<env>_<algo>.yaml: what one pair needs (over this file too)
 
 seed: 0
@@ -66,7 +67,7 @@ progress: true            # tqdm bar per training stage
 
 hydra:
   run:
-    dir: outputs/train/${env.name}/${algo.algo}-${baseline}-distill_${distill}${transfer_tag:${distill},${transfer}}-${dfa_source}/${seed_tag:${seed},${seeds}}
+    dir: outputs/train/${env.name}/${algo.algo}-${baseline}-distill_${distill}${transfer_tag:${distill},${transfer}}-${dfa_source}${loop_tag:${loop.mode}}/${seed_tag:${seed},${seeds}}
   sweep:
     dir: multirun/train
     subdir: ${hydra.job.override_dirname}

@@ -18,10 +18,11 @@ limit is found, and the shortest such sequence is returned.
 from __future__ import annotations
 
 from collections import deque
+from typing import Any
 
 from torchrl_automaton.automata import DFA, Output
 
-__all__ = ["feasible_counterexample"]
+__all__ = ["feasible_counterexample", "feasible_difference"]
 
 
 def feasible_counterexample(env, dfa: DFA, truth: DFA | None = None) -> list[int] | None:
@@ -73,3 +74,25 @@ def feasible_counterexample(env, dfa: DFA, truth: DFA | None = None) -> list[int
                 parent[nxt] = (node, symbol)
                 queue.append((nxt, steps + 1))
     return None
+
+
+def feasible_difference(env, learned: DFA, truth: DFA | None) -> dict[str, Any]:
+    """Whether ``learned`` and ``truth`` differ on a label sequence ``env`` can produce in an
+    episode: ``{"equivalent_on_feasible": bool | None, "feasible_counterexample": list | None}``.
+    A grid env's move table decides (:func:`feasible_counterexample`); elsewhere it is not
+    known (``None``), unless the two agree on every sequence; ``truth=None``: nothing to compare.
+
+    Example:
+        >>> from torchrl_automaton.envs import make_env
+        >>> env = make_env("dungeon_quest")
+        >>> feasible_difference(env, env.task_dfa(), env.task_dfa())
+        {'equivalent_on_feasible': True, 'feasible_counterexample': None}
+    """
+    if truth is None:
+        return {"equivalent_on_feasible": None, "feasible_counterexample": None}
+    if learned.equivalent(truth) is None:
+        return {"equivalent_on_feasible": True, "feasible_counterexample": None}
+    if not hasattr(getattr(env, "dynamics", None), "next_cell"):
+        return {"equivalent_on_feasible": None, "feasible_counterexample": None}
+    feasible = feasible_counterexample(env, learned, truth)
+    return {"equivalent_on_feasible": feasible is None, "feasible_counterexample": feasible}

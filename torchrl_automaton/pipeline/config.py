@@ -69,6 +69,7 @@ LEARNERS = ("rpni", "edsm")
 # the product reward's keys in the env node of configs stored before the reward node existed
 REWARD_KEYS_BEFORE = ("step_cost", "shaping", "shaping_scale")
 LOGGERS = ("csv", "tensorboard", "none")
+LOOPS = ("once", "rounds")
 
 # `eps_frames: ${fraction:${.total_frames},0.5}` in the algo configs.
 OmegaConf.register_new_resolver("fraction", lambda total, share: int(total * share), replace=True)
@@ -82,6 +83,8 @@ OmegaConf.register_new_resolver("transfer_tag", lambda distill, transfer: f"-{tr
 OmegaConf.register_new_resolver(
     "seed_tag", lambda seed, seeds: f"seed{seed}" if seeds is None else "seeds" + "_".join(str(s) for s in seeds),
     replace=True)
+# The run directory of loop.mode=rounds ends in -rounds (a one-shot run's name is unchanged).
+OmegaConf.register_new_resolver("loop_tag", lambda mode: "" if mode == "once" else f"-{mode}", replace=True)
 OmegaConf.register_new_resolver(
     "per_transfer", lambda transfer, paper, state_level: paper if transfer == "paper" else state_level,
     replace=True)
@@ -131,6 +134,18 @@ class AutomatonConfig:
 
 
 @dataclass
+class LoopConfig:
+    """How often the student's experience flows back (``pipeline.rounds``): ``once`` (collect,
+    learn, plan, transfer, each once) or ``rounds`` (the student trains ``round_frames`` frames
+    at a time; its episodes then re-learn the DFA where one contradicts it and extend the
+    surrogate's counts, and the teacher is re-planned)."""
+
+    mode: str = "once"                 # runs made before the option were one-shot
+    round_frames: int = 2048           # student frames per round
+    replan_on_new_pairs: bool = True   # re-plan when the student visits (s, a) pairs the surrogate never counted
+
+
+@dataclass
 class SurrogateConfig:
     episodes: int = 2000
     alpha: float = 0.0
@@ -161,6 +176,7 @@ class Config:
     teacher_gap_warning: float = 0.01
     dataset: DatasetConfig = field(default_factory=DatasetConfig)
     automaton: AutomatonConfig = field(default_factory=AutomatonConfig)
+    loop: LoopConfig = field(default_factory=LoopConfig)
     collapse_repeats: bool = False
     surrogate: SurrogateConfig = field(default_factory=SurrogateConfig)
     dataset_path: str | None = None
@@ -191,6 +207,7 @@ def check(cfg: Config, env_group: str | None = None, overrides: Sequence[str] = 
     for name, value, choices in (("baseline", cfg.baseline, BASELINES), ("dfa_source", cfg.dfa_source, DFA_SOURCES),
                                  ("logger", cfg.logger, LOGGERS), ("env.name", cfg.env.name, registered_envs()),
                                  ("automaton.learner", cfg.automaton.learner, LEARNERS),
+                                 ("loop.mode", cfg.loop.mode, LOOPS),
                                  ("teacher_method", cfg.teacher_method, TEACHER_METHODS),
                                  ("transfer", cfg.transfer, TRANSFERS),
                                  ("student_reward", cfg.student_reward, STUDENT_REWARDS),
@@ -208,6 +225,7 @@ def check(cfg: Config, env_group: str | None = None, overrides: Sequence[str] = 
     for name, value, low in (("seed", cfg.seed, 0), ("checkpoint_every", cfg.checkpoint_every, 0),
                              ("dataset.episodes", cfg.dataset.episodes, 1),
                              ("dataset.batch_size", cfg.dataset.batch_size, 1),
+                             ("loop.round_frames", cfg.loop.round_frames, 1),
                              ("surrogate.episodes", cfg.surrogate.episodes, 1), ("env.factor", cfg.env.factor, 1),
                              ("env.teacher_frames", cfg.env.teacher_frames, 1),
                              *((f"env.frames.{k}", v, 1) for k, v in cfg.env.frames.items()),
@@ -341,6 +359,8 @@ def check(cfg: Config, env_group: str | None = None, overrides: Sequence[str] = 
         raise ValueError(f"distill_init=true for a {cfg.algo.algo} student fits its critic to the teacher's values "
                          "through φ_s of student states: it needs env.surrogate_source=student_abstracted, got "
                          f"{cfg.env.surrogate_source!r} (or set distill_init=false)")
+    if cfg.loop.mode == "rounds":
+        _check_rounds(cfg, student)
     if cfg.algo.algo not in cfg.env.frames:
         raise ValueError(f"env {cfg.env.name!r} has no student frame budget for algo={cfg.algo.algo!r} "
                          f"(env.frames has {sorted(cfg.env.frames)})")
@@ -353,6 +373,26 @@ def check(cfg: Config, env_group: str | None = None, overrides: Sequence[str] = 
             source = " (env.teacher_frames)" if name == "teacher" else ""
             warnings.warn(f"{name}.total_frames{source}={total} is not a multiple of {name}.frames_per_batch={batch}: "
                           f"the collector runs {-(-total // batch) * batch} frames", stacklevel=2)
+
+
+def _check_rounds(cfg: Config, student) -> None:
+    """What ``loop.mode=rounds`` (``pipeline.rounds``) is built for: a tabular automaton student
+    whose DFA is learned, started (with ``distill=true``) from a planned teacher's lifted table."""
+    why = None
+    if not student.tabular:
+        why = (f"algo={cfg.algo.algo}: the loop hands a re-planned teacher to the entries of a table the student has "
+               "not changed; a network student has no such entries (use loop=once, or algo=qlearning)")
+    elif cfg.baseline not in ("automaton", "crm") or cfg.dfa_source != "learned":
+        why = (f"baseline={cfg.baseline}, dfa_source={cfg.dfa_source}: the loop re-learns the DFA from the student's "
+               "episodes (baseline=automaton or crm, dfa_source=learned)")
+    elif cfg.distill and (cfg.transfer != "lifted" or cfg.teacher_method != "planning"):
+        why = (f"transfer={cfg.transfer}, teacher_method={cfg.teacher_method}: the loop re-plans the teacher and "
+               "re-lifts its table (transfer=lifted, teacher_method=planning), or runs without one (distill=false)")
+    elif cfg.loop.round_frames % cfg.algo.frames_per_batch:
+        why = (f"loop.round_frames={cfg.loop.round_frames} is not a multiple of algo.frames_per_batch="
+               f"{cfg.algo.frames_per_batch}: a round ends after whole collection batches")
+    if why is not None:
+        raise ValueError(f"loop.mode=rounds: {why}")
 
 
 def _node_message(name: str, err: Exception) -> str:

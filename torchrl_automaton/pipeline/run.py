@@ -23,9 +23,8 @@ from omegaconf import OmegaConf
 
 import torchrl_automaton
 from torchrl_automaton._atomic import write_atomic
-from torchrl_automaton.automata import DFA
 from torchrl_automaton.envs import make_env
-from torchrl_automaton.envs.feasible import feasible_counterexample
+from torchrl_automaton.envs.feasible import feasible_difference
 from torchrl_automaton.labelled_env import ground_truth_dfa
 from torchrl_automaton.pipeline import stages as stage
 from torchrl_automaton.pipeline.artifacts import Summary, curve_figures, write_csv, write_json
@@ -41,10 +40,11 @@ from torchrl_automaton.pipeline.run_dir import (
     provenance,
     remove_artifacts,
 )
+from torchrl_automaton.pipeline.surrogate_data import source_role
 from torchrl_automaton.trainers import QLearningConfig, algorithm
 from torchrl_automaton.trainers.curves import plot_runs
 
-__all__ = ["code_version", "make_logger", "report_paragraph", "run", "run_seeds", "seed_dir"]
+__all__ = ["code_version", "env_frames", "make_logger", "report_paragraph", "run", "run_seeds", "seed_dir"]
 
 # summary["dfa"]["equivalent_to_truth"] in words; None: the env has no ground-truth DFA
 VERDICTS = {True: "equivalent to the true one", False: "different from the true one", None: "no true one to compare"}
@@ -57,18 +57,6 @@ CHECKPOINT = "student_checkpoint.pt"
 RUN_FILES = ("dataset", "dataset_summary.json", "dfa.json", "dfa.dot", "dfa.png", "surrogate_model.pt", "teacher.pt",
              "teacher_metrics.csv", "teacher_curves.png", "automaton_q.pt", "automaton_q.txt", "student.pt",
              "student_metrics.csv", "curves.png", CHECKPOINT, "summary.json", "timings.json", "logs")
-
-
-def _feasible_difference(env, learned: DFA, truth: DFA | None, counterexample: list[int] | None) -> dict[str, Any]:
-    """Whether ``learned`` and ``truth`` differ on a label sequence ``env`` can produce in an
-    episode (``envs.feasible``): a grid env's move table decides; elsewhere it is not known
-    (``None``), unless they differ on no sequence at all."""
-    if truth is None or counterexample is None:
-        return {"equivalent_on_feasible": None if truth is None else True, "feasible_counterexample": None}
-    if not hasattr(getattr(env, "dynamics", None), "next_cell"):
-        return {"equivalent_on_feasible": None, "feasible_counterexample": None}
-    feasible = feasible_counterexample(env, learned, truth)
-    return {"equivalent_on_feasible": feasible is None, "feasible_counterexample": feasible}
 
 
 def code_version(root: Path = Path(torchrl_automaton.__file__).resolve().parent.parent) -> dict[str, Any]:
@@ -307,7 +295,7 @@ def _stages(cfg: Config, out: Path):
         write_atomic(out / "dfa.dot", learned.to_dot().encode())
         learned.draw(out / "dfa.png")
         counterexample = None if truth is None else learned.equivalent(truth)
-        feasible = _feasible_difference(reference, learned, truth, counterexample)
+        feasible = feasible_difference(reference, learned, truth)
         how = "dfa_path" if given_dfa is not None else cfg.automaton.learner
         summary["dfa"] = {"states": learned.num_states, "true_states": None if truth is None else truth.num_states,
                           "equivalent_to_truth": None if truth is None else counterexample is None,
@@ -388,6 +376,9 @@ def _stages(cfg: Config, out: Path):
         label = f"{cfg.algo.algo} {cfg.baseline}" + (f" + {cfg.transfer} transfer" if cfg.distill else "")
         plot_runs({label: student.metrics}, out / "curves.png", f"{cfg.env.name}: student")
         summary["student"] = curve_figures(student.metrics)
+        summary["frames"] = spent = env_frames(cfg, summary)
+        reached = summary["student"]["frames_to_90"]
+        summary["student"]["env_frames_to_90"] = None if reached is None else spent["before_student"] + reached
         final = student.metrics[-1]
         print(f"[student] {final['success_rate']:.0%} greedy success after {int(final['frames']):,} frames, "
               f"{final['steps_per_episode']:.1f} steps per episode")
@@ -398,6 +389,28 @@ def _stages(cfg: Config, out: Path):
     write_json(out / "timings.json", {**{k: round(v, 3) for k, v in seconds.items()}, **batched})
     print(report_paragraph(cfg, summary, seconds, out))
     return summary
+
+
+def env_frames(cfg: Config, summary: dict[str, Any]) -> dict[str, int]:
+    """Every env frame the run spent, by phase: the offline dataset of the student env (given
+    or collected: it was paid for either way), the teacher map's episodes where the surrogate is
+    built from them, the student's; ``before_student`` is the first two, what a student's
+    ``frames_to_90`` adds to for ``student.env_frames_to_90``. Evaluation episodes are counted
+    nowhere, for every method alike.
+
+    Example:
+        >>> from types import SimpleNamespace as NS
+        >>> cfg = NS(distill=True, env=NS(surrogate_source="teacher_env"))
+        >>> env_frames(cfg, {"dataset": {"steps": 700}, "surrogate": {"transitions": 300},
+        ...                  "student": {"frames": 5000}})
+        {'offline': 700, 'teacher_map': 300, 'student': 5000, 'before_student': 1000, 'total': 6000}
+    """
+    offline = summary["dataset"]["steps"] if "dataset" in summary else 0
+    teacher_map = (summary["surrogate"]["transitions"] if cfg.distill and "surrogate" in summary
+                   and source_role(cfg.env.surrogate_source) == "teacher" else 0)
+    student = summary["student"]["frames"] if "student" in summary else 0
+    return {"offline": offline, "teacher_map": teacher_map, "student": student,
+            "before_student": offline + teacher_map, "total": offline + teacher_map + student}
 
 
 class _RecordedCheckpoint:
@@ -452,7 +465,8 @@ def report_paragraph(cfg: Config, summary: dict, seconds: dict[str, float], out:
         parts.append(f"a teacher at {summary['teacher']['success_rate']:.0%} success in the surrogate")
     if "student" in summary:
         student = summary["student"]
-        reached = (f"first reached 90% at {student['frames_to_90']:,} frames" if student["frames_to_90"] is not None
+        reached = (f"first reached 90% at {student['frames_to_90']:,} student frames, "
+                   f"{student['env_frames_to_90']:,} env frames in all" if student["frames_to_90"] is not None
                    else "never reached 90%")
         method = cfg.baseline + (f" + {cfg.transfer} transfer" if cfg.distill else "")
         parts.append(f"a {cfg.algo.algo} student ({method}) at {student['success_rate']:.0%} greedy success after "

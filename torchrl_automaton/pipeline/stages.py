@@ -54,8 +54,8 @@ from torchrl_automaton.trainers import (
 )
 from torchrl_automaton.transforms import PotentialAdvice
 
-__all__ = ["StudentRequest", "collect", "learn_automaton", "student", "students", "surrogate", "teacher",
-           "warn_teacher_gap"]
+__all__ = ["StudentRequest", "collect", "learn_automaton", "plan_table", "student", "students", "surrogate",
+           "teacher", "warn_teacher_gap"]
 
 # The planned teacher's experience runs this many surrogate episodes side by side: 20k frames in
 # 79 batched steps (16 rows took 3 s of TorchRL step overhead), ~2 episodes per row at the
@@ -129,8 +129,7 @@ def teacher(cfg: Config, surrogate: Surrogate, dfa: DFA, logger=None) -> Teacher
         env = teacher_env(teacher_cfg.num_envs, teacher_cfg.seed)
         agent = build_agent(env, teacher_cfg)
         with torch.no_grad():
-            agent.policy[0].module.table.copy_(value_iteration(model, find_automaton_transform(env),
-                                                               find_product_reward(env), teacher_cfg.gamma))
+            agent.policy[0].module.table.copy_(_plan(env, model, teacher_cfg.gamma))
         experience = planned_experience(teacher_env(PLANNED_EXPERIENCE_ROWS, teacher_cfg.seed),
                                         agent.policy[0].module.table.detach(), teacher_cfg.total_frames,
                                         teacher_cfg.eps_end, teacher_cfg.seed)
@@ -148,6 +147,19 @@ def teacher(cfg: Config, surrogate: Surrogate, dfa: DFA, logger=None) -> Teacher
         automaton_q=AutomatonQ.from_experience(experience, agent.policy[0], dfa.num_states, dfa.alphabet_size,
                                                alphabet=dfa.alphabet),
         config={"method": cfg.teacher_method, **dataclasses.asdict(teacher_cfg)})
+
+
+def plan_table(cfg: Config, surrogate: Surrogate, dfa: DFA) -> torch.Tensor:
+    """The planned teacher's table alone: value iteration in surrogate ⊗ ``dfa`` under the run's
+    product reward (what :func:`teacher` computes with ``teacher_method=planning``, without the
+    experience it rolls out)."""
+    teacher_cfg = dataclasses.replace(OmegaConf.to_object(cfg.teacher), baseline="no_distill", seed=cfg.seed)
+    env = make_agent_env(surrogate.env(1, cfg.seed), teacher_cfg, dfa, **product_reward(cfg))
+    return _plan(env, surrogate.model, teacher_cfg.gamma)
+
+
+def _plan(env, model, gamma: float) -> torch.Tensor:
+    return value_iteration(model, find_automaton_transform(env), find_product_reward(env), gamma)
 
 
 def warn_teacher_gap(cfg: Config, success: dict[str, float]) -> None:
@@ -196,6 +208,11 @@ def student(cfg: Config, dfa: DFA | None, *, teacher: TeacherFile | None = None,
     fitted on the ``dataset``'s positions. ``checkpoint_path``/``resume``: a resumable run, its
     checkpoint marked with ``checkpoint_identity`` and reported to ``checkpoint_log``
     (:func:`~torchrl_automaton.trainers.train`'s)."""
+    if cfg.loop.mode == "rounds":
+        # rounds builds on this module's stages (it re-runs them), so it is imported here
+        from torchrl_automaton.pipeline.rounds import train_in_rounds
+
+        return train_in_rounds(cfg, dfa, teacher=teacher, surrogate=surrogate, dataset=dataset, logger=logger)
     setup = _student_setup(cfg, dfa, teacher, surrogate, dataset)
     student_cfg = setup.cfg
     eval_env = setup.env_fn(student_cfg.eval_episodes, student_cfg.seed + 1, False)
@@ -286,6 +303,8 @@ def _batch_refusal(requests: Sequence[StudentRequest]) -> str | None:
         return "env.random_start=true: the training rows draw their starts"
     if cfg.distill and cfg.transfer == "advice":
         return "transfer=advice puts each seed's own teacher into its env's reward"
+    if cfg.loop.mode == "rounds":
+        return "loop.mode=rounds: each seed re-learns its own DFA and surrogate"
     return None
 
 
@@ -326,8 +345,10 @@ def _student_setup(cfg: Config, dfa: DFA | None, teacher: TeacherFile | None, su
             return make_agent_env(base, student_cfg)
         if cfg.student_reward == "env":  # the paper's student: the env's own reward, ω in the state
             return make_agent_env(base, student_cfg, dfa, product_reward=False)
+        # In rounds the env alone ends episodes: a DFA that accepts or rejects too early would
+        # otherwise cut short the very episode that shows it wrong.
         return make_agent_env(base, student_cfg, dfa, advice=None if advice is None else advice.clone(),
-                              **product_reward(cfg))
+                              terminate=cfg.loop.mode == "once", **product_reward(cfg))
 
     loss_cls, loss_kwargs = None, None
     if paper:

@@ -207,6 +207,7 @@ def train(
     checkpoint_log: CheckpointLog | None = None,
     description: str | None = None,
     keep_experience: bool = True,
+    on_batch: Callable[[TensorDictBase], None] | None = None,
 ) -> TrainResult:
     """Train ``cfg.algo`` on ``env`` and evaluate it greedily on ``eval_env``.
 
@@ -245,6 +246,9 @@ def train(
             :meth:`~torchrl_automaton.objectives.AutomatonQ.from_experience`). ``False`` keeps
             none when nothing samples them (``replay=False``): ``result.replay_buffer`` is
             ``None`` and the copy of every frame is saved. A replay agent always keeps its buffer.
+        on_batch: called with each collected batch ``[num_envs, T]`` as the collector returns
+            it (before CRM relabelling and the updates): how the bidirectional loop
+            (:mod:`~torchrl_automaton.pipeline.rounds`) sees the student's episodes.
 
     Evaluation happens before training, every ``cfg.eval_every`` frames and at the end.
     With the same seed (and a fresh env from the factory or an identically seeded env), the
@@ -301,6 +305,8 @@ def train(
         raise ValueError(f"checkpoint_every must be an int >= 0, got {checkpoint_every!r}")
     if not isinstance(keep_experience, bool):
         raise TypeError(f"keep_experience must be a bool, got {type(keep_experience).__name__}")
+    if on_batch is not None and not callable(on_batch):
+        raise TypeError(f"on_batch must be callable on a collected batch, got {type(on_batch).__name__}")
     # With CRM every real frame becomes |Ω| stored transitions; the buffer holds as many real steps.
     # Without replay a kept buffer is the agent's experience (a teacher's, for
     # AutomatonQ.from_experience), only never sampled.
@@ -322,7 +328,8 @@ def train(
     _learn(env, eval_env, cfg, agent, [result], automaton, crm_rewards, copies, buffer=buffer, loggers=[logger],
            eval_reward_key=eval_reward_key, description=description,
            last_eval=counters["last_eval"] if counters is not None else None,
-           save=save if checkpoint_path is not None else None, checkpoint_every=checkpoint_every)
+           save=save if checkpoint_path is not None else None, checkpoint_every=checkpoint_every,
+           on_batch=on_batch)
     return result
 
 
@@ -340,7 +347,8 @@ def automaton_parts(env: EnvBase, cfg: TrainConfig):
 def _learn(env: EnvBase, eval_env: EnvBase, cfg: TrainConfig, agent: Agent, results: list[TrainResult],
            automaton, crm_rewards, copies: int, *, buffer: TensorDictReplayBuffer | None, loggers: list,
            eval_reward_key: str | None, description: str | None, last_eval: int | None,
-           save: Callable[[int], None] | None, checkpoint_every: int) -> None:
+           save: Callable[[int], None] | None, checkpoint_every: int,
+           on_batch: Callable[[TensorDictBase], None] | None = None) -> None:
     """Collect, learn and evaluate until ``cfg.total_frames``: the loop of :func:`train` and of
     :func:`~torchrl_automaton.trainers.train_seeds`, whose env rows, evaluation rows and
     ``results`` are ``len(results)`` blocks, one per seed (frames, gradient steps and
@@ -389,6 +397,8 @@ def _learn(env: EnvBase, eval_env: EnvBase, cfg: TrainConfig, agent: Agent, resu
     try:
         for data in collector or ():
             frames = data.numel() // blocks
+            if on_batch is not None:
+                on_batch(data)
             for result in results:
                 result.frames += frames
             flat = data.reshape(-1)

@@ -1,0 +1,116 @@
+"""Every env frame a method spends before its student first reaches 90% greedy success.
+
+    python benchmarks/total_frames.py [--envs dungeon_quest officeworld ...] [--seeds 0 1 2 3 4]
+                                      [--methods rounds crm_true ...] [--out outputs/total_frames]
+                                      [--table docs/results/total_frames/table.md]
+
+Each method runs through the pipeline (``pipeline.run_seeds``, tabular Q-learning students,
+every method evaluated every 2,048 student frames, so that no method's first 90% is found later
+only because it is looked at less often) into ``--out/<env>/<method>/seed<N>/``; a rerun skips
+the runs already done (``skip_done``). The figure per run is ``summary.json``'s
+``student.env_frames_to_90``: the offline dataset's frames plus the student's frames to its
+first evaluation at ≥ 90% (a run that never gets there counts its whole budget, a lower
+bound). The methods:
+
+* ``rounds``: ``loop=rounds`` (100 offline episodes, then the bidirectional loop);
+* ``rounds_crm``: the same with CRM's counterfactual updates (``baseline=crm``);
+* ``rounds_no_teacher``: ``loop=rounds distill=false baseline=crm``: Q-learning with CRM on the
+  current hypothesis DFA, re-learned from the counterexamples of its own episodes (JIRP's loop
+  with QRM, Xu et al. 2020, started from the same 100 offline episodes);
+* ``crm_true``: CRM handed the true automaton (``dfa_source=ground_truth baseline=crm
+  distill=false``): no offline data, the best any automaton learner can hope for;
+* ``once_<N>``: today's one-shot default (``transfer=lifted``) at ``dataset.episodes=N``.
+
+The table (IQM over seeds with a 95% percentile-bootstrap interval, ``experiments/report.py``'s)
+goes to ``--table``, with each method's ratio to ``crm_true`` and to ``once_2000``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "experiments"))
+from report import bootstrap_ci, iqm  # noqa: E402
+
+from torchrl_automaton._atomic import write_atomic  # noqa: E402
+from torchrl_automaton.pipeline import compose, run_seeds  # noqa: E402
+
+ENVS = ("dungeon_quest", "officeworld", "building_bridge", "blind_craftsman")
+METHODS = {
+    "rounds": ["loop=rounds"],
+    "rounds_crm": ["loop=rounds", "baseline=crm"],
+    "rounds_no_teacher": ["loop=rounds", "distill=false", "baseline=crm"],
+    "crm_true": ["dfa_source=ground_truth", "baseline=crm", "distill=false"],
+    **{f"once_{n}": [f"dataset.episodes={n}"] for n in (100, 250, 500, 1000, 2000)},
+}
+COMMON = ["algo=qlearning", "algo.eval_every=2048", "progress=false", "logger=none", "skip_done=true"]
+
+
+def run_method(env: str, method: str, seeds: list[int], out: Path) -> list[dict]:
+    overrides = [f"env={env}", *COMMON, *METHODS[method], f"seeds=[{','.join(map(str, seeds))}]"]
+    return run_seeds(compose(overrides), out / env / method, env_group=env, overrides=overrides)
+
+
+def row(summary: dict) -> dict:
+    student, frames = summary["student"], summary["frames"]
+    reached = student["env_frames_to_90"]
+    return {"total": reached if reached is not None else frames["total"], "reached": reached is not None,
+            "offline": frames["before_student"],
+            "student": student["frames_to_90"] if reached is not None else frames["student"],
+            "final": student["success_rate"], "rounds": summary.get("rounds")}
+
+
+def table(results: dict[str, dict[str, list[dict]]]) -> str:
+    lines = ["| env | method | seeds | total env frames to 90% (IQM, 95% CI) | offline | student | reached | "
+             "× CRM (true DFA) | × one-shot 2,000 | relearns / final DFA right on feasible |",
+             "|---|---|---:|---|---:|---:|---:|---:|---:|---|"]
+    for env, methods in results.items():
+        centre = {m: iqm(np.array([r["total"] for r in rows], dtype=float)) for m, rows in methods.items()}
+        for method, rows in methods.items():
+            total = np.array([r["total"] for r in rows], dtype=float)
+            c, low, high = bootstrap_ci([total])
+            ratio = lambda base: f"{c / centre[base]:.2f}" if base in centre else "—"  # noqa: E731
+            loops = [r["rounds"] for r in rows if r["rounds"]]
+            relearn = (f"{np.median([r['relearns'] for r in loops]):.0f} / "
+                       f"{sum(bool(r['equivalent_on_feasible']) for r in loops)}/{len(loops)}" if loops else "—")
+            lines.append(f"| {env} | {method} | {len(rows)} | {c / 1e3:.1f}k [{low / 1e3:.1f}k, {high / 1e3:.1f}k] "
+                         f"| {np.median([r['offline'] for r in rows]) / 1e3:.1f}k "
+                         f"| {np.median([r['student'] for r in rows]) / 1e3:.1f}k "
+                         f"| {sum(r['reached'] for r in rows)}/{len(rows)} | {ratio('crm_true')} "
+                         f"| {ratio('once_2000')} | {relearn} |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--envs", nargs="+", default=list(ENVS), choices=ENVS)
+    parser.add_argument("--methods", nargs="+", default=list(METHODS), choices=list(METHODS))
+    parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4])
+    parser.add_argument("--out", type=Path, default=Path("outputs/total_frames"))
+    parser.add_argument("--table", type=Path, default=None, help="write the markdown table here")
+    args = parser.parse_args(argv)
+    torch.set_num_threads(1)
+    results: dict[str, dict[str, list[dict]]] = {}
+    for env in args.envs:
+        for method in args.methods:
+            summaries = run_method(env, method, args.seeds, args.out)
+            results.setdefault(env, {})[method] = [row(s) for s in summaries]
+            print(f"{env} {method}: " + ", ".join(f"{r['total']:,}{'' if r['reached'] else ' (never)'}"
+                                                   for r in results[env][method]), flush=True)
+    text = table(results)
+    print(text)
+    if args.table is not None:
+        args.table.parent.mkdir(parents=True, exist_ok=True)
+        write_atomic(args.table, text.encode())
+        write_atomic(args.table.with_suffix(".json"), json.dumps(results, indent=1).encode())
+
+
+if __name__ == "__main__":
+    main()

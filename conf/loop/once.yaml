@@ -1,0 +1,2 @@
+# The one-shot pipeline: collect, learn the DFA and the surrogate, plan, transfer, each once.
+mode: once
