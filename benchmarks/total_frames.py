@@ -13,10 +13,12 @@ first evaluation at ≥ 90% (a run that never gets there counts its whole budget
 bound). The methods:
 
 * ``rounds``: ``loop=rounds`` (100 offline episodes, then the bidirectional loop);
-* ``rounds_crm``: the same with CRM's counterfactual updates (``baseline=crm``);
-* ``rounds_no_teacher``: ``loop=rounds distill=false baseline=crm``: Q-learning with CRM on the
-  current hypothesis DFA, re-learned from the counterexamples of its own episodes (JIRP's loop
-  with QRM, Xu et al. 2020, started from the same 100 offline episodes);
+* ``rounds_edsm``: the same with evidence-driven state merging as the learner
+  (``automaton.learner=edsm``);
+* ``jirp``: ``loop=rounds distill=false baseline=crm dataset.episodes=0``: no offline data and no
+  teacher; Q-learning with CRM on the current hypothesis DFA (at first the one-state DFA that
+  accepts nothing), re-learned by RPNI from the counterexamples of its own episodes: JIRP's
+  loop (Xu et al. 2020, with QRM's counterfactual updates);
 * ``crm_true``: CRM handed the true automaton (``dfa_source=ground_truth baseline=crm
   distill=false``): no offline data, the best any automaton learner can hope for;
 * ``once_<N>``: today's one-shot default (``transfer=lifted``) at ``dataset.episodes=N``.
@@ -45,8 +47,8 @@ from torchrl_automaton.pipeline import compose, run_seeds  # noqa: E402
 ENVS = ("dungeon_quest", "officeworld", "building_bridge", "blind_craftsman")
 METHODS = {
     "rounds": ["loop=rounds"],
-    "rounds_crm": ["loop=rounds", "baseline=crm"],
-    "rounds_no_teacher": ["loop=rounds", "distill=false", "baseline=crm"],
+    "rounds_edsm": ["loop=rounds", "automaton.learner=edsm"],
+    "jirp": ["loop=rounds", "distill=false", "baseline=crm", "dataset.episodes=0"],
     "crm_true": ["dfa_source=ground_truth", "baseline=crm", "distill=false"],
     **{f"once_{n}": [f"dataset.episodes={n}"] for n in (100, 250, 500, 1000, 2000)},
 }

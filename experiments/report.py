@@ -101,6 +101,15 @@ def todays_teacher_batch() -> int | None:
     return OmegaConf.load(ENV_CONF.parent / "train.yaml").teacher.get("batch_size")
 
 
+@functools.lru_cache(maxsize=None)
+def todays_dataset_episodes(loop: str) -> int:
+    """The offline dataset's size conf/ sets today for ``loop.mode=loop`` (conf/loop/<loop>.yaml
+    where it sets one, else conf/train.yaml's)."""
+    chosen = OmegaConf.load(ENV_CONF.parent / "loop" / f"{loop}.yaml") if loop != "once" else {}
+    return OmegaConf.select(OmegaConf.create(chosen), "dataset.episodes",
+                            default=OmegaConf.load(ENV_CONF.parent / "train.yaml").dataset.episodes)
+
+
 @functools.lru_cache(maxsize=None)  # one file read per env, not per run
 def env_yaml(env: str):
     """An env's config file as written (``None``: no such file, e.g. a user env's)."""
@@ -149,6 +158,17 @@ def method_name(config: dict) -> str:
             variants.append("actor penalty on u²" if margin == 0 else f"actor penalty margin {margin:g}")
     if config["baseline"] in ("automaton", "crm") and config["dfa_source"] == "ground_truth":
         variants.append("true DFA")
+    # the bidirectional loop (runs made before loop existed were one-shot) and the offline
+    # dataset's size where it is not that loop's default
+    loop = config.get("loop", {}).get("mode", "once")
+    if loop != "once":
+        variants.append(loop)
+    collects = (config["baseline"] in ("automaton", "crm") and config["dfa_source"] == "learned") or (
+        config["distill"] and source_role(config["env"].get("surrogate_source", defaults.env.surrogate_source))
+        == "student")
+    episodes = config.get("dataset", {}).get("episodes")
+    if collects and episodes is not None and episodes != todays_dataset_episodes(loop):
+        variants.append(f"{episodes:,} episodes")
     # runs made before teacher_method existed had the Q-learning teacher (the schema's default)
     planned = config.get("teacher_method", defaults.teacher_method) == "planning"
     if config["distill"] and planned:
@@ -216,7 +236,10 @@ def method_name(config: dict) -> str:
 
 def offline_frames(summary: dict) -> int:
     """Env frames spent before the student's first: its env's offline dataset, and the teacher
-    map's frames where the surrogate was counted there (``surrogate_source=teacher_env``)."""
+    map's frames where the surrogate was counted there (``surrogate_source=teacher_env``):
+    ``summary["frames"]["before_student"]``, recomputed for runs made before it was recorded."""
+    if "frames" in summary:
+        return summary["frames"]["before_student"]
     surrogate = summary.get("surrogate", {})
     teacher_map = surrogate["transitions"] if surrogate and source_role(surrogate["source"]) == "teacher" else 0
     return summary.get("dataset", {}).get("steps", 0) + teacher_map

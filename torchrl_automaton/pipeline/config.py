@@ -223,7 +223,7 @@ def check(cfg: Config, env_group: str | None = None, overrides: Sequence[str] = 
         raise ValueError(f"env.name={cfg.env.name!r} does not match env={env_group!r}: the env group sets the "
                          f"domain's settings; choose the domain with env={cfg.env.name} instead")
     for name, value, low in (("seed", cfg.seed, 0), ("checkpoint_every", cfg.checkpoint_every, 0),
-                             ("dataset.episodes", cfg.dataset.episodes, 1),
+                             ("dataset.episodes", cfg.dataset.episodes, 0),
                              ("dataset.batch_size", cfg.dataset.batch_size, 1),
                              ("loop.round_frames", cfg.loop.round_frames, 1),
                              ("surrogate.episodes", cfg.surrogate.episodes, 1), ("env.factor", cfg.env.factor, 1),
@@ -233,6 +233,10 @@ def check(cfg: Config, env_group: str | None = None, overrides: Sequence[str] = 
                              *((("env.time_limit", cfg.env.time_limit, 1),) if cfg.env.time_limit is not None else ())):
         if isinstance(value, bool) or not isinstance(value, int) or value < low:
             raise ValueError(f"{name} must be an int >= {low}, got {value!r}")
+    if cfg.dataset.episodes == 0 and not (cfg.loop.mode == "rounds" and not cfg.distill):
+        raise ValueError("dataset.episodes=0: only loop=rounds distill=false (JIRP's loop: the DFA learned from the "
+                         "student's own episodes) starts without offline data; every other method learns its DFA or "
+                         "its surrogate from the dataset, so it needs at least one episode")
     if cfg.seed > MAX_SEED:
         raise ValueError(f"seed must be at most {MAX_SEED}, got {cfg.seed}")
     if cfg.seeds is not None:

@@ -16,8 +16,8 @@ In rounds the pipeline starts from a small dataset and the student's own episode
    (``loop.replan_on_new_pairs``), as a new DFA does;
 4. the student receives the new plan without losing what it learned: every table entry the
    student changed keeps its value, the others take the new lift; after a new DFA, entries
-   are carried over for the automaton states that correspond one to one to an old state on
-   every prefix seen so far (:func:`correspondence`), the others start from the new lift.
+   are carried over into each automaton state that met a single old state on every prefix
+   seen so far (:func:`correspondence`), the others start from the new lift.
 
 With ``distill=false`` there is no teacher: the student is Q-learning on the current
 hypothesis automaton, re-learned from counterexamples of its own episodes (JIRP's loop, Xu et
@@ -36,7 +36,7 @@ from tensordict import TensorDict, TensorDictBase
 
 from torchrl_automaton.automata import DFA, EpisodeEnd
 from torchrl_automaton.automata.samples import label_prefixes
-from torchrl_automaton.data import OfflineDataset
+from torchrl_automaton.data import OfflineDataset, env_signature
 from torchrl_automaton.envs import make_env
 from torchrl_automaton.envs.feasible import feasible_difference
 from torchrl_automaton.labelled_env import ground_truth_dfa
@@ -45,7 +45,7 @@ from torchrl_automaton.pipeline import stages
 from torchrl_automaton.pipeline.artifacts import Student, Surrogate
 from torchrl_automaton.pipeline.config import Config, env_name
 from torchrl_automaton.surrogate import TransitionModel
-from torchrl_automaton.trainers import TeacherFile, train
+from torchrl_automaton.trainers import TeacherFile, evaluate, train
 from torchrl_automaton.trainers.config import MAX_SEED
 
 __all__ = ["EpisodeRecorder", "correspondence", "counterexamples", "extend_counts", "keep_own_entries",
@@ -145,14 +145,17 @@ def counterexamples(dfa: DFA, traces: Sequence[Trace]) -> list[int]:
 
 def correspondence(old: DFA, new: DFA, traces: Sequence[Trace]) -> dict[int, int]:
     """``{new state: old state}`` for the states of ``new`` that meet exactly one state of ``old``
-    on the prefixes of ``traces``, which meets no other: where a re-learned DFA still means what
-    the old one did on everything seen, and a student's values may be carried over.
+    on the prefixes of ``traces``: where everything seen in a state of the re-learned DFA was
+    seen in one state of the old, so that a student's values there may be carried over. A state
+    the new DFA splits maps to its old one; states it merges (or never met) to none.
 
     Example:
         >>> from torchrl_automaton.automata import DFA
         >>> old = DFA.from_transitions(2, ("none", "a", "b"), {(0, 1): 1}, accepting=[1])
         >>> new = DFA.from_transitions(3, ("none", "a", "b"), {(0, 1): 1, (1, 2): 2}, accepting=[2])
-        >>> correspondence(old, new, [([1, 2], [0, 0, 1])])  # old state 1 is new 1 and new 2
+        >>> correspondence(old, new, [([1, 2], [0, 0, 1])])  # old state 1 split into new 1 and new 2
+        {0: 0, 1: 1, 2: 1}
+        >>> correspondence(new, old, [([1, 2], [0, 0, 1])])  # new 1 and new 2 merged into old 1
         {0: 0}
     """
     if old.alphabet_size != new.alphabet_size:
@@ -165,11 +168,10 @@ def correspondence(old: DFA, new: DFA, traces: Sequence[Trace]) -> dict[int, int
         for symbol in seq:
             p, q = old_delta[p][symbol], new_delta[q][symbol]
             met.add((p, q))
-    olds, news = defaultdict(set), defaultdict(set)
+    olds = defaultdict(set)
     for p, q in met:
         olds[q].add(p)
-        news[p].add(q)
-    return dict(sorted((q, p) for p, q in met if olds[q] == {p} and news[p] == {q}))
+    return {q: next(iter(ps)) for q, ps in sorted(olds.items()) if len(ps) == 1}
 
 
 def keep_own_entries(table: torch.Tensor, own: torch.Tensor, fresh: torch.Tensor,
@@ -218,12 +220,19 @@ def extend_counts(model: TransitionModel, episodes: OfflineDataset) -> tuple[Tra
 
 
 def train_in_rounds(cfg: Config, dfa: DFA, *, teacher: TeacherFile | None, surrogate: Surrogate | None,
-                    dataset: OfflineDataset, logger=None) -> Student:
+                    dataset: OfflineDataset | None, logger=None) -> Student:
     """The student stage of ``loop.mode=rounds`` (see the module docstring): the student of
-    :func:`~torchrl_automaton.pipeline.stages.student`, trained ``loop.round_frames`` frames at a
-    time, with the DFA, the surrogate and the teacher re-learned from its episodes between rounds.
-    Its ``figures["rounds"]`` record every round (frames, episodes, counterexamples, new pairs,
-    whether the DFA was re-learned and the teacher re-planned, the DFA's size)."""
+    :func:`~torchrl_automaton.pipeline.stages.student`, trained in rounds of at most
+    ``loop.round_frames`` frames, with the DFA, the surrogate and the teacher re-learned from its
+    episodes between rounds. A round also ends at the first collection batch that completes a
+    counterexample (an episode that ended, or one still running: the env went on after each of
+    its prefixes), so that the student does not repeat a refuted plan for the rest of it.
+
+    The student is evaluated greedily at 0 and every ``algo.eval_every`` frames (and at the
+    end), as :func:`~torchrl_automaton.trainers.train` evaluates a one-shot student: a round
+    ends at each of those frames, and its evaluation is taken before the hand-over. Its
+    ``figures["rounds"]`` record every round (frames, episodes, counterexamples, new pairs,
+    whether the DFA was re-learned and the teacher re-planned, the DFA's size) and the final DFA."""
     name = env_name(cfg)
     reference = make_env(name, **stages.env_kwargs(cfg))
     truth = ground_truth_dfa(reference)
@@ -231,44 +240,61 @@ def train_in_rounds(cfg: Config, dfa: DFA, *, teacher: TeacherFile | None, surro
     setup = stages._student_setup(cfg, dfa, teacher, surrogate, dataset)
     student_cfg, env, agent = setup.cfg, setup.env, setup.agent
     eval_env = setup.env_fn(student_cfg.eval_episodes, student_cfg.seed + 1, False)
-    traces = dataset.traces(collapse_repeats=cfg.collapse_repeats)
+    # no dataset (dataset.episodes=0): the episodes take the student env's own signature
+    meta = dataset.meta if dataset is not None else env_signature(reference) | {"env": name, "role": "student"}
+    traces = [] if dataset is None else dataset.traces(collapse_repeats=cfg.collapse_repeats)
+    alphabet = tuple(meta["alphabet"])
     model = surrogate.model if surrogate is not None else None
     own = torch.zeros(agent.table.table.shape, dtype=torch.bool)
+    total, grid = student_cfg.total_frames, student_cfg.eval_every or student_cfg.total_frames
     frames = grad_steps = 0
     metrics: list[dict[str, float]] = []
     rounds: list[dict[str, Any]] = []
-    transfer_changed = True  # round 0's first evaluation is the transfer's start
-    while frames < student_cfg.total_frames:
+
+    def evaluated() -> None:
+        row = {"frames": frames, "grad_steps": grad_steps, **evaluate(eval_env, agent.policy)}
+        metrics.append(row)
+        if logger is not None:
+            for key, value in row.items():
+                if key != "frames":
+                    logger.log_scalar(key, value, step=frames)
+
+    evaluated()
+    while frames < total:
         index = len(rounds)
         seed = (student_cfg.seed + 7919 * index) % (MAX_SEED + 1)
-        round_cfg = dataclasses.replace(student_cfg, seed=seed, progress=False,
-                                        total_frames=min(cfg.loop.round_frames, student_cfg.total_frames - frames),
+        limit = min(cfg.loop.round_frames, total - frames, grid - frames % grid)
+        round_cfg = dataclasses.replace(student_cfg, seed=seed, progress=False, total_frames=limit,
                                         init_random_frames=max(student_cfg.init_random_frames - frames, 0))
-        recorder = EpisodeRecorder(student_cfg.num_envs, dataset.meta)
+        recorder = EpisodeRecorder(student_cfg.num_envs, meta)
+
+        def refuted(batch: TensorDictBase) -> bool:
+            # A running episode is evidence too: the env went on after each of its prefixes. A
+            # trace's outputs change only at an event or an episode's end: other batches add none.
+            recorder(batch)
+            nxt = batch.get("next")
+            if not bool((nxt.get("label") != 0).any() or nxt.get("done").any()):
+                return False
+            return bool(counterexamples(dfa, recorder.episodes().traces(cfg.collapse_repeats)))
+
         before = agent.table.table.detach().clone()
         env.set_seed(seed)
-        result = train(env, round_cfg, eval_env=eval_env, agent=agent, keep_experience=False, on_batch=recorder)
+        result = train(env, round_cfg, agent=agent, keep_experience=False, on_batch=refuted, evaluations=False)
         own |= agent.table.table.detach() != before
-        # A round's first evaluation repeats the last one's unless the transfer changed in between.
-        for row in result.metrics[0 if transfer_changed else 1:]:
-            row = {**row, "frames": row["frames"] + frames, "grad_steps": row["grad_steps"] + grad_steps}
-            metrics.append(row)
-            if logger is not None:
-                for key, value in row.items():
-                    if key != "frames":
-                        logger.log_scalar(key, value, step=row["frames"])
         frames, grad_steps = frames + result.frames, grad_steps + result.grad_steps
+        if frames % grid == 0 or frames == total:
+            evaluated()
 
         episodes = recorder.episodes()
         new_traces = episodes.traces(collapse_repeats=cfg.collapse_repeats)
         wrong = counterexamples(dfa, new_traces)
         traces.extend(new_traces)
         record = {"round": index, "frames": frames, "episodes": episodes.num_episodes,
-                  "successes": int((episodes.ends == EpisodeEnd.SUCCESS).sum()), "counterexamples": len(wrong),
-                  "new_pairs": 0, "relearned": False, "replanned": False}
+                   "successes": int((episodes.ends == EpisodeEnd.SUCCESS).sum()), "counterexamples": len(wrong),
+                   "new_pairs": 0, "relearned": False, "replanned": False}
         new_dfa = dfa
         if wrong:
-            new_dfa = learner(traces, alphabet_size=len(dataset.alphabet), alphabet=dataset.alphabet)
+            new_dfa = learner(traces, alphabet_size=len(alphabet), alphabet=alphabet)
             record["relearned"] = new_dfa != dfa
         replan = bool(record["relearned"])
         if model is not None:
@@ -281,32 +307,30 @@ def train_in_rounds(cfg: Config, dfa: DFA, *, teacher: TeacherFile | None, surro
         if record["relearned"] or record["replanned"]:
             agent, env, eval_env, own = _handed_over(cfg, agent, env, eval_env, own, dfa, new_dfa, traces, teacher,
                                                      model, surrogate, dataset)
-            if record["relearned"]:
-                print(f"[rounds] round {index}: {len(wrong)} counterexample(s) in {episodes.num_episodes} episodes; "
-                      f"re-learned a {new_dfa.num_states}-state DFA" + (
-                          "" if truth is None else f" (equivalent to the true one: {record['equivalent_to_truth']}, "
-                          f"on every sequence the env can produce: {record['equivalent_on_feasible']})"))
+        if record["relearned"]:
+            print(f"[rounds] {frames:,} frames: {len(wrong)} counterexample(s) in {episodes.num_episodes} episodes; "
+                  f"re-learned a {new_dfa.num_states}-state DFA" + (
+                      "" if truth is None else f" (equivalent to the true one: {record['equivalent_to_truth']}, "
+                      f"on every sequence the env can produce: {record['equivalent_on_feasible']})"))
         if logger is not None:
             for key in ("counterexamples", "new_pairs", "dfa_states"):
                 logger.log_scalar(f"rounds/{key}", record[key], step=frames)
-        transfer_changed = record["relearned"] or record["replanned"]
         dfa = new_dfa
         rounds.append(record)
-    relearns = [r for r in rounds if r["relearned"]]
     figures = {**setup.figures, "rounds": {
-        "rounds": len(rounds), "round_frames": cfg.loop.round_frames, "relearns": len(relearns),
+        "rounds": len(rounds), "round_frames": cfg.loop.round_frames, "relearns": sum(r["relearned"] for r in rounds),
         "replans": sum(r["replanned"] for r in rounds), "student_episodes": sum(r["episodes"] for r in rounds),
         "counterexamples": sum(r["counterexamples"] for r in rounds), "dfa_states": dfa.num_states,
         "equivalent_to_truth": None if truth is None else dfa.equivalent(truth) is None,
         "equivalent_on_feasible": feasible_difference(reference, dfa, truth)["equivalent_on_feasible"],
-        "history": rounds}}
+        "dfa": dfa.to_dict(), "history": rounds}}
     return Student(loss=agent.loss.state_dict(), config=dataclasses.asdict(student_cfg), metrics=metrics,
                    figures=figures)
 
 
 def _handed_over(cfg: Config, agent, env, eval_env, own: torch.Tensor, old_dfa: DFA, new_dfa: DFA,
                  traces: list[Trace], teacher: TeacherFile | None, model: TransitionModel | None,
-                 surrogate: Surrogate | None, dataset: OfflineDataset):
+                 surrogate: Surrogate | None, dataset: OfflineDataset | None):
     """The student after a re-learn or a re-plan: its agent, training env, eval env and ``own`` mask."""
     replanned = None
     if cfg.distill:

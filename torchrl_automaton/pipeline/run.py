@@ -278,12 +278,16 @@ def _stages(cfg: Config, out: Path):
         dataset = given_dataset
         if dataset is None:
             dataset = stage.collect(cfg, path=out / "dataset")
-            wrote("dataset")
-        data_summary = dataset.summary()
-        write_json(out / "dataset_summary.json", data_summary.to_dict())
-        summary["dataset"] = data_summary.to_dict()
+        if dataset is None:
+            print("[collect] dataset.episodes=0: no offline data (the rounds start from the student's own episodes)")
+        else:
+            if given_dataset is None:
+                wrote("dataset")
+            data_summary = dataset.summary()
+            write_json(out / "dataset_summary.json", data_summary.to_dict())
+            summary["dataset"] = data_summary.to_dict()
+            print(f"[collect] {data_summary}".replace("\n", "\n          "))
         seconds["collect"] = time.perf_counter() - start
-        print(f"[collect] {data_summary}".replace("\n", "\n          "))
 
     # 2. the task automaton
     dfa = truth  # replaced by the learned DFA unless dfa_source=ground_truth

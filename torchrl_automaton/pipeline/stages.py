@@ -31,7 +31,7 @@ import torch
 from omegaconf import OmegaConf
 
 from torchrl_automaton.automata import DFA, edsm, rpni
-from torchrl_automaton.data import BehaviourConfig, OfflineDataset, collect_dataset
+from torchrl_automaton.data import BehaviourConfig, OfflineDataset, collect_dataset, env_signature
 from torchrl_automaton.envs import make_env
 from torchrl_automaton.objectives import AutomatonQ, planned_experience, teacher_state_values, value_iteration
 from torchrl_automaton.pipeline.artifacts import Student, Surrogate
@@ -80,8 +80,11 @@ def _behaviour(cfg: Config) -> BehaviourConfig:
     return BehaviourConfig(cfg.dataset.explorer_fraction, cfg.dataset.epsilon)
 
 
-def collect(cfg: Config, path: str | os.PathLike | None = None) -> OfflineDataset:
-    """Stage 1: ``dataset.episodes`` labelled episodes of the student env (saved to ``path``)."""
+def collect(cfg: Config, path: str | os.PathLike | None = None) -> OfflineDataset | None:
+    """Stage 1: ``dataset.episodes`` labelled episodes of the student env (saved to ``path``);
+    ``None`` for ``dataset.episodes=0`` (``loop=rounds distill=false``: no offline data)."""
+    if cfg.dataset.episodes == 0:
+        return None
     return collect_dataset(env_name(cfg), "student", cfg.dataset.episodes, batch_size=cfg.dataset.batch_size,
                            behaviour=_behaviour(cfg), seed=cfg.seed, path=path, **env_kwargs(cfg))
 
@@ -90,10 +93,15 @@ def collect(cfg: Config, path: str | os.PathLike | None = None) -> OfflineDatase
 LEARNERS = {"rpni": rpni, "edsm": edsm}
 
 
-def learn_automaton(cfg: Config, dataset: OfflineDataset) -> DFA:
+def learn_automaton(cfg: Config, dataset: OfflineDataset | None) -> DFA:
     """Stage 2: the task DFA from the dataset's labelled traces, by ``automaton.learner``
-    (RPNI, or evidence-driven state merging)."""
+    (RPNI, or evidence-driven state merging). No dataset (``dataset.episodes=0``, where
+    ``loop=rounds`` starts from nothing): the one-state DFA that accepts and rejects nothing,
+    over the env's alphabet."""
     learner = LEARNERS[cfg.automaton.learner]
+    if dataset is None:
+        alphabet = tuple(env_signature(make_env(env_name(cfg), **env_kwargs(cfg)))["alphabet"])
+        return learner([], alphabet_size=len(alphabet), alphabet=alphabet)
     return learner(dataset.traces(collapse_repeats=cfg.collapse_repeats), alphabet_size=len(dataset.alphabet),
                    alphabet=dataset.alphabet)
 

@@ -207,7 +207,8 @@ def train(
     checkpoint_log: CheckpointLog | None = None,
     description: str | None = None,
     keep_experience: bool = True,
-    on_batch: Callable[[TensorDictBase], None] | None = None,
+    on_batch: Callable[[TensorDictBase], bool | None] | None = None,
+    evaluations: bool = True,
 ) -> TrainResult:
     """Train ``cfg.algo`` on ``env`` and evaluate it greedily on ``eval_env``.
 
@@ -248,7 +249,11 @@ def train(
             ``None`` and the copy of every frame is saved. A replay agent always keeps its buffer.
         on_batch: called with each collected batch ``[num_envs, T]`` as the collector returns
             it (before CRM relabelling and the updates): how the bidirectional loop
-            (:mod:`~torchrl_automaton.pipeline.rounds`) sees the student's episodes.
+            (:mod:`~torchrl_automaton.pipeline.rounds`) sees the student's episodes. If it
+            returns ``True``, training ends after that batch's updates (``result.frames`` says
+            where).
+        evaluations: ``False``: no greedy evaluation at all (``result.metrics`` stays empty and
+            ``eval_env`` may be ``None``), for a caller that evaluates on its own schedule.
 
     Evaluation happens before training, every ``cfg.eval_every`` frames and at the end.
     With the same seed (and a fresh env from the factory or an identically seeded env), the
@@ -271,8 +276,10 @@ def train(
         raise TypeError(f"cfg must be a TrainConfig, got {type(cfg).__name__}")
     cfg.validate()
     torch.manual_seed(cfg.seed)
+    if not isinstance(evaluations, bool):
+        raise TypeError(f"evaluations must be a bool, got {type(evaluations).__name__}")
     if isinstance(env, EnvBase):
-        if eval_env is None:
+        if eval_env is None and evaluations:
             raise ValueError("eval_env is required when env is an env instance (pass a factory "
                              "env_fn(batch_size, seed) to have both built)")
     elif callable(env):
@@ -286,7 +293,7 @@ def train(
         env = TransformedEnv(env, InitTracker())  # OU restarts its process where an episode starts
     if tuple(env.batch_size) != (cfg.num_envs,):
         raise ValueError(f"env.batch_size must be [cfg.num_envs] = [{cfg.num_envs}], got {list(env.batch_size)}")
-    if not isinstance(eval_env, EnvBase) or eval_env.batch_dims != 1:
+    if evaluations and (not isinstance(eval_env, EnvBase) or eval_env.batch_dims != 1):
         raise ValueError(f"eval_env must be a batched EnvBase [M], got {getattr(eval_env, 'batch_size', eval_env)}")
     if cfg.baseline == "distill" and loss_cls is None and agent is None:
         raise ValueError("baseline 'distill' needs the distillation loss: pass loss_cls (e.g. "
@@ -329,7 +336,7 @@ def train(
            eval_reward_key=eval_reward_key, description=description,
            last_eval=counters["last_eval"] if counters is not None else None,
            save=save if checkpoint_path is not None else None, checkpoint_every=checkpoint_every,
-           on_batch=on_batch)
+           on_batch=on_batch, evaluations=evaluations)
     return result
 
 
@@ -348,7 +355,7 @@ def _learn(env: EnvBase, eval_env: EnvBase, cfg: TrainConfig, agent: Agent, resu
            automaton, crm_rewards, copies: int, *, buffer: TensorDictReplayBuffer | None, loggers: list,
            eval_reward_key: str | None, description: str | None, last_eval: int | None,
            save: Callable[[int], None] | None, checkpoint_every: int,
-           on_batch: Callable[[TensorDictBase], None] | None = None) -> None:
+           on_batch: Callable[[TensorDictBase], bool | None] | None = None, evaluations: bool = True) -> None:
     """Collect, learn and evaluate until ``cfg.total_frames``: the loop of :func:`train` and of
     :func:`~torchrl_automaton.trainers.train_seeds`, whose env rows, evaluation rows and
     ``results`` are ``len(results)`` blocks, one per seed (frames, gradient steps and
@@ -366,6 +373,8 @@ def _learn(env: EnvBase, eval_env: EnvBase, cfg: TrainConfig, agent: Agent, resu
     loss_ema = float("nan")
 
     def record() -> None:
+        if not evaluations:
+            return
         rows = evaluate_blocks(eval_env, agent.policy, blocks, reward_key=eval_reward_key)
         for result, row, logger in zip(results, rows, loggers):
             row = {"frames": result.frames, "grad_steps": result.grad_steps, **row}
@@ -397,8 +406,7 @@ def _learn(env: EnvBase, eval_env: EnvBase, cfg: TrainConfig, agent: Agent, resu
     try:
         for data in collector or ():
             frames = data.numel() // blocks
-            if on_batch is not None:
-                on_batch(data)
+            stop = on_batch is not None and on_batch(data) is True
             for result in results:
                 result.frames += frames
             flat = data.reshape(-1)
@@ -442,12 +450,14 @@ def _learn(env: EnvBase, eval_env: EnvBase, cfg: TrainConfig, agent: Agent, resu
             if save is not None and checkpoint_every and first.frames - last_checkpoint >= checkpoint_every:
                 last_checkpoint = first.frames
                 save(last_eval)
+            if stop:
+                break
     finally:
         if collector is not None:
             collector.shutdown()
         if bar is not None:
             bar.close()
-    if first.metrics[-1]["frames"] != first.frames:
+    if evaluations and first.metrics[-1]["frames"] != first.frames:
         record()
     if save is not None:
         save(last_eval)
