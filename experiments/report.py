@@ -19,7 +19,8 @@ resampled within each env. Beside the student's frames the table gives the offli
 fair comparison counts too, and their sum with the student's frames to 90% (per run, then
 the IQM). Every run's row goes to ``runs.csv`` next to
 ``--out``; one figure per env and algo (``<env>_<algo>.png``) shows the IQM of each evaluation
-metric with its 95% band.
+metric with its 95% band against the student's frames, and ``<env>_<algo>_total.png`` against
+every env frame (the student's plus the method's offline frames).
 """
 
 from __future__ import annotations
@@ -169,6 +170,9 @@ def method_name(config: dict) -> str:
     episodes = config.get("dataset", {}).get("episodes")
     if collects and episodes is not None and episodes != todays_dataset_episodes(loop):
         variants.append(f"{episodes:,} episodes")
+    learner = config.get("automaton", {}).get("learner", "rpni")  # runs made before the option: RPNI
+    if config["baseline"] in ("automaton", "crm") and config["dfa_source"] == "learned" and learner != "rpni":
+        variants.append(learner.upper())
     # runs made before teacher_method existed had the Q-learning teacher (the schema's default)
     planned = config.get("teacher_method", defaults.teacher_method) == "planning"
     if config["distill"] and planned:
@@ -368,15 +372,18 @@ def stage_seconds(groups: dict[tuple, list[dict]]) -> str:
     return "\n".join(lines)
 
 
-def curve_bands(runs: list[dict]) -> dict[str, dict[str, tuple]]:
-    """Per method: for every metric, (frames, IQM, CI low, CI high) over the seeds' curves."""
+def curve_bands(runs: list[dict], total: bool = False) -> dict[str, dict[str, tuple]]:
+    """Per method: for every metric, (frames, IQM, CI low, CI high) over the seeds' curves.
+    ``total``: against every env frame spent, the student's shifted by the method's median
+    offline frames (the seeds' datasets differ by a few percent; a band needs one x axis)."""
     by_method: dict[str, list[dict]] = defaultdict(list)
     for run in runs:
         by_method[f"{run['algo']} {run['method']}"].append(run)
     bands = {}
     for label, group in sorted(by_method.items()):
         length = min(len(r["curve"]) for r in group)  # same config ⇒ same evaluation points
-        frames = [row["frames"] for row in group[0]["curve"][:length]]
+        shift = float(np.median([r["offline_frames"] for r in group])) if total else 0.0
+        frames = [row["frames"] + shift for row in group[0]["curve"][:length]]
         bands[label] = {}
         for metric, _ in ROWS:
             values = np.array([[row[metric] for row in r["curve"][:length]] for r in group])
@@ -416,8 +423,11 @@ def main(argv: list[str] | None = None) -> int:
         args.figures.mkdir(parents=True, exist_ok=True)
         # One figure per env and algo: a tabular and a DQN budget (60k, 600k) share no useful x axis.
         for env, algo in sorted({(r["env"], r["algo"]) for r in runs}):
-            plot_bands(curve_bands([r for r in runs if (r["env"], r["algo"]) == (env, algo)]),
-                       args.figures / f"{env}_{algo}.png", f"{env}, {algo}: IQM over seeds, 95% bootstrap CI")
+            chosen = [r for r in runs if (r["env"], r["algo"]) == (env, algo)]
+            title = f"{env}, {algo}: IQM over seeds, 95% bootstrap CI"
+            plot_bands(curve_bands(chosen), args.figures / f"{env}_{algo}.png", title)
+            plot_bands(curve_bands(chosen, total=True), args.figures / f"{env}_{algo}_total.png", title,
+                       xlabel="env frames (offline data + student)")
     return 0
 
 

@@ -126,7 +126,14 @@ def test_report_tables_figures_and_per_seed_csv(tmp_path, capsys):
     stage_row = next(line for line in text.splitlines() if line.startswith("| dungeon_quest | qlearning | distill |")
                      and line.count("|") == 10)
     assert stage_row.endswith("| — | — | — | 3.0 | 13.0 | 16 |")  # medians; collect/rpni/surrogate not run
-    assert sorted(f.name for f in (tmp_path / "fig").iterdir()) == ["dungeon_quest_qlearning.png"]  # per env and algo
+    # per env and algo, against the student's frames and against every env frame
+    assert sorted(f.name for f in (tmp_path / "fig").iterdir()) == ["dungeon_quest_qlearning.png",
+                                                                     "dungeon_quest_qlearning_total.png"]
+    runs = report.load_runs([tmp_path / "sweep"])
+    student, total = report.curve_bands(runs), report.curve_bands(runs, total=True)
+    label = "qlearning distill"
+    assert [f + 5000 for f in student[label]["success_rate"][0]] == total[label]["success_rate"][0]
+    assert student[label]["success_rate"][1:] == total[label]["success_rate"][1:]
     assert (tmp_path / "fig" / "dungeon_quest_qlearning.png").read_bytes()[:4] == b"\x89PNG"
     # the distilled row mixes two code versions; the plain runs, from before commits were recorded, one
     assert "* dungeon_quest, qlearning, distill: aaaaaaa × 2, bbbbbbb × 1" in text.splitlines()
@@ -137,6 +144,12 @@ def test_report_tables_figures_and_per_seed_csv(tmp_path, capsys):
 def test_method_names_spell_out_ablations():
     base = {"baseline": "automaton", "distill": True, "dfa_source": "learned", "distill_rho": 0.99,
             "distill_init": True, "algo": {"algo": "qlearning"}, "env": {}, "reward": {"shaping": True}}
+    # the bidirectional loop, the dataset's size where it is not the loop's default, the learner
+    loop = {**base, "distill": False, "baseline": "crm", "loop": {"mode": "rounds"}, "dataset": {"episodes": 0}}
+    assert report.method_name(loop) == "crm (rounds, 0 episodes)"
+    assert report.method_name({**loop, "dataset": {"episodes": 100}, "automaton": {"learner": "edsm"}}) \
+        == "crm (rounds, EDSM)"
+    assert report.method_name({**loop, "loop": {"mode": "once"}, "dataset": {"episodes": 2000}}) == "crm"
     old = {k: v for k, v in base.items() if k != "reward"}  # stored before the reward node: it sat in env
     assert report.method_name(base) == "distill"
     assert report.method_name({**base, "distill": False, "dfa_source": "ground_truth"}) == "no_distill (true DFA)"

@@ -84,7 +84,8 @@ def _band_colours(count: int) -> list[tuple[float, float, float, float]]:
 Band = tuple[Sequence[float], Sequence[float], Sequence[float], Sequence[float]]  # frames, centre, low, high
 
 
-def plot_bands(bands: Mapping[str, Mapping[str, Band]], path: str | os.PathLike, title: str) -> None:
+def plot_bands(bands: Mapping[str, Mapping[str, Band]], path: str | os.PathLike, title: str,
+               xlabel: str = "env frames (student)") -> None:
     """One line and band per method: ``bands[method][metric] = (frames, centre, low, high)``."""
     fig, axes = _pyplot().subplots(len(ROWS), 1, figsize=(6, 8))
     colours = _band_colours(len(bands))
@@ -93,4 +94,4 @@ def plot_bands(bands: Mapping[str, Mapping[str, Band]], path: str | os.PathLike,
             frames, centre, low, high = metrics[metric]
             ax.plot(frames, centre, label=label, color=colour)
             ax.fill_between(frames, low, high, color=colour, alpha=0.2)
-    _finish(fig, axes, path, title, "env frames (student)")
+    _finish(fig, axes, path, title, xlabel)
