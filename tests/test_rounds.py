@@ -14,6 +14,7 @@ from torchrl_automaton.automata import DFA, EpisodeEnd, rpni
 from torchrl_automaton.automata.samples import label_prefixes, random_dfa, random_strings
 from torchrl_automaton.data import OfflineDataset, collect_dataset
 from torchrl_automaton.envs import make_env
+from torchrl_automaton.pipeline import rounds as rounds_module
 from torchrl_automaton.pipeline import run, stages
 from torchrl_automaton.pipeline.config import check
 from torchrl_automaton.pipeline.rounds import (
@@ -151,7 +152,17 @@ def test_the_surrogates_counts_are_extended_by_the_students_episodes(meta):
     assert extend_counts(coarse, episodes)[0].num_states == 25
 
 
-def test_a_wrong_initial_dfa_is_corrected_by_the_students_own_episodes():
+def test_a_wrong_initial_dfa_is_corrected_by_the_students_own_episodes(monkeypatch):
+    handovers = []
+    real = rounds_module._handed_over
+
+    def watched(cfg, agent, env, eval_env, own, old_dfa, new_dfa, traces, *rest):
+        before, mine = agent.table.table.detach().clone(), own.clone()
+        out = real(cfg, agent, env, eval_env, own, old_dfa, new_dfa, traces, *rest)
+        handovers.append((before, mine, out[0].table.table.detach().clone(), old_dfa, new_dfa, list(traces)))
+        return out
+
+    monkeypatch.setattr(rounds_module, "_handed_over", watched)
     cfg = compose(*ROUNDS)
     check(cfg)
     dataset = stages.collect(cfg)
@@ -174,11 +185,21 @@ def test_a_wrong_initial_dfa_is_corrected_by_the_students_own_episodes():
     key = truth.alphabet.index("key")
     assert label_prefixes(final, [key])[-1] != label_prefixes(wrong, [key])[-1]  # "key" alone no longer accepts
     assert counterexamples(final, dataset.traces()) == []  # and the offline traces still hold
+    # every hand-over kept the entries the student had changed (in the states that still mean the same)
+    assert handovers and any(mine.any() for _, mine, *_ in handovers)
+    for before, mine, after, old_dfa, new_dfa, traces in handovers:
+        mapping = {q: q for q in range(old_dfa.num_states)} if new_dfa == old_dfa else \
+            correspondence(old_dfa, new_dfa, traces)
+        for new_state, old_state in mapping.items():
+            kept = mine[:, old_state]
+            assert torch.equal(after[:, new_state][kept], before[:, old_state][kept])
 
 
-def test_env_frames_to_90_adds_up_every_frame_spent(tmp_path):
+def test_env_frames_to_90_adds_up_every_frame_spent_and_a_rerun_repeats_the_rounds(tmp_path):
     out = tmp_path / "run"
     summary = run(compose(*ROUNDS, "algo.eps_end=0.1"), out)
+    again = run(compose(*ROUNDS, "algo.eps_end=0.1"), tmp_path / "again")
+    assert again["rounds"] == summary["rounds"] and again["student"] == summary["student"]
     offline = OfflineDataset.load(out / "dataset").num_steps  # counted again, from the files
     frames = summary["frames"]
     assert frames == {"offline": offline, "teacher_map": 0, "student": 1536, "before_student": offline,
