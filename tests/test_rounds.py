@@ -205,6 +205,10 @@ def test_env_frames_to_90_adds_up_every_frame_spent_and_a_rerun_repeats_the_roun
     assert frames == {"offline": offline, "teacher_map": 0, "student": 1536, "before_student": offline,
                       "total": offline + 1536}
     assert summary["rounds"]["history"][-1]["frames"] == 1536
+    # a budget that is not a whole number of batches: the last evaluation is where the collector ended
+    odd = run(compose(*ROUNDS, "env.frames.qlearning=1000", "loop.round_frames=1024", "algo.eval_every=0"),
+              tmp_path / "odd")
+    assert odd["student"]["frames"] == odd["frames"]["student"] == 1024
     reached = summary["student"]["frames_to_90"]
     expected = None if reached is None else offline + reached
     assert summary["student"]["env_frames_to_90"] == expected

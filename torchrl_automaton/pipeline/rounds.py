@@ -282,7 +282,7 @@ def train_in_rounds(cfg: Config, dfa: DFA, *, teacher: TeacherFile | None, surro
         result = train(env, round_cfg, agent=agent, keep_experience=False, on_batch=refuted, evaluations=False)
         own |= agent.table.table.detach() != before
         frames, grad_steps = frames + result.frames, grad_steps + result.grad_steps
-        if frames % grid == 0 or frames == total:
+        if frames % grid == 0 or frames >= total:  # the collector ends on a whole batch, past total
             evaluated()
 
         episodes = recorder.episodes()
