@@ -13,6 +13,7 @@ first evaluation at ≥ 90% (a run that never gets there counts its whole budget
 bound). The methods:
 
 * ``rounds``: ``loop=rounds`` (100 offline episodes, then the bidirectional loop);
+* ``rounds_25``: the same from 25 offline episodes;
 * ``rounds_edsm``: the same with evidence-driven state merging as the learner
   (``automaton.learner=edsm``);
 * ``jirp``: ``loop=rounds distill=false baseline=crm dataset.episodes=0``: no offline data and no
@@ -47,6 +48,7 @@ from torchrl_automaton.pipeline import compose, run_seeds  # noqa: E402
 ENVS = ("dungeon_quest", "officeworld", "building_bridge", "blind_craftsman")
 METHODS = {
     "rounds": ["loop=rounds"],
+    "rounds_25": ["loop=rounds", "dataset.episodes=25"],
     "rounds_edsm": ["loop=rounds", "automaton.learner=edsm"],
     "jirp": ["loop=rounds", "distill=false", "baseline=crm", "dataset.episodes=0"],
     "crm_true": ["dfa_source=ground_truth", "baseline=crm", "distill=false"],

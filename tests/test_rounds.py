@@ -28,7 +28,7 @@ from torchrl_automaton.surrogate import GridCoarsening, Identity, TransitionMode
 
 # A tabular Dungeon Quest run in rounds, small enough for seconds.
 ROUNDS = ("env=dungeon_quest", "algo=qlearning", "loop=rounds", "dataset.episodes=30", "dataset.batch_size=30",
-          "env.teacher_frames=512", "env.frames.qlearning=1536", "loop.round_frames=512", "algo.eval_every=512",
+          "env.teacher_frames=512", "env.frames.qlearning=1536", "loop.round_frames=512", "algo.eval_every=500",
           "progress=false", "logger=none")
 
 
@@ -92,7 +92,8 @@ def test_counterexamples_are_the_traces_the_dfa_does_not_reproduce(seed, states)
     traces = random_strings(target, 20, 6, seed)
     wrong = counterexamples(other, traces)
     assert counterexamples(target, traces) == []
-    assert wrong == [i for i, (seq, out) in enumerate(traces) if label_prefixes(other, seq) != out]
+    outputs = [other.output([seq[:k] for k in range(len(seq) + 1)]).tolist() for seq, _ in traces]
+    assert wrong == [i for i, ((_, out), said) in enumerate(zip(traces, outputs)) if said != out]
 
 
 def test_a_counterexample_is_an_episode_the_env_went_on_after():
@@ -136,31 +137,40 @@ def test_a_relearn_keeps_the_students_entries_of_the_states_that_still_mean_the_
     assert torch.equal(mask[:, after_key], own[:, 1])
 
 
-def test_the_surrogates_counts_are_extended_by_the_students_episodes(meta):
+def test_the_surrogates_counts_are_extended_by_the_students_steps_each_counted_once(meta):
     data = collect_dataset("dungeon_quest", num_episodes=8, batch_size=8, seed=0)
     model = TransitionModel.from_dataset(data, Identity(100, (10, 10)), Identity(4))
-    recorder = EpisodeRecorder(3, meta)
-    recorder(_stream(3, 40, 1))
-    episodes = recorder.episodes()
-    extended, new_pairs = extend_counts(model, episodes)
-    both = TransitionModel.from_dataset(episodes, Identity(100, (10, 10)), Identity(4))
-    assert torch.equal(extended.label_counts, model.label_counts + both.label_counts)
-    assert torch.equal(extended.start_counts, model.start_counts + both.start_counts)
-    assert new_pairs == int((both.visited & ~model.visited).sum()) > 0
+    recorder, stream = EpisodeRecorder(3, meta), _stream(3, 40, 1)
+    recorder(stream[:, :17])
+    extended, new_pairs = extend_counts(model, *recorder.new_transitions())
+    recorder(stream[:, 17:])
+    extended, _ = extend_counts(extended, *recorder.new_transitions())
+    # the same as counting the recorded episodes whole: no step twice, every episode start once
+    whole = TransitionModel.from_dataset(recorder.episodes(), Identity(100, (10, 10)), Identity(4))
+    assert torch.equal(extended.label_counts, model.label_counts + whole.label_counts)
+    assert torch.equal(extended.start_counts, model.start_counts + whole.start_counts)
+    first = TransitionModel.from_transitions(*(t for t in _first_part(stream[:, :17], meta)), 100, 4, data.alphabet)
+    assert new_pairs == int((first.visited & ~model.visited).sum()) > 0
     assert extended.state_abstraction() == model.state_abstraction()
     coarse = TransitionModel.from_dataset(data, GridCoarsening((10, 10), 2), Identity(4))
-    assert extend_counts(coarse, episodes)[0].num_states == 25
+    assert extend_counts(coarse, *EpisodeRecorder(3, meta).new_transitions())[0].num_states == 25
+
+
+def _first_part(stream, meta):
+    recorder = EpisodeRecorder(stream.batch_size[0], meta)
+    recorder(stream)
+    position, action, next_position, label, starts = recorder.new_transitions()
+    return position, action, next_position, label, starts
 
 
 def test_a_wrong_initial_dfa_is_corrected_by_the_students_own_episodes(monkeypatch):
     handovers = []
     real = rounds_module._handed_over
 
-    def watched(cfg, agent, env, eval_env, own, old_dfa, new_dfa, traces, *rest):
-        before, mine = agent.table.table.detach().clone(), own.clone()
-        out = real(cfg, agent, env, eval_env, own, old_dfa, new_dfa, traces, *rest)
-        handovers.append((before, mine, out[0].table.table.detach().clone(), old_dfa, new_dfa, list(traces)))
-        return out
+    def watched(cfg, loop, new_dfa, *rest):
+        before, mine, old_dfa = loop.agent.table.table.detach().clone(), loop.own.clone(), loop.dfa
+        real(cfg, loop, new_dfa, *rest)
+        handovers.append((before, mine, loop.agent.table.table.detach().clone(), old_dfa, new_dfa, list(loop.traces)))
 
     monkeypatch.setattr(rounds_module, "_handed_over", watched)
     cfg = compose(*ROUNDS)
@@ -175,7 +185,8 @@ def test_a_wrong_initial_dfa_is_corrected_by_the_students_own_episodes(monkeypat
     rounds = student.figures["rounds"]
     first = rounds["history"][0]
     assert first["counterexamples"] > 0 and first["relearned"]
-    # evaluated where a one-shot student is (every algo.eval_every = 512 frames), whatever the rounds
+    # evaluated where a one-shot student is (algo.eval_every=500 frames after the last evaluation,
+    # on whole batches of 64), whatever the rounds
     assert [row["frames"] for row in student.metrics] == [0, 512, 1024, 1536]
     assert rounds["history"][-1]["frames"] == 1536
     # the first round ended at the batch that showed its first counterexample, not at 512 frames
@@ -214,6 +225,25 @@ def test_env_frames_to_90_adds_up_every_frame_spent_and_a_rerun_repeats_the_roun
     assert summary["student"]["env_frames_to_90"] == expected
 
 
+def test_a_one_shot_student_at_90_percent_from_the_start_has_spent_exactly_its_dataset(tmp_path):
+    summary = run(compose("env=dungeon_quest", "algo=qlearning", "dataset.episodes=1500", "env.frames.qlearning=512",
+                          "env.teacher_frames=512", "progress=false", "logger=none"), tmp_path / "once")
+    assert summary["student"]["frames_to_90"] == 0
+    assert summary["student"]["env_frames_to_90"] == OfflineDataset.load(tmp_path / "once" / "dataset").num_steps
+
+
+def test_jirps_loop_starts_from_no_data_and_learns_the_dfa_from_its_own_episodes(tmp_path):
+    overrides = [o for o in ROUNDS if not o.startswith(("dataset.", "env="))]  # OfficeWorld: a plant ends it soon
+    summary = run(compose(*overrides, "env=officeworld", "dataset.episodes=0", "distill=false", "baseline=crm"),
+                  tmp_path / "jirp")
+    assert "dataset" not in summary and summary["frames"]["before_student"] == 0
+    assert summary["dfa"]["states"] == 1  # the hypothesis before any episode: accepts and rejects nothing
+    assert not (tmp_path / "jirp" / "dataset").exists()
+    rounds = summary["rounds"]
+    assert rounds["relearns"] >= 1 and rounds["dfa_states"] > 1
+    assert sum(r["counterexamples"] for r in rounds["history"]) == rounds["counterexamples"] > 0
+
+
 def test_the_teacher_maps_frames_are_counted_and_a_true_dfa_run_spends_none(tmp_path):
     paper = run(compose("env=dungeon_quest", "algo=qlearning", "transfer=paper", "env.surrogate_source=teacher_env",
                         "dataset.episodes=30", "dataset.batch_size=30", "surrogate.episodes=20",
@@ -235,6 +265,8 @@ def test_the_teacher_maps_frames_are_counted_and_a_true_dfa_run_spends_none(tmp_
     (["transfer=advice"], "transfer=lifted, teacher_method=planning"),
     (["teacher_method=qlearning"], "transfer=lifted, teacher_method=planning"),
     (["loop.round_frames=100"], "not a multiple of algo.frames_per_batch"),
+    (["collapse_repeats=true"], "symbol by symbol"),
+    (["algo.target_update=hard"], "algo.target_update=none"),
     (["loop.mode=sometimes"], "loop.mode must be one of"),
     (["loop.round_frames=0"], "loop.round_frames must be an int >= 1"),
 ])

@@ -392,6 +392,12 @@ def _check_rounds(cfg: Config, student) -> None:
     elif cfg.distill and (cfg.transfer != "lifted" or cfg.teacher_method != "planning"):
         why = (f"transfer={cfg.transfer}, teacher_method={cfg.teacher_method}: the loop re-plans the teacher and "
                "re-lifts its table (transfer=lifted, teacher_method=planning), or runs without one (distill=false)")
+    elif cfg.collapse_repeats:
+        why = ("collapse_repeats=true: the loop checks the student's episodes against the DFA as the product env "
+               "reads them, symbol by symbol")
+    elif cfg.algo.target_update != "none":
+        why = (f"algo.target_update={cfg.algo.target_update}: a hand-over writes the student's table, which a "
+               "separate target copy would not follow until its next update (use algo.target_update=none)")
     elif cfg.loop.round_frames % cfg.algo.frames_per_batch:
         why = (f"loop.round_frames={cfg.loop.round_frames} is not a multiple of algo.frames_per_batch="
                f"{cfg.algo.frames_per_batch}: a round ends after whole collection batches")

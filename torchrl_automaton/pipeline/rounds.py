@@ -5,9 +5,11 @@ surrogate, plans the teacher and hands its table to the student, each once: a wr
 never corrected, and the dataset must be large enough for the learner to be right first time.
 In rounds the pipeline starts from a small dataset and the student's own episodes feed back:
 
-1. the student acts and learns for ``loop.round_frames`` env frames from the current transfer
-   (its env ends episodes itself: the DFA does not terminate them, so an episode the DFA
-   misjudges runs on to the env's own verdict);
+1. the student acts and learns for ``loop.round_frames`` env frames from the current transfer,
+   in env ⊗ DFA as a one-shot student does (the DFA's accepting and dead states end its
+   episodes); :class:`~torchrl_automaton.transforms.EnvTermination` keeps the env's own
+   termination apart, so that an episode the DFA cut short is labelled by what the env said
+   of it: it went on;
 2. its episodes (labels, how each ended, every transition) join the evidence;
 3. an episode whose labelled prefixes the current DFA mispredicts (a *counterexample*: a
    success the DFA does not accept, a prefix it accepts or rejects after which the env went
@@ -59,10 +61,12 @@ class EpisodeRecorder:
 
     Called with every batch the collector returns (:func:`~torchrl_automaton.trainers.train`'s
     ``on_batch``). An episode ends at the step whose ``("next", "done")`` is set: a success
-    where ``("next", "success")`` is, a failure where the env terminated it otherwise, a time-out
-    where it was truncated. :meth:`episodes` also returns the episodes still running (the round
-    ended in them) as time-outs: every prefix of such an episode is neutral, which is what the
-    env said of it.
+    where ``("next", "success")`` is, a failure where the env terminated it otherwise
+    (``("next", "env_terminated")``, :class:`~torchrl_automaton.transforms.EnvTermination`'s,
+    where present, else ``("next", "terminated")``), a time-out where it was truncated or an
+    automaton ended it while the env went on. :meth:`episodes` also returns the episodes still
+    running (the round ended in them) as time-outs: every prefix of such an episode is neutral,
+    which is what the env said of it.
 
     Args:
         rows: the env's batch size (the collector's rows).
@@ -91,8 +95,11 @@ class EpisodeRecorder:
         self.rows = rows
         self.meta = dict(meta) | {"behaviour": {"policy": "student"}}
         self._chunks: list[tuple[torch.Tensor, ...]] = []
+        self._starts: list[torch.Tensor] = []  # per chunk: the steps that begin an episode
         self._begun = torch.zeros(rows, dtype=torch.long)  # episodes each row has begun before this batch
+        self._fresh = torch.ones(rows, dtype=torch.bool)  # the row's next step begins an episode
         self._ends: dict[int, int] = {}
+        self._taken = 0  # chunks new_transitions() has returned
 
     def __call__(self, batch: TensorDictBase) -> None:
         if batch.batch_dims != 2 or batch.batch_size[0] != self.rows:
@@ -109,11 +116,28 @@ class EpisodeRecorder:
             action = action.argmax(-1)
         label = nxt.get("label").cpu().reshape(rows, steps)
         self._chunks.append((key, batch.get("position").cpu(), action.long(), label, nxt.get("position").cpu()))
+        self._starts.append(torch.cat([self._fresh.unsqueeze(1), done[:, :-1]], 1))
+        self._fresh = done[:, -1].clone()
         if bool(done.any()):
+            if "success" not in nxt.keys():
+                raise ValueError("the student env's step output has no 'success' entry: the rounds tell a success "
+                                 "from a failure by it")
+            ended = flag("env_terminated" if "env_terminated" in nxt.keys() else "terminated")
             end = torch.where(flag("success"), int(EpisodeEnd.SUCCESS),
-                              torch.where(flag("terminated"), int(EpisodeEnd.FAILURE), int(EpisodeEnd.TIMEOUT)))
+                              torch.where(ended, int(EpisodeEnd.FAILURE), int(EpisodeEnd.TIMEOUT)))
             self._ends.update(zip(key[done].tolist(), end[done].tolist()))
         self._begun += done.long().sum(1)
+
+    def new_transitions(self) -> tuple[torch.Tensor, ...]:
+        """``(position, action, next_position, label, starts)`` of the steps recorded since the
+        last call (``starts``: the positions where an episode began), for :func:`extend_counts`."""
+        chunks, starts = self._chunks[self._taken:], self._starts[self._taken:]
+        self._taken = len(self._chunks)
+        if not chunks:
+            return tuple(torch.zeros(0, dtype=torch.long) for _ in range(5))
+        position, action, label, next_position = (torch.cat([c[i].flatten(0, 1) for c in chunks])
+                                                  for i in (1, 2, 3, 4))
+        return position, action, next_position, label, position[torch.cat([m.flatten() for m in starts])]
 
     def episodes(self) -> OfflineDataset | None:
         """Every episode recorded so far, in (episode index, row) order; ``None`` before any batch."""
@@ -204,16 +228,36 @@ def keep_own_entries(table: torch.Tensor, own: torch.Tensor, fresh: torch.Tensor
     return out, kept
 
 
-def extend_counts(model: TransitionModel, episodes: OfflineDataset) -> tuple[TransitionModel, int]:
-    """``model``'s counts plus the ``episodes``' transitions through its φ_s and φ_a, and how
-    many (s, a) pairs the episodes visit that ``model`` had never counted."""
-    added = TransitionModel.from_dataset(episodes, model.state_abstraction(), model.action_abstraction())
-    new_pairs = int((added.visited & ~model.visited).sum())
+def extend_counts(model: TransitionModel, position: torch.Tensor, action: torch.Tensor, next_position: torch.Tensor,
+                  label: torch.Tensor, starts: torch.Tensor) -> tuple[TransitionModel, int]:
+    """``model``'s counts plus these transitions (and episode ``starts``) through its φ_s and φ_a,
+    and how many (s, a) pairs they visit that ``model`` had never counted.
+
+    Example:
+        >>> import torch
+        >>> from torchrl_automaton.surrogate import Identity, TransitionModel
+        >>> one = lambda *v: torch.tensor(v, dtype=torch.long)
+        >>> model = TransitionModel.from_transitions(one(0), one(0), one(1), one(0), one(0), 2, 2, ("none", "a"),
+        ...                                          info={"state_abstraction": Identity(2).to_dict(),
+        ...                                                "action_abstraction": Identity(2).to_dict()})
+        >>> extended, new_pairs = extend_counts(model, one(1), one(1), one(0), one(1), one())
+        >>> extended.num_transitions, new_pairs, extended.start_counts.tolist()
+        (2, 1, [1, 0])
+    """
+    phi_s, phi_a = model.state_abstraction(), model.action_abstraction()
+    if phi_s is None or phi_a is None:
+        raise ValueError("the surrogate's model records no φ_s/φ_a (TransitionModel.from_dataset records them): the "
+                         "student's transitions cannot be counted into it")
+    S, A, sigma = model.num_states, model.num_actions, len(model.alphabet)
+    s, a, s2 = phi_s(position), phi_a(action), phi_s(next_position)
+    index = ((s * A + a) * S + s2) * sigma + label.long()
+    added = torch.bincount(index, minlength=S * A * S * sigma).view(S, A, S, sigma)
+    new_pairs = int(((added.sum((2, 3)) > 0) & ~model.visited).sum())
     info = dict(model.info)
     counted = info.get("dataset", {})
-    info["dataset"] = {**counted, "episodes": counted.get("episodes", 0) + episodes.num_episodes,
-                       "steps": counted.get("steps", 0) + episodes.num_steps}
-    extended = TransitionModel(model.label_counts + added.label_counts, model.start_counts + added.start_counts,
+    info["dataset"] = {**counted, "steps": counted.get("steps", 0) + int(position.numel())}
+    extended = TransitionModel(model.label_counts + added, model.start_counts + torch.bincount(phi_s(starts),
+                                                                                               minlength=S),
                                model.alphabet, alpha=model.alpha, support=model.support, grid_shape=model.grid_shape,
                                info=info)
     return extended, new_pairs
@@ -222,15 +266,18 @@ def extend_counts(model: TransitionModel, episodes: OfflineDataset) -> tuple[Tra
 def train_in_rounds(cfg: Config, dfa: DFA, *, teacher: TeacherFile | None, surrogate: Surrogate | None,
                     dataset: OfflineDataset | None, logger=None) -> Student:
     """The student stage of ``loop.mode=rounds`` (see the module docstring): the student of
-    :func:`~torchrl_automaton.pipeline.stages.student`, trained in rounds of at most
-    ``loop.round_frames`` frames, with the DFA, the surrogate and the teacher re-learned from its
-    episodes between rounds. A round also ends at the first collection batch that completes a
-    counterexample (an episode that ended, or one still running: the env went on after each of
-    its prefixes), so that the student does not repeat a refuted plan for the rest of it.
+    :func:`~torchrl_automaton.pipeline.stages.student`, whose episodes are weighed every
+    ``loop.round_frames`` frames, and at once when one of them is a counterexample (an episode
+    that ended, or one still running: the env went on after each of its prefixes).
 
-    The student is evaluated greedily at 0 and every ``algo.eval_every`` frames (and at the
-    end), as :func:`~torchrl_automaton.trainers.train` evaluates a one-shot student: a round
-    ends at each of those frames, and its evaluation is taken before the hand-over. Its
+    One :func:`~torchrl_automaton.trainers.train` call runs while the DFA holds, so that the
+    episodes run on across rounds as in a one-shot run; a re-plan under the same DFA is handed
+    over in place. A new DFA ends the call after that batch's updates: the student is rebuilt
+    over the new automaton (its env's episodes restart, their ω belonging to the old one).
+
+    The student is evaluated greedily at 0, whenever ``algo.eval_every`` frames have passed
+    since the last evaluation, and at the end, as ``train`` evaluates a one-shot student (no
+    hand-over follows the last evaluation: the student saved is the one evaluated). Its
     ``figures["rounds"]`` record every round (frames, episodes, counterexamples, new pairs,
     whether the DFA was re-learned and the teacher re-planned, the DFA's size) and the final DFA."""
     name = env_name(cfg)
@@ -238,85 +285,109 @@ def train_in_rounds(cfg: Config, dfa: DFA, *, teacher: TeacherFile | None, surro
     truth = ground_truth_dfa(reference)
     learner = stages.LEARNERS[cfg.automaton.learner]
     setup = stages._student_setup(cfg, dfa, teacher, surrogate, dataset)
-    student_cfg, env, agent = setup.cfg, setup.env, setup.agent
-    eval_env = setup.env_fn(student_cfg.eval_episodes, student_cfg.seed + 1, False)
+    student_cfg = setup.cfg
     # no dataset (dataset.episodes=0): the episodes take the student env's own signature
     meta = dataset.meta if dataset is not None else env_signature(reference) | {"env": name, "role": "student"}
-    traces = [] if dataset is None else dataset.traces(collapse_repeats=cfg.collapse_repeats)
     alphabet = tuple(meta["alphabet"])
-    model = surrogate.model if surrogate is not None else None
-    own = torch.zeros(agent.table.table.shape, dtype=torch.bool)
-    total, grid = student_cfg.total_frames, student_cfg.eval_every or student_cfg.total_frames
-    frames = grad_steps = 0
-    metrics: list[dict[str, float]] = []
-    rounds: list[dict[str, Any]] = []
+    every = student_cfg.eval_every or student_cfg.total_frames
+    loop = _Loop(agent=setup.agent, env=setup.env, eval_env=setup.env_fn(student_cfg.eval_episodes,
+                                                                            student_cfg.seed + 1, False),
+                 dfa=dfa, model=surrogate.model if surrogate is not None else None,
+                 traces=[] if dataset is None else dataset.traces(collapse_repeats=cfg.collapse_repeats),
+                 own=torch.zeros(setup.agent.table.table.shape, dtype=torch.bool))
 
     def evaluated() -> None:
-        row = {"frames": frames, "grad_steps": grad_steps, **evaluate(eval_env, agent.policy)}
-        metrics.append(row)
+        loop.last_eval = loop.frames
+        row = {"frames": loop.frames, "grad_steps": loop.grad_steps, **evaluate(loop.eval_env, loop.agent.policy)}
+        loop.metrics.append(row)
         if logger is not None:
             for key, value in row.items():
                 if key != "frames":
-                    logger.log_scalar(key, value, step=frames)
+                    logger.log_scalar(key, value, step=loop.frames)
 
-    evaluated()
-    while frames < total:
-        index = len(rounds)
-        seed = (student_cfg.seed + 7919 * index) % (MAX_SEED + 1)
-        limit = min(cfg.loop.round_frames, total - frames, grid - frames % grid)
-        round_cfg = dataclasses.replace(student_cfg, seed=seed, progress=False, total_frames=limit,
-                                        init_random_frames=max(student_cfg.init_random_frames - frames, 0))
-        recorder = EpisodeRecorder(student_cfg.num_envs, meta)
-
-        def refuted(batch: TensorDictBase) -> bool:
-            # A running episode is evidence too: the env went on after each of its prefixes. A
-            # trace's outputs change only at an event or an episode's end: other batches add none.
-            recorder(batch)
-            nxt = batch.get("next")
-            if not bool((nxt.get("label") != 0).any() or nxt.get("done").any()):
-                return False
-            return bool(counterexamples(dfa, recorder.episodes().traces(cfg.collapse_repeats)))
-
-        before = agent.table.table.detach().clone()
-        env.set_seed(seed)
-        result = train(env, round_cfg, agent=agent, keep_experience=False, on_batch=refuted, evaluations=False)
-        own |= agent.table.table.detach() != before
-        frames, grad_steps = frames + result.frames, grad_steps + result.grad_steps
-        if frames % grid == 0 or frames >= total:  # the collector ends on a whole batch, past total
-            evaluated()
-
-        episodes = recorder.episodes()
-        new_traces = episodes.traces(collapse_repeats=cfg.collapse_repeats)
-        wrong = counterexamples(dfa, new_traces)
-        traces.extend(new_traces)
-        record = {"round": index, "frames": frames, "episodes": episodes.num_episodes,
-                   "successes": int((episodes.ends == EpisodeEnd.SUCCESS).sum()), "counterexamples": len(wrong),
-                   "new_pairs": 0, "relearned": False, "replanned": False}
-        new_dfa = dfa
-        if wrong:
-            new_dfa = learner(traces, alphabet_size=len(alphabet), alphabet=alphabet)
-            record["relearned"] = new_dfa != dfa
-        replan = bool(record["relearned"])
-        if model is not None:
-            model, record["new_pairs"] = extend_counts(model, episodes)
-            replan = replan or (cfg.loop.replan_on_new_pairs and record["new_pairs"] > 0)
-        record["replanned"] = replan and cfg.distill
+    def close_round(recorder: EpisodeRecorder, refuted: bool, final: bool = False) -> DFA:
+        """Weigh the round's evidence; re-plan in place under the same DFA; return the DFA to go on
+        with. ``final``: the budget's last round, recorded only (the student saved is the one
+        evaluated, with this DFA)."""
+        running = recorder.episodes().traces(cfg.collapse_repeats)
+        wrong = counterexamples(loop.dfa, running) if refuted or final else []
+        ended = len(recorder._ends)
+        record = {"round": len(loop.rounds), "frames": loop.frames, "episodes": ended - loop.ended_before,
+                  "successes": sum(e == EpisodeEnd.SUCCESS for e in recorder._ends.values()) - loop.successes_before,
+                  "counterexamples": len(wrong), "new_pairs": 0, "relearned": False, "replanned": False}
+        loop.ended_before, loop.successes_before = ended, loop.successes_before + record["successes"]
+        new_dfa = loop.dfa
+        if wrong and not final:
+            new_dfa = learner(loop.traces + running, alphabet_size=len(alphabet), alphabet=alphabet)
+            record["relearned"] = new_dfa != loop.dfa
+        if loop.model is not None:
+            loop.model, record["new_pairs"] = extend_counts(loop.model, *recorder.new_transitions())
+        record["replanned"] = cfg.distill and not final and (record["relearned"] or (
+            cfg.loop.replan_on_new_pairs and record["new_pairs"] > 0))
         record["dfa_states"] = new_dfa.num_states
         record["equivalent_to_truth"] = None if truth is None else new_dfa.equivalent(truth) is None
         record["equivalent_on_feasible"] = feasible_difference(reference, new_dfa, truth)["equivalent_on_feasible"]
-        if record["relearned"] or record["replanned"]:
-            agent, env, eval_env, own = _handed_over(cfg, agent, env, eval_env, own, dfa, new_dfa, traces, teacher,
-                                                     model, surrogate, dataset)
         if record["relearned"]:
-            print(f"[rounds] {frames:,} frames: {len(wrong)} counterexample(s) in {episodes.num_episodes} episodes; "
-                  f"re-learned a {new_dfa.num_states}-state DFA" + (
+            print(f"[rounds] {loop.frames:,} frames: {len(wrong)} counterexample(s); re-learned a "
+                  f"{new_dfa.num_states}-state DFA" + (
                       "" if truth is None else f" (equivalent to the true one: {record['equivalent_to_truth']}, "
                       f"on every sequence the env can produce: {record['equivalent_on_feasible']})"))
+        elif record["replanned"]:
+            loop.own |= loop.agent.table.table.detach() != loop.before
+            _handed_over(cfg, loop, loop.dfa, teacher, surrogate, dataset)
+            loop.before = loop.agent.table.table.detach().clone()
         if logger is not None:
             for key in ("counterexamples", "new_pairs", "dfa_states"):
-                logger.log_scalar(f"rounds/{key}", record[key], step=frames)
-        dfa = new_dfa
-        rounds.append(record)
+                logger.log_scalar(f"rounds/{key}", record[key], step=loop.frames)
+        loop.rounds.append(record)
+        return new_dfa
+
+    evaluated()
+    while loop.frames < student_cfg.total_frames:
+        calls = sum(r["relearned"] for r in loop.rounds)
+        seed = (student_cfg.seed + 7919 * calls) % (MAX_SEED + 1)
+        recorder = EpisodeRecorder(student_cfg.num_envs, meta)
+        loop.ended_before = loop.successes_before = 0
+        round_start, new_dfa = loop.frames, loop.dfa
+        loop.before = loop.agent.table.table.detach().clone()
+
+        def on_batch(batch: TensorDictBase) -> bool:
+            # Called before this batch's updates: the student is as the frames so far left it.
+            nonlocal round_start, new_dfa
+            if loop.frames - loop.last_eval >= every:
+                evaluated()
+            recorder(batch)
+            loop.frames += batch.numel()
+            nxt = batch.get("next")
+            # a trace's outputs change only at an event or an episode's end: other batches add none
+            refuted = bool((nxt.get("label") != 0).any() or nxt.get("done").any()) and bool(
+                counterexamples(loop.dfa, recorder.episodes().traces(cfg.collapse_repeats)))
+            if loop.frames >= student_cfg.total_frames:
+                return False  # the last batch: its round is recorded after it, with no hand-over
+            if refuted or loop.frames - round_start >= cfg.loop.round_frames:
+                round_start, new_dfa = loop.frames, close_round(recorder, refuted)
+            return new_dfa != loop.dfa
+
+        round_cfg = dataclasses.replace(student_cfg, seed=seed, progress=False,
+                                        total_frames=student_cfg.total_frames - loop.frames,
+                                        init_random_frames=max(student_cfg.init_random_frames - loop.frames, 0))
+        loop.env.set_seed(seed)
+        result = train(loop.env, round_cfg, agent=loop.agent, keep_experience=False, on_batch=on_batch,
+                       evaluations=False)
+        loop.grad_steps += result.grad_steps
+        if loop.frames - loop.last_eval >= every or loop.frames >= student_cfg.total_frames:
+            evaluated()
+        loop.traces += recorder.episodes().traces(cfg.collapse_repeats) if recorder.episodes() is not None else []
+        if new_dfa != loop.dfa:
+            loop.own |= loop.agent.table.table.detach() != loop.before
+            _handed_over(cfg, loop, new_dfa, teacher, surrogate, dataset)
+            loop.dfa = new_dfa
+        elif loop.frames < student_cfg.total_frames:
+            raise RuntimeError("the student's training ended before its budget without a new DFA")  # pragma: no cover
+        elif round_start < loop.frames:  # the budget's last, partial round
+            close_round(recorder, refuted=False, final=True)
+    dfa = loop.dfa
+    rounds = loop.rounds
     figures = {**setup.figures, "rounds": {
         "rounds": len(rounds), "round_frames": cfg.loop.round_frames, "relearns": sum(r["relearned"] for r in rounds),
         "replans": sum(r["replanned"] for r in rounds), "student_episodes": sum(r["episodes"] for r in rounds),
@@ -324,34 +395,56 @@ def train_in_rounds(cfg: Config, dfa: DFA, *, teacher: TeacherFile | None, surro
         "equivalent_to_truth": None if truth is None else dfa.equivalent(truth) is None,
         "equivalent_on_feasible": feasible_difference(reference, dfa, truth)["equivalent_on_feasible"],
         "dfa": dfa.to_dict(), "history": rounds}}
-    return Student(loss=agent.loss.state_dict(), config=dataclasses.asdict(student_cfg), metrics=metrics,
+    return Student(loss=loop.agent.loss.state_dict(), config=dataclasses.asdict(student_cfg), metrics=loop.metrics,
                    figures=figures)
 
 
-def _handed_over(cfg: Config, agent, env, eval_env, own: torch.Tensor, old_dfa: DFA, new_dfa: DFA,
-                 traces: list[Trace], teacher: TeacherFile | None, model: TransitionModel | None,
-                 surrogate: Surrogate | None, dataset: OfflineDataset | None):
-    """The student after a re-learn or a re-plan: its agent, training env, eval env and ``own`` mask."""
+@dataclasses.dataclass
+class _Loop:
+    """The state the rounds carry: the student (agent, envs), what it believes (DFA, counts,
+    traces) and which of its table's entries are its own."""
+
+    agent: Any
+    env: Any
+    eval_env: Any
+    dfa: DFA
+    model: TransitionModel | None
+    traces: list[Trace]
+    own: torch.Tensor
+    before: torch.Tensor | None = None  # the table at the last hand-over: what the student changed since
+    frames: int = 0
+    grad_steps: int = 0
+    last_eval: int = 0
+    ended_before: int = 0
+    successes_before: int = 0
+    metrics: list[dict[str, float]] = dataclasses.field(default_factory=list)
+    rounds: list[dict[str, Any]] = dataclasses.field(default_factory=list)
+
+
+def _handed_over(cfg: Config, loop: _Loop, new_dfa: DFA, teacher: TeacherFile | None, surrogate: Surrogate | None,
+                 dataset: OfflineDataset | None) -> None:
+    """Hand the re-planned teacher (or, without one, a fresh table over a new DFA) to the student
+    in ``loop``, keeping its own entries (``loop.own``); a new DFA rebuilds its agent and envs."""
     replanned = None
     if cfg.distill:
-        replanned = Surrogate(model, surrogate.time_limit, surrogate.source)
+        replanned = Surrogate(loop.model, surrogate.time_limit, surrogate.source)
         # the lift reads the table alone; the one-shot teacher's Q_avg belongs to its DFA
         teacher = dataclasses.replace(teacher, table=stages.plan_table(cfg, replanned, new_dfa), dfa=new_dfa,
                                       automaton_q=AutomatonQ.zeros(new_dfa.num_states, new_dfa.alphabet_size,
                                                                    alphabet=new_dfa.alphabet))
-    table = agent.table.table.detach()
-    if new_dfa == old_dfa:  # the same automaton: only the lift changes
-        fresh = lift_teacher_table(torch.empty_like(table), teacher.table, model.state_abstraction())
-        kept, own = keep_own_entries(table, own, fresh)
+    table = loop.agent.table.table.detach()
+    if new_dfa == loop.dfa:  # the same automaton: only the lift changes
+        fresh = lift_teacher_table(torch.empty_like(table), teacher.table, loop.model.state_abstraction())
+        kept, loop.own = keep_own_entries(table, loop.own, fresh)
         with torch.no_grad():
-            agent.table.table.copy_(kept)
-        return agent, env, eval_env, own
+            loop.agent.table.table.copy_(kept)
+        return
     # A new automaton: a new product env and a new table over its states.
     rebuilt = stages._student_setup(cfg, new_dfa, teacher, replanned, dataset)
-    kept, own = keep_own_entries(table, own, rebuilt.agent.table.table.detach(),
-                                 correspondence(old_dfa, new_dfa, traces))
+    kept, loop.own = keep_own_entries(table, loop.own, rebuilt.agent.table.table.detach(),
+                                      correspondence(loop.dfa, new_dfa, loop.traces))
     with torch.no_grad():
         rebuilt.agent.table.table.copy_(kept)
-        rebuilt.agent.exploration.eps.copy_(agent.exploration.eps)  # the schedule goes on where it was
-    eval_env = rebuilt.env_fn(rebuilt.cfg.eval_episodes, rebuilt.cfg.seed + 1, False)
-    return rebuilt.agent, rebuilt.env, eval_env, own
+        rebuilt.agent.exploration.eps.copy_(loop.agent.exploration.eps)  # the schedule goes on where it was
+    loop.agent, loop.env = rebuilt.agent, rebuilt.env
+    loop.eval_env = rebuilt.env_fn(rebuilt.cfg.eval_episodes, rebuilt.cfg.seed + 1, False)

@@ -29,6 +29,7 @@ from typing import Any
 
 import torch
 from omegaconf import OmegaConf
+from torchrl.envs import TransformedEnv
 
 from torchrl_automaton.automata import DFA, edsm, rpni
 from torchrl_automaton.data import BehaviourConfig, OfflineDataset, collect_dataset, env_signature
@@ -52,7 +53,7 @@ from torchrl_automaton.trainers import (
     train,
     train_seeds,
 )
-from torchrl_automaton.transforms import PotentialAdvice
+from torchrl_automaton.transforms import EnvTermination, PotentialAdvice
 
 __all__ = ["StudentRequest", "collect", "learn_automaton", "plan_table", "student", "students", "surrogate",
            "teacher", "warn_teacher_gap"]
@@ -220,6 +221,8 @@ def student(cfg: Config, dfa: DFA | None, *, teacher: TeacherFile | None = None,
         # rounds builds on this module's stages (it re-runs them), so it is imported here
         from torchrl_automaton.pipeline.rounds import train_in_rounds
 
+        if resume:
+            print("[rounds] loop.mode=rounds keeps no mid-run checkpoint: the student stage starts over")
         return train_in_rounds(cfg, dfa, teacher=teacher, surrogate=surrogate, dataset=dataset, logger=logger)
     setup = _student_setup(cfg, dfa, teacher, surrogate, dataset)
     student_cfg = setup.cfg
@@ -349,14 +352,14 @@ def _student_setup(cfg: Config, dfa: DFA | None, teacher: TeacherFile | None, su
     def student_env(batch_size: int, seed: int, start_anywhere: bool):
         base = make_env(name, batch_size=[batch_size], seed=seed, **env_kwargs(cfg),
                         **({"random_start": True} if start_anywhere else {}))
+        if cfg.loop.mode == "rounds":  # the episodes' evidence: did the env end them, or the DFA?
+            base = TransformedEnv(base, EnvTermination())
         if not automaton_method:
             return make_agent_env(base, student_cfg)
         if cfg.student_reward == "env":  # the paper's student: the env's own reward, ω in the state
             return make_agent_env(base, student_cfg, dfa, product_reward=False)
-        # In rounds the env alone ends episodes: a DFA that accepts or rejects too early would
-        # otherwise cut short the very episode that shows it wrong.
         return make_agent_env(base, student_cfg, dfa, advice=None if advice is None else advice.clone(),
-                              terminate=cfg.loop.mode == "once", **product_reward(cfg))
+                              **product_reward(cfg))
 
     loss_cls, loss_kwargs = None, None
     if paper:
