@@ -301,3 +301,31 @@ def test_training_stops_after_the_batch_on_which_on_batch_says_so_and_may_skip_e
     assert result.metrics == []
     with pytest.raises(ValueError, match="eval_env is required"):
         train(make_agent_env(base, cfg, base.task_dfa()), cfg)
+
+
+def test_env_termination_tells_the_envs_end_from_the_automatons():
+    from torchrl.envs import Compose, TransformedEnv
+
+    from torchrl_automaton.transforms import AutomatonTransform, EnvTermination
+
+    base = make_env("dungeon_quest", batch_size=[1])
+    nothing_ends = DFA.from_transitions(1, base.alphabet, {}, accepting=[])
+    every_event_ends = DFA.from_transitions(2, base.alphabet, {(0, a): 1 for a in range(1, len(base.alphabet))},
+                                            dead=[1])
+    plan = base.optimal_actions()  # the shortest solution: its first event is where the second DFA ends it
+    for dfa in (nothing_ends, every_event_ends):
+        env = TransformedEnv(make_env("dungeon_quest", batch_size=[1]), Compose(EnvTermination(),
+                                                                                AutomatonTransform(dfa)))
+        assert "env_terminated" in env.observation_spec.keys()
+        td = env.reset()
+        assert not bool(td["env_terminated"].any())
+        for step, action in enumerate(plan):
+            td = env.step(td.set("action", torch.tensor([action])))
+            nxt = td["next"]
+            if bool(nxt["label"].ne(0).any()):
+                break
+            td = nxt
+        assert step < len(plan) - 1  # an event before the task is done
+        # the env went on after the event; only the automaton that rejects every event ended the episode
+        assert not bool(nxt["env_terminated"].any())
+        assert bool(nxt["terminated"].any()) == (dfa is every_event_ends)
