@@ -75,6 +75,19 @@ def test_the_recorder_cuts_the_same_episodes_however_the_stream_is_batched(meta,
     assert sorted(a.ends.tolist()) == sorted(expected.tolist() + [int(EpisodeEnd.TIMEOUT)] * (a.num_episodes - ended))
 
 
+@settings(max_examples=40, deadline=None)
+@given(rows=st.integers(1, 3), steps=st.integers(1, 25), seed=st.integers(0, 10_000), states=st.integers(1, 4),
+       cut=st.integers(1, 24))
+def test_the_recorders_running_check_agrees_with_the_traces_counterexamples(meta, rows, steps, seed, states, cut):
+    dfa = random_dfa(states, 5, seed)
+    stream = _stream(rows, steps, seed)
+    recorder = EpisodeRecorder(rows, meta, dfa)
+    for part in (stream[:, :cut], stream[:, cut:]):
+        if part.batch_size[1]:
+            recorder(part)
+            assert recorder.refuted == bool(counterexamples(dfa, recorder.episodes().traces()))
+
+
 def test_the_recorder_reads_one_hot_actions_and_refuses_another_batch_shape(meta):
     stream = _stream(2, 5, 0)
     plain, hot = EpisodeRecorder(2, meta), EpisodeRecorder(2, meta)

@@ -36,7 +36,7 @@ from typing import Any
 import torch
 from tensordict import TensorDict, TensorDictBase
 
-from torchrl_automaton.automata import DFA, EpisodeEnd
+from torchrl_automaton.automata import DFA, EpisodeEnd, Output
 from torchrl_automaton.automata.samples import label_prefixes
 from torchrl_automaton.data import OfflineDataset, env_signature
 from torchrl_automaton.envs import make_env
@@ -54,6 +54,8 @@ __all__ = ["EpisodeRecorder", "correspondence", "counterexamples", "extend_count
            "train_in_rounds"]
 
 Trace = tuple[list[int], list[int]]
+#: the output an episode's end gives its whole label sequence, by EpisodeEnd
+END_OUTPUTS = torch.tensor([int(Output.NEUTRAL), int(Output.ACCEPT), int(Output.DEAD)])
 
 
 class EpisodeRecorder:
@@ -71,6 +73,8 @@ class EpisodeRecorder:
     Args:
         rows: the env's batch size (the collector's rows).
         meta: the offline dataset's metadata (env signature, alphabet), which the episodes share.
+        dfa: the DFA to check the episodes against as they come (``refuted`` turns ``True`` at the
+            first step that shows one of them a counterexample), or ``None``.
 
     Example:
         >>> import torch
@@ -89,10 +93,13 @@ class EpisodeRecorder:
         ([2, 1], [1, 0], [([1], [0, 1]), ([], [0])])
     """
 
-    def __init__(self, rows: int, meta: Mapping[str, Any]) -> None:
+    def __init__(self, rows: int, meta: Mapping[str, Any], dfa: DFA | None = None) -> None:
         if isinstance(rows, bool) or not isinstance(rows, int) or rows < 1:
             raise ValueError(f"rows must be a positive int, got {rows!r}")
         self.rows = rows
+        self.dfa = dfa
+        self.refuted = False
+        self._omega = torch.zeros(rows, dtype=torch.long)  # each row's DFA state in its current episode
         self.meta = dict(meta) | {"behaviour": {"policy": "student"}}
         self._chunks: list[tuple[torch.Tensor, ...]] = []
         self._starts: list[torch.Tensor] = []  # per chunk: the steps that begin an episode
@@ -118,6 +125,7 @@ class EpisodeRecorder:
         self._chunks.append((key, batch.get("position").cpu(), action.long(), label, nxt.get("position").cpu()))
         self._starts.append(torch.cat([self._fresh.unsqueeze(1), done[:, :-1]], 1))
         self._fresh = done[:, -1].clone()
+        end = None
         if bool(done.any()):
             if "success" not in nxt.keys():
                 raise ValueError("the student env's step output has no 'success' entry: the rounds tell a success "
@@ -127,6 +135,24 @@ class EpisodeRecorder:
                               torch.where(ended, int(EpisodeEnd.FAILURE), int(EpisodeEnd.TIMEOUT)))
             self._ends.update(zip(key[done].tolist(), end[done].tolist()))
         self._begun += done.long().sum(1)
+        if self.dfa is not None:
+            self._check(label, done, end)
+
+    def _check(self, label: torch.Tensor, done: torch.Tensor, end: torch.Tensor | None) -> None:
+        """Follow each row's episode through the DFA, as :func:`counterexamples` would judge its
+        trace: a state reached by an event must be neutral when another event follows, and the
+        state an episode ends in must give its end's output (a running episode: neutral)."""
+        delta, outputs = self.dfa.delta, self.dfa.outputs
+        neutral = int(Output.NEUTRAL)
+        for t in range(label.shape[1]):
+            event = label[:, t] != 0
+            self.refuted |= bool((event & (outputs[self._omega] != neutral)).any())
+            self._omega = torch.where(event, delta[self._omega, label[:, t]], self._omega)
+            if end is not None and bool(done[:, t].any()):
+                final = END_OUTPUTS[end[:, t]]
+                self.refuted |= bool((done[:, t] & (outputs[self._omega] != final)).any())
+                self._omega = torch.where(done[:, t], 0, self._omega)
+        self.refuted |= bool((outputs[self._omega] != neutral).any())  # running: the env went on
 
     def new_transitions(self) -> tuple[torch.Tensor, ...]:
         """``(position, action, next_position, label, starts)`` of the steps recorded since the
@@ -346,7 +372,7 @@ def train_in_rounds(cfg: Config, dfa: DFA, *, teacher: TeacherFile | None, surro
     while loop.frames < student_cfg.total_frames:
         calls = sum(r["relearned"] for r in loop.rounds)
         seed = (student_cfg.seed + 7919 * calls) % (MAX_SEED + 1)
-        recorder = EpisodeRecorder(student_cfg.num_envs, meta)
+        recorder = EpisodeRecorder(student_cfg.num_envs, meta, loop.dfa)
         loop.ended_before = loop.successes_before = 0
         round_start, new_dfa = loop.frames, loop.dfa
         loop.before = loop.agent.table.table.detach().clone()
@@ -358,10 +384,7 @@ def train_in_rounds(cfg: Config, dfa: DFA, *, teacher: TeacherFile | None, surro
                 evaluated()
             recorder(batch)
             loop.frames += batch.numel()
-            nxt = batch.get("next")
-            # a trace's outputs change only at an event or an episode's end: other batches add none
-            refuted = bool((nxt.get("label") != 0).any() or nxt.get("done").any()) and bool(
-                counterexamples(loop.dfa, recorder.episodes().traces(cfg.collapse_repeats)))
+            refuted = recorder.refuted
             if loop.frames >= student_cfg.total_frames:
                 return False  # the last batch: its round is recorded after it, with no hand-over
             if refuted or loop.frames - round_start >= cfg.loop.round_frames:
