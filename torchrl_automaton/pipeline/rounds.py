@@ -316,6 +316,14 @@ def train_in_rounds(cfg: Config, dfa: DFA, *, teacher: TeacherFile | None, surro
     meta = dataset.meta if dataset is not None else env_signature(reference) | {"env": name, "role": "student"}
     alphabet = tuple(meta["alphabet"])
     every = student_cfg.eval_every or student_cfg.total_frames
+    blind = teacher is not None and teacher.success is not None and teacher.success["optimal"] == 0
+    if blind and hasattr(setup.agent.exploration, "eps_init"):
+        # A surrogate in which no accepting state is reachable (no success in the data, or a DFA
+        # without one) lifts only step costs: the start knows no way, so the student explores
+        # as one without a teacher until its episodes re-learn the DFA.
+        with torch.no_grad():
+            for name in ("eps_init", "eps"):
+                getattr(setup.agent.exploration, name).fill_(cfg.algo.eps_init)
     loop = _Loop(agent=setup.agent, env=setup.env, eval_env=setup.env_fn(student_cfg.eval_episodes,
                                                                             student_cfg.seed + 1, False),
                  dfa=dfa, model=surrogate.model if surrogate is not None else None,
@@ -415,6 +423,7 @@ def train_in_rounds(cfg: Config, dfa: DFA, *, teacher: TeacherFile | None, surro
         "rounds": len(rounds), "round_frames": cfg.loop.round_frames, "relearns": sum(r["relearned"] for r in rounds),
         "replans": sum(r["replanned"] for r in rounds), "student_episodes": sum(r["episodes"] for r in rounds),
         "counterexamples": sum(r["counterexamples"] for r in rounds), "dfa_states": dfa.num_states,
+        "explored_without_a_way": blind,
         "equivalent_to_truth": None if truth is None else dfa.equivalent(truth) is None,
         "equivalent_on_feasible": feasible_difference(reference, dfa, truth)["equivalent_on_feasible"],
         "dfa": dfa.to_dict(), "history": rounds}}
