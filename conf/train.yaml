@@ -29,6 +29,8 @@ teacher_method: planning  # planning (value iteration in surrogate ⊗ DFA: at t
 teacher_gap_warning: 0.01 # warn when the teacher's exact success is this far below the surrogate's optimum
 dataset:
   episodes: 2000          # student-env episodes for RPNI (and the surrogate when abstracted)
+  min_successes: 0        # collect `episodes` more (the next seeds) while fewer succeeded (conf/loop/rounds.yaml: 1) ...
+  max_episodes: 2000      # ... up to this many episodes in all
   batch_size: 1024        # env rows collecting in parallel
   explorer_fraction: 0.75 # share of episodes driven by the subgoal explorer (rest: uniform)
   epsilon: 0.3            # random-action rate of explorer episodes

@@ -8,3 +8,4 @@ loop:
   replan_on_new_pairs: true
 dataset:
   episodes: 100
+  min_successes: 1        # RPNI learns no accepting state without a success: grow the data by 100 until one

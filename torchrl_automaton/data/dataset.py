@@ -33,7 +33,7 @@ import json
 import os
 import shutil
 import tempfile
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path, PurePosixPath
 from typing import Any
@@ -370,6 +370,32 @@ class OfflineDataset:
             explorer_episodes=int(self.episodes["explorer"].sum()),
             label_histogram={name: int(c) for name, c in zip(self.alphabet, hist.tolist())},
         )
+
+    @classmethod
+    def joined(cls, datasets: Sequence[OfflineDataset]) -> OfflineDataset:
+        """The episodes of ``datasets`` (of one env: the same signature) one after the other; the
+        metadata is the first's, with ``seeds`` listing every part's ``seed``.
+
+        Example:
+            >>> from torchrl_automaton.data import OfflineDataset, collect_dataset
+            >>> a, b = (collect_dataset("dungeon_quest", num_episodes=3, batch_size=3, seed=s) for s in (0, 1))
+            >>> both = OfflineDataset.joined([a, b])
+            >>> both.num_episodes, both.num_steps == a.num_steps + b.num_steps, both.meta["seeds"]
+            (6, True, [0, 1])
+        """
+        datasets = list(datasets)
+        if not datasets or not all(isinstance(d, OfflineDataset) for d in datasets):
+            raise TypeError("joined needs a non-empty sequence of OfflineDatasets")
+        signature = lambda d: {k: v for k, v in d.meta.items() if k not in ("seed", "seeds")}  # noqa: E731
+        if any(signature(d) != signature(datasets[0]) for d in datasets[1:]):
+            raise ValueError("the datasets were collected in different envs or ways (their metadata differ beyond "
+                             "the seed): they cannot be joined")
+        steps = torch.cat([d.steps for d in datasets])
+        lengths = torch.cat([d.lengths for d in datasets])
+        episodes = torch.cat([d.episodes for d in datasets])
+        episodes.set("start", torch.cumsum(lengths, 0) - lengths)
+        meta = dict(datasets[0].meta) | {"seeds": [d.meta.get("seed") for d in datasets]}
+        return cls(steps, episodes, meta)
 
     # ------------------------------------------------------------------ env compatibility
     def check_env(self, env: EnvBase) -> None:

@@ -123,6 +123,8 @@ class RewardConfig:
 @dataclass
 class DatasetConfig:
     episodes: int = 2000
+    min_successes: int = 0      # collect dataset.episodes more while fewer episodes succeeded (loop=rounds: 1)
+    max_episodes: int = 2000    # ... up to this many in all
     batch_size: int = 1024
     explorer_fraction: float = 0.75
     epsilon: float = 0.3
@@ -226,6 +228,8 @@ def check(cfg: Config, env_group: str | None = None, overrides: Sequence[str] = 
                              ("dataset.episodes", cfg.dataset.episodes, 0),
                              ("dataset.batch_size", cfg.dataset.batch_size, 1),
                              ("loop.round_frames", cfg.loop.round_frames, 1),
+                             ("dataset.min_successes", cfg.dataset.min_successes, 0),
+                             ("dataset.max_episodes", cfg.dataset.max_episodes, 0),
                              ("surrogate.episodes", cfg.surrogate.episodes, 1), ("env.factor", cfg.env.factor, 1),
                              ("env.teacher_frames", cfg.env.teacher_frames, 1),
                              *((f"env.frames.{k}", v, 1) for k, v in cfg.env.frames.items()),
@@ -233,6 +237,9 @@ def check(cfg: Config, env_group: str | None = None, overrides: Sequence[str] = 
                              *((("env.time_limit", cfg.env.time_limit, 1),) if cfg.env.time_limit is not None else ())):
         if isinstance(value, bool) or not isinstance(value, int) or value < low:
             raise ValueError(f"{name} must be an int >= {low}, got {value!r}")
+    if cfg.dataset.min_successes and cfg.dataset.max_episodes < cfg.dataset.episodes:
+        raise ValueError(f"dataset.max_episodes={cfg.dataset.max_episodes} is below dataset.episodes="
+                         f"{cfg.dataset.episodes}: the first collection alone is larger")
     if cfg.dataset.episodes == 0 and not (cfg.loop.mode == "rounds" and not cfg.distill):
         raise ValueError("dataset.episodes=0: only loop=rounds distill=false (JIRP's loop: the DFA learned from the "
                          "student's own episodes) starts without offline data; every other method learns its DFA or "

@@ -53,6 +53,7 @@ from torchrl_automaton.trainers import (
     train,
     train_seeds,
 )
+from torchrl_automaton.trainers.config import MAX_SEED
 from torchrl_automaton.transforms import EnvTermination, PotentialAdvice
 
 __all__ = ["StudentRequest", "collect", "learn_automaton", "plan_table", "student", "students", "surrogate",
@@ -82,12 +83,26 @@ def _behaviour(cfg: Config) -> BehaviourConfig:
 
 
 def collect(cfg: Config, path: str | os.PathLike | None = None) -> OfflineDataset | None:
-    """Stage 1: ``dataset.episodes`` labelled episodes of the student env (saved to ``path``);
-    ``None`` for ``dataset.episodes=0`` (``loop=rounds distill=false``: no offline data)."""
+    """Stage 1: ``dataset.episodes`` labelled episodes of the student env (saved to ``path``), and
+    as many again (the next seeds) while fewer than ``dataset.min_successes`` of them succeeded,
+    up to ``dataset.max_episodes``; ``None`` for ``dataset.episodes=0`` (``loop=rounds
+    distill=false``: no offline data)."""
     if cfg.dataset.episodes == 0:
         return None
-    return collect_dataset(env_name(cfg), "student", cfg.dataset.episodes, batch_size=cfg.dataset.batch_size,
-                           behaviour=_behaviour(cfg), seed=cfg.seed, path=path, **env_kwargs(cfg))
+    parts, successes = [], 0
+    # RPNI learns no accepting state from data without a success: with dataset.min_successes the
+    # data grows by dataset.episodes at a time (the next seeds) until it holds that many.
+    while not parts or (successes < cfg.dataset.min_successes
+                        and sum(p.num_episodes for p in parts) + cfg.dataset.episodes <= cfg.dataset.max_episodes):
+        seed = (cfg.seed + 100_003 * len(parts)) % (MAX_SEED + 1)
+        parts.append(collect_dataset(env_name(cfg), "student", cfg.dataset.episodes,
+                                     batch_size=cfg.dataset.batch_size, behaviour=_behaviour(cfg), seed=seed,
+                                     **env_kwargs(cfg)))
+        successes += parts[-1].summary().successes
+    dataset = parts[0] if len(parts) == 1 else OfflineDataset.joined(parts)
+    if path is not None:
+        dataset.save(path)
+    return dataset
 
 
 #: the functions of ``automaton.learner``'s choices (config.LEARNERS)
