@@ -2,7 +2,7 @@
 
     python benchmarks/total_frames.py [--envs dungeon_quest officeworld ...] [--seeds 0 1 2 3 4]
                                       [--methods rounds crm_true ...] [--out outputs/total_frames]
-                                      [--table docs/results/total_frames/table.md]
+                                      [--table docs/results/total_frames/table.md [--merge]]
 
 Each method runs through the pipeline (``pipeline.run_seeds``, tabular Q-learning students,
 every method evaluated every 2,048 student frames, so that no method's first 90% is found later
@@ -99,9 +99,15 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4])
     parser.add_argument("--out", type=Path, default=Path("outputs/total_frames"))
     parser.add_argument("--table", type=Path, default=None, help="write the markdown table here")
+    parser.add_argument("--merge", action="store_true",
+                        help="start from --table's .json: keep its rows of the methods not run now")
     args = parser.parse_args(argv)
+    if args.merge and args.table is None:
+        parser.error("--merge needs --table (the table whose .json it starts from)")
     torch.set_num_threads(1)
     results: dict[str, dict[str, list[dict]]] = {}
+    if args.merge and args.table.with_suffix(".json").exists():
+        results = json.loads(args.table.with_suffix(".json").read_text())
     for env in args.envs:
         for method in args.methods:
             summaries = run_method(env, method, args.seeds, args.out)

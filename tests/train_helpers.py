@@ -12,8 +12,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = ROOT / "experiments" / "train.py"
 # A small tabular run on Dungeon Quest: every stage, a few seconds each.
+# env.eval_random_starts=0: the tabular seeds of a TINY sweep train as one seed batch
 TINY = ("env=dungeon_quest", "algo=qlearning", "dataset.episodes=1500", "surrogate.episodes=300",
-        "env.teacher_frames=2048", "env.frames.qlearning=2048", "progress=false")
+        "env.teacher_frames=2048", "env.frames.qlearning=2048", "env.eval_random_starts=0", "progress=false")
 
 
 def run(*overrides, check=True, timeout=300):

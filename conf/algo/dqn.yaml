@@ -13,7 +13,9 @@ replay: true
 buffer_size: 200000
 batch_size: 128
 utd: 4
+offline_ratio: 0.0        # share of each replay batch drawn from the offline dataset (RLPD's symmetric sampling: 0.5)
 lr: 5.0e-4
+adam_eps: 1.0e-8            # Adam's ε (torch's default)
 gamma: 0.99
 hidden: [128, 128]
 frames_per_batch: 64

@@ -10,6 +10,7 @@ replay: true
 buffer_size: 200000
 batch_size: 256
 utd: 16
+offline_ratio: 0.0        # share of each replay batch drawn from the offline dataset (RLPD's symmetric sampling: 0.5)
 lr: 1.0e-3
 gamma: 0.95                # 0.99 leaves the critic ~1% value differences per step to resolve (docs/training.md)
 hidden: [128, 128]

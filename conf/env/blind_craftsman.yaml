@@ -9,6 +9,7 @@ name: blind_craftsman
 surrogate_source: ${per_transfer:${transfer},teacher_env,student_abstracted}
 factor: ${per_transfer:${transfer},2,1}
 teacher_lr: 0.5           # its α: the teacher map is deterministic
+eval_random_starts: 16    # each student evaluation adds 16 greedy episodes from random unlabelled starts (ω initial): random_start_success_rate
 frames:                   # student env frames per algo
   qlearning: 100000
   dqn: 400000            # with γ 0.95 (conf/env_algo/blind_craftsman_dqn.yaml): 2 seeds reached 100% at 210k and 300k of 300k

@@ -10,6 +10,7 @@ name: dungeon_quest
 surrogate_source: student_abstracted
 factor: ${per_transfer:${transfer},2,1}
 teacher_lr: 0.1           # its α: 0.5 left 7 of 10 teachers at 0% in this coarsened, stochastic surrogate (docs/RESULTS.md)
+eval_random_starts: 16    # each student evaluation adds 16 greedy episodes from random unlabelled starts (ω initial): random_start_success_rate
 frames:                   # student env frames per algo
   qlearning: 60000
   dqn: 400000            # at 100k 1 of 6 undistilled seeds succeeded; seed 0 first at 380k (docs/distillation.md)

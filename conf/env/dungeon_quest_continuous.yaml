@@ -9,6 +9,7 @@ random_start: true       # training rows start anywhere (evaluation always from 
 surrogate_source: student_abstracted
 teacher_frames: 100000    # tabular teacher in surrogate ⊗ DFA
 teacher_lr: 0.1           # α 0.5 left the teacher at 1–85% of an optimal 100% in this noisy surrogate (docs/training.md)
+eval_random_starts: 16    # each student evaluation adds 16 greedy episodes from random unlabelled starts (ω initial): random_start_success_rate
 frames:                   # student env frames per algo
   qlearning: 60000
   dqn: 100000

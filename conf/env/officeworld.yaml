@@ -9,6 +9,7 @@ name: officeworld
 surrogate_source: ${per_transfer:${transfer},teacher_env,student_abstracted}
 factor: ${per_transfer:${transfer},2,1}
 teacher_lr: 0.5           # its α: the teacher map is deterministic
+eval_random_starts: 16    # each student evaluation adds 16 greedy episodes from random unlabelled starts (ω initial): random_start_success_rate
 frames:                   # student env frames per algo
   qlearning: 60000
   dqn: 600000

@@ -51,19 +51,28 @@ def read_csv(path: str | os.PathLike) -> list[dict[str, float]]:
 
 
 def curve_figures(metrics: list[dict[str, float]], threshold: float = 0.9) -> dict[str, float | None]:
-    """Frames to the first evaluation at ``threshold`` success, final figures and the normalised
-    area under the success curve (trapezoids over frames).
+    """Frames to the first evaluation at ``threshold`` success, final figures, the normalised
+    area under the success curve (trapezoids over frames) and how well the student held:
+    ``share_at_90_after_first`` (the share of the evaluations after the first at ≥ ``threshold``)
+    and ``min_success_after_first`` (their lowest success), ``None`` with a single evaluation.
+    A student that starts from a teacher is judged from its start on: one evaluation at 0%
+    after it is a start lost.
 
     Example:
-        >>> rows = [{"frames": 0, "success_rate": 0.0}, {"frames": 10, "success_rate": 1.0}]
-        >>> curve_figures(rows)
-        {'frames_to_90': 10, 'success_auc': 0.5, 'frames': 10, 'success_rate': 1.0}
+        >>> rows = [{"frames": 0, "success_rate": 0.0}, {"frames": 10, "success_rate": 1.0},
+        ...         {"frames": 20, "success_rate": 0.5}]
+        >>> curve_figures(rows)  # doctest: +NORMALIZE_WHITESPACE
+        {'frames_to_90': 10, 'success_auc': 0.625, 'share_at_90_after_first': 0.5,
+         'min_success_after_first': 0.5, 'frames': 20, 'success_rate': 0.5}
     """
     frames = [m["frames"] for m in metrics]
     success = [m["success_rate"] for m in metrics]
     area = sum((f1 - f0) * (s0 + s1) / 2 for f0, f1, s0, s1 in zip(frames, frames[1:], success, success[1:]))
     first = next((f for f, s in zip(frames, success) if s >= threshold), None)
-    return {"frames_to_90": first, "success_auc": area / frames[-1] if frames[-1] else 0.0, **metrics[-1]}
+    later = success[1:]
+    return {"frames_to_90": first, "success_auc": area / frames[-1] if frames[-1] else 0.0,
+            "share_at_90_after_first": sum(s >= threshold for s in later) / len(later) if later else None,
+            "min_success_after_first": min(later) if later else None, **metrics[-1]}
 
 
 @dataclass

@@ -23,6 +23,7 @@ Example:
 from __future__ import annotations
 
 import dataclasses
+import inspect
 import math
 import re
 import warnings
@@ -52,7 +53,8 @@ from torchrl_automaton.trainers.config import MAX_SEED
 
 __all__ = ["BASELINES", "DFA_SOURCES", "LEARNERS", "LOGGERS", "STAGES", "STUDENT_REWARDS", "TEACHER_METHODS",
            "TRANSFERS", "AutomatonConfig", "Config", "DatasetConfig", "EnvConfig", "RewardConfig", "SurrogateConfig",
-           "check", "env_name", "override_keys", "register_factory", "run_identity", "same_run", "sample_rho",
+           "check", "env_name", "offline_ratio", "override_keys", "register_factory", "run_identity", "same_run",
+           "sample_rho",
            "starts_from_teacher", "unknown_keys"]
 
 BASELINES = ("automaton", "crm", "no_automaton", "qas")
@@ -88,6 +90,8 @@ OmegaConf.register_new_resolver("loop_tag", lambda mode: "" if mode == "once" el
 OmegaConf.register_new_resolver(
     "per_transfer", lambda transfer, paper, state_level: paper if transfer == "paper" else state_level,
     replace=True)
+# `transfer_lr: ${for_algo:${algo.algo},dqn,5.0e-5}`: a value for one algorithm's students, null for the others.
+OmegaConf.register_new_resolver("for_algo", lambda algo, name, value: value if algo == name else None, replace=True)
 
 
 @dataclass
@@ -96,6 +100,7 @@ class EnvConfig:
     factory: str | None = None             # a user env: "package.module:function", registered as `name`
     time_limit: int | None = None          # the student env's; null: the env's default
     random_start: bool = False             # training rows start anywhere (evaluation: the map's start)
+    eval_random_starts: int = 0            # each student evaluation adds this many greedy episodes from random starts
     surrogate_source: str = "teacher_env"  # teacher_env | student_abstracted
     factor: int = 2                        # φ_s of student_abstracted (grid coarsening)
     grid_shape: list[int] = field(default_factory=lambda: [5, 5])  # φ_s of a continuous env
@@ -174,6 +179,9 @@ class Config:
     student_reward: str = "product"
     transfer_epsilon: float | None = None
     transfer_random_frames: int | None = None
+    transfer_lr: float | None = None
+    transfer_offline_ratio: float | None = None
+    transfer_adam_eps: float | None = None
     teacher_method: str = "qlearning"
     teacher_gap_warning: float = 0.01
     dataset: DatasetConfig = field(default_factory=DatasetConfig)
@@ -232,6 +240,7 @@ def check(cfg: Config, env_group: str | None = None, overrides: Sequence[str] = 
                              ("dataset.max_episodes", cfg.dataset.max_episodes, 0),
                              ("surrogate.episodes", cfg.surrogate.episodes, 1), ("env.factor", cfg.env.factor, 1),
                              ("env.teacher_frames", cfg.env.teacher_frames, 1),
+                             ("env.eval_random_starts", cfg.env.eval_random_starts, 0),
                              *((f"env.frames.{k}", v, 1) for k, v in cfg.env.frames.items()),
                              *((f"env.grid_shape[{i}]", v, 1) for i, v in enumerate(cfg.env.grid_shape)),
                              *((("env.time_limit", cfg.env.time_limit, 1),) if cfg.env.time_limit is not None else ())):
@@ -292,6 +301,10 @@ def check(cfg: Config, env_group: str | None = None, overrides: Sequence[str] = 
                       f"a time, so {GYM_COLLECTION_ROWS} collect as fast", stacklevel=2)
     continuous = isinstance(reference, ContinuousEnv)
     teacher_map = "teacher" in env_roles(cfg.env.name)
+    if cfg.env.eval_random_starts and not _takes_random_start(cfg.env.name):
+        raise ValueError(f"env.eval_random_starts={cfg.env.eval_random_starts} evaluates the student from random "
+                         f"starts, but the factory of env {cfg.env.name!r} takes no random_start option: set "
+                         "env.eval_random_starts=0, or give the factory random_start (bool: reset anywhere valid)")
     if cfg.distill and source_role(cfg.env.surrogate_source) == "teacher" and not teacher_map:
         raise ValueError(f"env.surrogate_source=teacher_env collects in the env's teacher map, but env "
                          f"{cfg.env.name!r} has none (its factory builds only the student); use "
@@ -326,6 +339,24 @@ def check(cfg: Config, env_group: str | None = None, overrides: Sequence[str] = 
                              f"ignored: drop {key}")
     if cfg.distill:
         _check_state_abstraction(cfg, continuous)
+    if cfg.transfer_lr is not None and (isinstance(cfg.transfer_lr, bool) or not isinstance(cfg.transfer_lr, float)
+                                        or not math.isfinite(cfg.transfer_lr) or cfg.transfer_lr <= 0):
+        raise ValueError(f"transfer_lr must be null or a finite number > 0, got {cfg.transfer_lr!r}")
+    if cfg.transfer_offline_ratio is not None and (isinstance(cfg.transfer_offline_ratio, bool)
+                                                   or not isinstance(cfg.transfer_offline_ratio, float)
+                                                   or not 0.0 <= cfg.transfer_offline_ratio < 1.0):
+        raise ValueError(f"transfer_offline_ratio must be null or a number in [0, 1), got "
+                         f"{cfg.transfer_offline_ratio!r}")
+    if cfg.transfer_adam_eps is not None and (isinstance(cfg.transfer_adam_eps, bool)
+                                              or not isinstance(cfg.transfer_adam_eps, float)
+                                              or not math.isfinite(cfg.transfer_adam_eps)
+                                              or cfg.transfer_adam_eps <= 0):
+        raise ValueError(f"transfer_adam_eps must be null or a finite number > 0, got {cfg.transfer_adam_eps!r}")
+    if cfg.transfer_adam_eps is not None and "adam_eps" not in {f.name for f in dataclasses.fields(student.config)}:
+        raise ValueError(f"transfer_adam_eps sets a DQN student's Adam ε; algo={cfg.algo.algo!r} has no algo.adam_eps")
+    if cfg.transfer_offline_ratio and not cfg.algo.replay:
+        raise ValueError(f"transfer_offline_ratio={cfg.transfer_offline_ratio} draws that share of each replay batch "
+                         "from the offline data: it needs algo.replay=true")
     if cfg.transfer_epsilon is not None and not (math.isfinite(cfg.transfer_epsilon)
                                                  and 0.0 <= cfg.transfer_epsilon <= 1.0):
         raise ValueError(f"transfer_epsilon must be null or a number in [0, 1], got {cfg.transfer_epsilon}")
@@ -372,6 +403,8 @@ def check(cfg: Config, env_group: str | None = None, overrides: Sequence[str] = 
                          f"{cfg.env.surrogate_source!r} (or set distill_init=false)")
     if cfg.loop.mode == "rounds":
         _check_rounds(cfg, student)
+    if offline_ratio(cfg):
+        _check_offline_replay(cfg, reference)
     if cfg.algo.algo not in cfg.env.frames:
         raise ValueError(f"env {cfg.env.name!r} has no student frame budget for algo={cfg.algo.algo!r} "
                          f"(env.frames has {sorted(cfg.env.frames)})")
@@ -384,6 +417,35 @@ def check(cfg: Config, env_group: str | None = None, overrides: Sequence[str] = 
             source = " (env.teacher_frames)" if name == "teacher" else ""
             warnings.warn(f"{name}.total_frames{source}={total} is not a multiple of {name}.frames_per_batch={batch}: "
                           f"the collector runs {-(-total // batch) * batch} frames", stacklevel=2)
+
+
+def offline_ratio(cfg: Config) -> float:
+    """The share of the student's replay batches drawn from the offline dataset:
+    ``transfer_offline_ratio`` for a student that starts from the teacher (where set), else
+    ``algo.offline_ratio``."""
+    if starts_from_teacher(cfg) and cfg.transfer_offline_ratio is not None:
+        return cfg.transfer_offline_ratio
+    return cfg.algo.offline_ratio
+
+
+def _check_offline_replay(cfg: Config, reference) -> None:
+    """An offline share > 0: the student replays the offline dataset, relabelled by its DFA."""
+    if cfg.baseline != "automaton":
+        raise ValueError(f"an offline share of {offline_ratio(cfg)} replays the offline dataset relabelled by the "
+                         f"student's DFA and product reward: baseline=automaton only, got baseline={cfg.baseline!r}")
+    if cfg.student_reward != "product" or (cfg.distill and cfg.transfer == "paper"):
+        raise ValueError(f"an offline share of {offline_ratio(cfg)} relabels the dataset with the product reward: "
+                         "it needs student_reward=product and a transfer other than paper (whose loss reads the "
+                         "teacher's Q_avg per sampled entry)")
+    if "collect" not in method_stages(cfg):
+        raise ValueError(f"an offline share of {offline_ratio(cfg)} replays the offline dataset, but with "
+                         f"dfa_source={cfg.dfa_source} and distill={cfg.distill} this method collects none")
+    if cfg.loop.mode != "once":
+        raise ValueError("an offline share > 0 (algo.offline_ratio, transfer_offline_ratio) is a one-shot student's "
+                         "replay (loop=once)")
+    if not hasattr(reference, "dynamics"):
+        raise ValueError(f"an offline share of {offline_ratio(cfg)} observes the dataset's positions through the "
+                         f"built-in envs' observation tables; env {cfg.env.name!r} has none")
 
 
 def _check_rounds(cfg: Config, student) -> None:
@@ -417,6 +479,16 @@ def _node_message(name: str, err: Exception) -> str:
     must …`` for ``QLearningConfig.eps_end must …``."""
     text, named = re.subn(r"^[A-Za-z]+Config\.", f"{name}.", str(err), count=1)
     return text if named else f"{name}: {text}"
+
+
+def _takes_random_start(name: str) -> bool:
+    try:
+        inspect.signature(env_factory(name)).bind("student", batch_size=[1], seed=0, random_start=True)
+    except TypeError:
+        return False
+    except ValueError:  # no signature to inspect (a builtin): the call itself will say
+        return True
+    return True
 
 
 def _reference_env(cfg: Config):
@@ -570,7 +642,9 @@ def run_identity(config: Any) -> Any:
         config = {**config, "reward": moved, "env": {k: v for k, v in config["env"].items()
                                                       if k not in REWARD_KEYS_BEFORE}}
     teacherless = config.get("distill") is False
-    skip = ({"teacher_method", "transfer", "transfer_epsilon", "transfer_random_frames", "teacher", "surrogate"}
+    skip = ({"teacher_method", "transfer", "transfer_epsilon", "transfer_random_frames", "transfer_lr",
+             "transfer_offline_ratio", "transfer_adam_eps", "teacher",
+             "surrogate"}
             if teacherless else set())
     skip_env = {"frames"} | ({"surrogate_source", "factor", "grid_shape", "teacher_frames", "teacher_lr"}
                              if teacherless else set())

@@ -326,6 +326,7 @@ def train_in_rounds(cfg: Config, dfa: DFA, *, teacher: TeacherFile | None, surro
                 getattr(setup.agent.exploration, name).fill_(cfg.algo.eps_init)
     loop = _Loop(agent=setup.agent, env=setup.env, eval_env=setup.env_fn(student_cfg.eval_episodes,
                                                                             student_cfg.seed + 1, False),
+                 random_start_env=stages.random_start_eval_env(cfg, setup),
                  dfa=dfa, model=surrogate.model if surrogate is not None else None,
                  traces=[] if dataset is None else dataset.traces(collapse_repeats=cfg.collapse_repeats),
                  own=torch.zeros(setup.agent.table.table.shape, dtype=torch.bool))
@@ -333,6 +334,8 @@ def train_in_rounds(cfg: Config, dfa: DFA, *, teacher: TeacherFile | None, surro
     def evaluated() -> None:
         loop.last_eval = loop.frames
         row = {"frames": loop.frames, "grad_steps": loop.grad_steps, **evaluate(loop.eval_env, loop.agent.policy)}
+        if loop.random_start_env is not None:
+            row["random_start_success_rate"] = evaluate(loop.random_start_env, loop.agent.policy)["success_rate"]
         loop.metrics.append(row)
         if logger is not None:
             for key, value in row.items():
@@ -439,6 +442,7 @@ class _Loop:
     agent: Any
     env: Any
     eval_env: Any
+    random_start_env: Any  # None: env.eval_random_starts=0
     dfa: DFA
     model: TransitionModel | None
     traces: list[Trace]
@@ -480,3 +484,4 @@ def _handed_over(cfg: Config, loop: _Loop, new_dfa: DFA, teacher: TeacherFile | 
         rebuilt.agent.exploration.eps.copy_(loop.agent.exploration.eps)  # the schedule goes on where it was
     loop.agent, loop.env = rebuilt.agent, rebuilt.env
     loop.eval_env = rebuilt.env_fn(rebuilt.cfg.eval_episodes, rebuilt.cfg.seed + 1, False)
+    loop.random_start_env = stages.random_start_eval_env(cfg, rebuilt)

@@ -384,8 +384,13 @@ def _stages(cfg: Config, out: Path):
         reached = summary["student"]["frames_to_90"]
         summary["student"]["env_frames_to_90"] = None if reached is None else spent["before_student"] + reached
         final = student.metrics[-1]
-        print(f"[student] {final['success_rate']:.0%} greedy success after {int(final['frames']):,} frames, "
-              f"{final['steps_per_episode']:.1f} steps per episode")
+        anywhere = ("" if "random_start_success_rate" not in final
+                    else f", {final['random_start_success_rate']:.0%} from {cfg.env.eval_random_starts} random starts")
+        held = summary["student"]["share_at_90_after_first"]
+        held = "" if held is None else (f"; {held:.0%} of the evaluations after the first at ≥ 90% (lowest "
+                                        f"{summary['student']['min_success_after_first']:.0%})")
+        print(f"[student] {final['success_rate']:.0%} greedy success after {int(final['frames']):,} frames"
+              f"{anywhere}, {final['steps_per_episode']:.1f} steps per episode{held}")
 
     summary.save(out / "summary.json")
     # A batched student's seconds are its share of the batch's, which timings.json names.

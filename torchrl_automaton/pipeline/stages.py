@@ -49,6 +49,7 @@ from torchrl_automaton.trainers import (
     find_automaton_transform,
     find_product_reward,
     make_agent_env,
+    offline_transitions,
     seed_batch_refusal,
     train,
     train_seeds,
@@ -242,13 +243,27 @@ def student(cfg: Config, dfa: DFA | None, *, teacher: TeacherFile | None = None,
     setup = _student_setup(cfg, dfa, teacher, surrogate, dataset)
     student_cfg = setup.cfg
     eval_env = setup.env_fn(student_cfg.eval_episodes, student_cfg.seed + 1, False)
-    trained = train(setup.env, student_cfg, eval_env=eval_env, agent=setup.agent, logger=logger,
+    offline = None
+    if student_cfg.offline_ratio:
+        if dataset is None:
+            raise ValueError(f"an offline share of {student_cfg.offline_ratio} replays the offline dataset: pass it")
+        offline = offline_transitions(dataset, setup.env)
+    trained = train(setup.env, student_cfg, eval_env=eval_env, random_start_env=random_start_eval_env(cfg, setup),
+                    offline_data=offline, agent=setup.agent, logger=logger,
                     description="student", checkpoint_path=checkpoint_path,
                     checkpoint_every=cfg.checkpoint_every if checkpoint_path is not None else 0, resume=resume,
                     checkpoint_identity=checkpoint_identity, checkpoint_log=checkpoint_log,
                     keep_experience=False)  # no later stage reads a student's experience
     return Student(loss=trained.agent.loss.state_dict(), config=dataclasses.asdict(student_cfg),
                    metrics=trained.metrics, figures=setup.figures)
+
+
+def random_start_eval_env(cfg: Config, setup: _StudentSetup):
+    """The ``env.eval_random_starts`` rows that evaluate a student from random starts (seed + 2:
+    apart from its training rows, seed, and its map-start evaluation, seed + 1), or ``None``."""
+    if not cfg.env.eval_random_starts:
+        return None
+    return setup.env_fn(cfg.env.eval_random_starts, setup.cfg.seed + 2, True)
 
 
 def students(requests: Sequence[StudentRequest]) -> Iterator[tuple[int, tuple[Student, float, int | None]]]:
@@ -331,6 +346,8 @@ def _batch_refusal(requests: Sequence[StudentRequest]) -> str | None:
         return "transfer=advice puts each seed's own teacher into its env's reward"
     if cfg.loop.mode == "rounds":
         return "loop.mode=rounds: each seed re-learns its own DFA and surrogate"
+    if cfg.env.eval_random_starts:
+        return "env.eval_random_starts>0: each seed's random-start evaluation draws from its own env"
     return None
 
 
@@ -347,13 +364,20 @@ def _student_setup(cfg: Config, dfa: DFA | None, teacher: TeacherFile | None, su
         raise ValueError(f"a {spec.name} student's start from the teacher is fitted on the dataset's states: pass "
                          "the collected dataset")
     trainer_baseline = {"automaton": "distill" if paper else "no_distill"}.get(cfg.baseline, cfg.baseline)
-    # A student that starts from the teacher's values may explore less (transfer_epsilon) and
-    # need not begin with uniform-random actions (transfer_random_frames).
-    exploration = {"eps_init": cfg.transfer_epsilon} if prior and cfg.transfer_epsilon is not None else {}
+    # A student that starts from the teacher's values may explore less (transfer_epsilon), need
+    # not begin with uniform-random actions (transfer_random_frames), take smaller steps
+    # (transfer_lr, transfer_adam_eps) and replay the offline data (transfer_offline_ratio).
+    fine_tuning = {"eps_init": cfg.transfer_epsilon} if prior and cfg.transfer_epsilon is not None else {}
     if prior and cfg.transfer_random_frames is not None:
-        exploration["init_random_frames"] = cfg.transfer_random_frames
+        fine_tuning["init_random_frames"] = cfg.transfer_random_frames
+    if prior and cfg.transfer_lr is not None:  # fine-tuning a start, not learning from scratch
+        fine_tuning["lr"] = cfg.transfer_lr
+    if prior and cfg.transfer_offline_ratio is not None:  # the data the start was planned on stays in view
+        fine_tuning["offline_ratio"] = cfg.transfer_offline_ratio
+    if prior and cfg.transfer_adam_eps is not None:  # near the start's fixed point, steps shrink with the gradients
+        fine_tuning["adam_eps"] = cfg.transfer_adam_eps
     student_cfg = dataclasses.replace(OmegaConf.to_object(cfg.algo), baseline=trainer_baseline, seed=cfg.seed,
-                                      progress=cfg.progress, **exploration)
+                                      progress=cfg.progress, **fine_tuning)
     figures: dict[str, dict[str, float]] = {}
     advice = None
     if cfg.distill and cfg.transfer == "advice":

@@ -31,6 +31,7 @@ from torchrl_automaton.trainers.builders import Agent, ConcatMLP, agent_in_keys,
 from torchrl_automaton.trainers.checkpoint import CheckpointLog, load_checkpoint
 from torchrl_automaton.trainers.config import BASELINES, EpsilonGreedyConfig, TrainConfig
 from torchrl_automaton.trainers.loop import EVAL_METRICS, TrainResult, evaluate, evaluate_blocks, train
+from torchrl_automaton.trainers.offline_replay import offline_transitions
 from torchrl_automaton.trainers.registry import (
     Algorithm,
     TeacherStart,
@@ -68,6 +69,7 @@ __all__ = [
     "find_automaton_transform",
     "find_product_reward",
     "load_checkpoint",
+    "offline_transitions",
     "make_agent_env",
     "register_algorithm",
     "registered_algorithms",

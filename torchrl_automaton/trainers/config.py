@@ -75,6 +75,9 @@ class TrainConfig:
             ``False`` trains on the fresh batch only, in order, in chunks of ``batch_size``
             (``utd`` is then the number of passes); with ``batch_size=1`` this is online Q-learning.
         utd: gradient steps (or passes, without replay) per collection.
+        offline_ratio: the share of every replay batch drawn from the offline dataset's
+            transitions (``train(offline_data=...)``; RLPD's symmetric sampling is 0.5), the rest
+            from the agent's own replay; 0: its own only. Needs ``replay``.
         lr: learning rate (for ``qlearning`` the tabular α).
         gamma: discount (also the ProductReward's shaping γ in :func:`make_agent_env`).
         target_update: ``"hard"`` (every ``hard_update_period`` gradient steps), ``"soft"``
@@ -105,6 +108,7 @@ class TrainConfig:
     buffer_size: int = 50_000
     batch_size: int = 64
     utd: int = 1
+    offline_ratio: float = 0.0
     lr: float = 1e-3
     gamma: float = 0.99
     target_update: str = "hard"
@@ -133,7 +137,10 @@ class TrainConfig:
         check_fields(self, ints=("init_random_frames", "eval_every"),
                      positive_ints=("total_frames", "frames_per_batch", "num_envs", "buffer_size", "batch_size", "utd",
                                     "hard_update_period", "eval_episodes"),
-                     reals=("lr",), unit=("gamma", "tau"))
+                     reals=("lr",), unit=("gamma", "tau", "offline_ratio"))
+        if self.offline_ratio and not (self.replay and self.offline_ratio < 1):
+            raise ValueError(f"TrainConfig.offline_ratio={self.offline_ratio} draws that share of each replay batch "
+                             "from the offline data: it needs replay=true and a ratio below 1 (the agent's own share)")
         for name in ("num_envs", "eval_episodes"):
             if getattr(self, name) > MAX_ENV_ROWS:
                 raise ValueError(f"{type(self).__name__}.{name} must be at most MAX_ENV_ROWS={MAX_ENV_ROWS:,} (the "

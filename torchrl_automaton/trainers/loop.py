@@ -31,6 +31,7 @@ from torchrl_automaton.trainers.baselines import (
 from torchrl_automaton.trainers.builders import Agent, build_agent
 from torchrl_automaton.trainers.checkpoint import CheckpointLog, load_checkpoint, restore_checkpoint, save_checkpoint
 from torchrl_automaton.trainers.config import TrainConfig
+from torchrl_automaton.trainers.offline_replay import check_offline_transitions
 
 __all__ = ["EVAL_METRICS", "TrainResult", "evaluate", "evaluate_blocks", "train"]
 
@@ -209,6 +210,8 @@ def train(
     keep_experience: bool = True,
     on_batch: Callable[[TensorDictBase], bool | None] | None = None,
     evaluations: bool = True,
+    random_start_env: EnvBase | None = None,
+    offline_data: TensorDictBase | None = None,
 ) -> TrainResult:
     """Train ``cfg.algo`` on ``env`` and evaluate it greedily on ``eval_env``.
 
@@ -254,6 +257,14 @@ def train(
             where).
         evaluations: ``False``: no greedy evaluation at all (``result.metrics`` stays empty and
             ``eval_env`` may be ``None``), for a caller that evaluates on its own schedule.
+        random_start_env: a second batched eval env whose rows start anywhere (e.g. built with
+            ``random_start=True``): each evaluation also runs one greedy episode per row there and
+            records their success as ``random_start_success_rate``. On a deterministic map the
+            ``eval_env`` episodes from its one start are one trajectory repeated; these are not.
+        offline_data: a flat TensorDict ``[N]`` of transitions in ``env``'s format
+            (:func:`~torchrl_automaton.trainers.offline_transitions`): each replay batch draws
+            ``round(cfg.offline_ratio · batch_size)`` of its rows from it (required exactly when
+            ``cfg.offline_ratio > 0``).
 
     Evaluation happens before training, every ``cfg.eval_every`` frames and at the end.
     With the same seed (and a fresh env from the factory or an identically seeded env), the
@@ -295,10 +306,14 @@ def train(
         raise ValueError(f"env.batch_size must be [cfg.num_envs] = [{cfg.num_envs}], got {list(env.batch_size)}")
     if evaluations and (not isinstance(eval_env, EnvBase) or eval_env.batch_dims != 1):
         raise ValueError(f"eval_env must be a batched EnvBase [M], got {getattr(eval_env, 'batch_size', eval_env)}")
+    if random_start_env is not None and (not isinstance(random_start_env, EnvBase) or random_start_env.batch_dims != 1):
+        raise ValueError(f"random_start_env must be a batched EnvBase [M] or None, got "
+                         f"{getattr(random_start_env, 'batch_size', type(random_start_env).__name__)}")
     if cfg.baseline == "distill" and loss_cls is None and agent is None:
         raise ValueError("baseline 'distill' needs the distillation loss: pass loss_cls (e.g. "
                          "DistillationDQNLoss) and loss_kwargs={'automaton_q': ..., 'rho': ...}")
     automaton, crm_rewards, copies = automaton_parts(env, cfg)
+    offline = _offline_buffer(offline_data, env, cfg)
     if agent is None:
         agent = build_agent(env, cfg, loss_cls=loss_cls, loss_kwargs=loss_kwargs)
     elif not isinstance(agent, Agent):
@@ -317,7 +332,8 @@ def train(
     # With CRM every real frame becomes |Ω| stored transitions; the buffer holds as many real steps.
     # Without replay a kept buffer is the agent's experience (a teacher's, for
     # AutomatonQ.from_experience), only never sampled.
-    buffer = (TensorDictReplayBuffer(storage=LazyTensorStorage(cfg.buffer_size * copies), batch_size=cfg.batch_size)
+    own_rows = cfg.batch_size if offline is None else cfg.batch_size - offline[0].batch_size
+    buffer = (TensorDictReplayBuffer(storage=LazyTensorStorage(cfg.buffer_size * copies), batch_size=own_rows)
               if cfg.replay or keep_experience else None)
     result = TrainResult(agent=agent, replay_buffer=buffer)
     counters = None
@@ -336,8 +352,29 @@ def train(
            eval_reward_key=eval_reward_key, description=description,
            last_eval=counters["last_eval"] if counters is not None else None,
            save=save if checkpoint_path is not None else None, checkpoint_every=checkpoint_every,
-           on_batch=on_batch, evaluations=evaluations)
+           on_batch=on_batch, evaluations=evaluations, random_start_env=random_start_env, offline=offline)
     return result
+
+
+def _offline_buffer(offline_data: TensorDictBase | None, env: EnvBase, cfg: TrainConfig):
+    """``(buffer of the offline transitions, the keys both replays share)``, or ``None``."""
+    if (offline_data is None) != (not cfg.offline_ratio):
+        raise ValueError(f"offline_data is given exactly when cfg.offline_ratio > 0; got offline_ratio="
+                         f"{cfg.offline_ratio} and {'no ' if offline_data is None else ''}offline_data")
+    if offline_data is None:
+        return None
+    if cfg.baseline == "crm":
+        raise ValueError("offline_data with baseline 'crm': the offline transitions carry no counterfactuals "
+                         "(use baseline 'no_distill', or offline_ratio=0)")
+    keys = check_offline_transitions(offline_data, env)
+    size = round(cfg.offline_ratio * cfg.batch_size)
+    if not 0 < size < cfg.batch_size:
+        raise ValueError(f"offline_ratio={cfg.offline_ratio} of batch_size={cfg.batch_size} leaves {size} offline rows "
+                         "per batch: each replay must give at least one")
+    data = offline_data.select(*keys)
+    buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(data.shape[0]), batch_size=size)
+    buffer.extend(data)
+    return buffer, keys
 
 
 def automaton_parts(env: EnvBase, cfg: TrainConfig):
@@ -355,7 +392,8 @@ def _learn(env: EnvBase, eval_env: EnvBase, cfg: TrainConfig, agent: Agent, resu
            automaton, crm_rewards, copies: int, *, buffer: TensorDictReplayBuffer | None, loggers: list,
            eval_reward_key: str | None, description: str | None, last_eval: int | None,
            save: Callable[[int], None] | None, checkpoint_every: int,
-           on_batch: Callable[[TensorDictBase], bool | None] | None = None, evaluations: bool = True) -> None:
+           on_batch: Callable[[TensorDictBase], bool | None] | None = None, evaluations: bool = True,
+           random_start_env: EnvBase | None = None, offline=None) -> None:
     """Collect, learn and evaluate until ``cfg.total_frames``: the loop of :func:`train` and of
     :func:`~torchrl_automaton.trainers.train_seeds`, whose env rows, evaluation rows and
     ``results`` are ``len(results)`` blocks, one per seed (frames, gradient steps and
@@ -376,8 +414,11 @@ def _learn(env: EnvBase, eval_env: EnvBase, cfg: TrainConfig, agent: Agent, resu
         if not evaluations:
             return
         rows = evaluate_blocks(eval_env, agent.policy, blocks, reward_key=eval_reward_key)
-        for result, row, logger in zip(results, rows, loggers):
-            row = {"frames": result.frames, "grad_steps": result.grad_steps, **row}
+        anywhere = ([{}] * blocks if random_start_env is None else
+                    [{"random_start_success_rate": row["success_rate"]}
+                     for row in evaluate_blocks(random_start_env, agent.policy, blocks, reward_key=eval_reward_key)])
+        for result, row, more, logger in zip(results, rows, anywhere, loggers):
+            row = {"frames": result.frames, "grad_steps": result.grad_steps, **row, **more}
             result.metrics.append(row)
             if logger is not None:
                 for name, value in row.items():
@@ -417,9 +458,12 @@ def _learn(env: EnvBase, eval_env: EnvBase, cfg: TrainConfig, agent: Agent, resu
                 buffer.extend(flat)
             losses = []
             if cfg.replay:
-                if learning and len(buffer) >= cfg.batch_size:
+                if learning and len(buffer) >= buffer.batch_size:
                     for _ in range(cfg.utd):
-                        losses.append(agent.update(buffer.sample(), first.grad_steps))
+                        sample = (buffer.sample() if offline is None else
+                                  torch.cat([buffer.sample().select(*offline[1]),
+                                             offline[0].sample().select(*offline[1])]))
+                        losses.append(agent.update(sample, first.grad_steps))
                         first.grad_steps += 1
             elif learning:
                 # Chunks in collection order: with batch_size=1 this is online Q-learning. CRM's

@@ -12,7 +12,7 @@ from torchrl.envs import EnvBase
 
 from torchrl_automaton.objectives import DistillationDQNLoss, fit_q_prior
 from torchrl_automaton.trainers.builders import Agent, ConcatMLP, num_discrete_actions, q_value_parts, target_updater
-from torchrl_automaton.trainers.config import EpsilonGreedyConfig, check_hidden
+from torchrl_automaton.trainers.config import EpsilonGreedyConfig, check_fields, check_hidden
 from torchrl_automaton.trainers.registry import Algorithm, TeacherStart, register_algorithm
 
 __all__ = ["DQNConfig"]
@@ -20,7 +20,8 @@ __all__ = ["DQNConfig"]
 
 @dataclass
 class DQNConfig(EpsilonGreedyConfig):
-    """DQN (``conf/algo/dqn.yaml``): ``hidden`` layer widths, ``double_dqn`` targets.
+    """DQN (``conf/algo/dqn.yaml``): ``hidden`` layer widths, ``double_dqn`` targets, Adam's
+    ``adam_eps`` (its ε: gradients far below it take steps far below ``lr``).
 
     Example:
         >>> DQNConfig(hidden=[128, 128], double_dqn=True).validate().algo
@@ -30,10 +31,14 @@ class DQNConfig(EpsilonGreedyConfig):
     algo: str = "dqn"
     double_dqn: bool = False
     hidden: tuple[int, ...] = field(default_factory=lambda: (64, 64))
+    adam_eps: float = 1e-8
 
     def validate(self) -> DQNConfig:
         super().validate()
         check_hidden(self)
+        check_fields(self, reals=("adam_eps",))
+        if not self.adam_eps > 0:
+            raise ValueError(f"DQNConfig.adam_eps must be > 0, got {self.adam_eps}")
         return self
 
 
@@ -42,7 +47,7 @@ def build(env: EnvBase, cfg: DQNConfig, in_keys: Sequence[str], observation_spec
     net = ConcatMLP(num_discrete_actions(action_spec), cfg.hidden)
     policy, loss, exploration = q_value_parts(env, cfg, net, in_keys, action_spec, loss_cls, loss_kwargs,
                                               tabular=False, double_dqn=cfg.double_dqn)
-    optimizers = [(torch.optim.Adam(list(loss.parameters()), lr=cfg.lr), ("loss",), 1)]
+    optimizers = [(torch.optim.Adam(list(loss.parameters()), lr=cfg.lr, eps=cfg.adam_eps), ("loss",), 1)]
     return Agent(policy, TensorDictSequential(policy, exploration), exploration, loss, optimizers,
                  target_updater(loss, cfg), tuple(in_keys))
 

@@ -1,0 +1,48 @@
+"""A DQN student that starts from the teacher keeps its start: transfer_lr and
+transfer_offline_ratio, the defaults of the state-level transfers."""
+
+from __future__ import annotations
+
+import pytest
+from train_helpers import compose
+
+from torchrl_automaton.pipeline import run
+from torchrl_automaton.pipeline.artifacts import read_csv
+
+# OfficeWorld's deterministic map: from the planned start the wall-bump action's Q is one step's
+# discount (~0.01) below the best move's in many cells, so a little drift flips the greedy path.
+# Seed 0 fine-tuned at Adam's ε 1e-8 drops to 0% at its first updates (2,048 frames).
+NEAR_TIES = ("env=officeworld", "algo=dqn", "dataset.batch_size=1000", "env.frames.dqn=6144",
+             "algo.eval_every=1024", "env.eval_random_starts=0", "progress=false", "logger=none", "seed=0")
+
+
+def _successes(out, *overrides) -> list[float]:
+    """The student's greedy success at each evaluation of the run."""
+    run(compose(*NEAR_TIES, *overrides), out)
+    return [row["success_rate"] for row in read_csv(out / "student_metrics.csv")]
+
+
+def test_the_default_fine_tuning_keeps_the_start_through_near_ties(tmp_path):
+    successes = _successes(tmp_path / "default")
+    assert successes[0] == 1.0  # the start itself
+    assert min(successes) >= 0.9, successes
+
+
+def test_the_same_start_fine_tuned_with_adams_default_epsilon_loses_it(tmp_path):
+    """The default at Adam's ε 1e-8 (transfer_adam_eps=null): its first updates, at 2,048 frames,
+    flip the greedy path, which is what the test above would catch."""
+    successes = _successes(tmp_path / "eps", "transfer_adam_eps=null")
+    assert successes[0] == 1.0
+    assert min(successes[1:]) < 0.9, successes
+
+
+@pytest.mark.parametrize("overrides, lr, ratio", [
+    ((), 5e-5, 0.5),                              # a DQN student from the lifted teacher
+    (("transfer=advice",), 5e-5, 0.5),
+    (("transfer=paper",), None, None),            # the paper's Q_avg blend: its own loss
+    (("algo=qlearning",), None, None),            # a table keeps its α
+    (("algo=td3", "env=dungeon_quest_continuous"), None, None),  # not measured for actor-critics
+])
+def test_the_fine_tuning_defaults_belong_to_dqn_students_of_state_level_transfers(overrides, lr, ratio):
+    cfg = compose(*overrides)
+    assert (cfg.transfer_lr, cfg.transfer_offline_ratio) == (lr, ratio)
