@@ -188,3 +188,24 @@ def test_stability_figures_read_every_evaluation_after_the_first():
     assert figures["min_success_after_first"] == 0.0
     assert curve_figures(rows[:1])["share_at_90_after_first"] is None
     assert curve_figures([rows[0], rows[1]])["min_success_after_first"] == 1.0
+
+
+def test_offline_data_must_hold_what_the_agent_reads(officeworld_data):
+    env = _agent_env(16)
+    offline = offline_transitions(officeworld_data, env).exclude(("next", "automaton_onehot"))
+    cfg = DQNConfig(total_frames=64, eval_episodes=2, offline_ratio=0.5).validate()
+    with pytest.raises(ValueError, match="which the agent reads"):
+        train(env, cfg, eval_env=_agent_env(2), offline_data=offline)
+
+
+def test_continuous_offline_transitions_fit_a_td3_students_env():
+    """RLPD for TD3 (algo.offline_ratio with algo=td3): the plane's float actions and positions."""
+    from torchrl_automaton.trainers import TD3Config
+
+    data = collect_dataset("dungeon_quest_continuous", "student", num_episodes=6, batch_size=6, seed=1)
+    base = make_env("dungeon_quest_continuous", batch_size=[4])
+    env = make_agent_env(base, TD3Config(), base.task_dfa())
+    replay = offline_transitions(data, env)
+    assert replay["action"].dtype == torch.float32 and replay["action"].shape == (data.num_steps, 2)
+    assert torch.equal(replay["action"], data.steps["action"].float())
+    assert "observation" in check_offline_transitions(replay, env)

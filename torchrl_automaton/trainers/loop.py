@@ -318,6 +318,10 @@ def train(
         agent = build_agent(env, cfg, loss_cls=loss_cls, loss_kwargs=loss_kwargs)
     elif not isinstance(agent, Agent):
         raise TypeError(f"agent must be a trainers.Agent, got {type(agent).__name__}")
+    if offline is not None:
+        unread = [k for key in agent.in_keys for k in (key, ("next", key)) if k not in offline[1]]
+        if unread:
+            raise ValueError(f"offline_data lacks {unread}, which the agent reads")
 
     if checkpoint_every and checkpoint_path is None:
         raise ValueError("checkpoint_every needs a checkpoint_path")
