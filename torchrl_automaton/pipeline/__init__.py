@@ -30,7 +30,7 @@ Example:
     ...     summary = run(cfg, out)  # doctest: +ELLIPSIS
     [student] ...
     >>> sorted(summary)
-    ['code', 'config', 'student']
+    ['code', 'config', 'frames', 'student']
 """
 
 from torchrl_automaton.pipeline.artifacts import Student, Summary, Surrogate, curve_figures
