@@ -83,7 +83,7 @@ def _iqm_ci(values: list[float], scale: float = 1.0, digits: int = 2) -> str:
     return f"{c / scale:.{digits}f} [{low / scale:.{digits}f}, {high / scale:.{digits}f}]"
 
 
-def table(results: dict[str, dict[str, list[dict]]], algo: str) -> str:
+def table(results: dict[str, dict[str, list[dict]]]) -> str:
     lines = ["| env | method | seeds | holds | share ≥ 90% after the first (IQM) | lowest after the first | "
              "final ≥ 90% | final from random starts (IQM) | student frames to 90% (IQM, k) | AUC (IQM) | "
              "budget |", "|---|---|---:|---:|---|---:|---:|---|---|---|---:|"]
@@ -126,7 +126,7 @@ def main(argv: list[str] | None = None) -> None:
             results.setdefault(env, {})[method] = rows
             print(f"{env} {method}: holds {sum(r['holds'] for r in rows)}/{len(rows)}, lowest "
                   f"{[r['lowest'] for r in rows]}", flush=True)
-    text = table(results, args.algo)
+    text = table(results)
     print(text)
     if args.table is not None:
         args.table.parent.mkdir(parents=True, exist_ok=True)
