@@ -367,15 +367,10 @@ def _student_setup(cfg: Config, dfa: DFA | None, teacher: TeacherFile | None, su
     # A student that starts from the teacher's values may explore less (transfer_epsilon), need
     # not begin with uniform-random actions (transfer_random_frames), take smaller steps
     # (transfer_lr, transfer_adam_eps) and replay the offline data (transfer_offline_ratio).
-    fine_tuning = {"eps_init": cfg.transfer_epsilon} if prior and cfg.transfer_epsilon is not None else {}
-    if prior and cfg.transfer_random_frames is not None:
-        fine_tuning["init_random_frames"] = cfg.transfer_random_frames
-    if prior and cfg.transfer_lr is not None:  # fine-tuning a start, not learning from scratch
-        fine_tuning["lr"] = cfg.transfer_lr
-    if prior and cfg.transfer_offline_ratio is not None:  # the data the start was planned on stays in view
-        fine_tuning["offline_ratio"] = cfg.transfer_offline_ratio
-    if prior and cfg.transfer_adam_eps is not None:  # near the start's fixed point, steps shrink with the gradients
-        fine_tuning["adam_eps"] = cfg.transfer_adam_eps
+    fine_tuning = {field: value for field, value in (
+        ("eps_init", cfg.transfer_epsilon), ("init_random_frames", cfg.transfer_random_frames),
+        ("lr", cfg.transfer_lr), ("adam_eps", cfg.transfer_adam_eps), ("offline_ratio", cfg.transfer_offline_ratio),
+    ) if prior and value is not None}
     student_cfg = dataclasses.replace(OmegaConf.to_object(cfg.algo), baseline=trainer_baseline, seed=cfg.seed,
                                       progress=cfg.progress, **fine_tuning)
     figures: dict[str, dict[str, float]] = {}

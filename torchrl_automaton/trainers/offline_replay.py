@@ -118,10 +118,11 @@ def check_offline_transitions(offline: TensorDictBase, env: EnvBase) -> tuple:
         raise ValueError(f"offline_data must be a non-empty flat TensorDict [N] of transitions, got "
                          f"{getattr(offline, 'batch_size', type(offline).__name__)}")
     fake = env.fake_tensordict()
+    collected = set(fake.keys(include_nested=True, leaves_only=True))
     rows = env.batch_dims
     keys = []
     for key in offline.keys(include_nested=True, leaves_only=True):
-        if key not in fake.keys(include_nested=True, leaves_only=True):
+        if key not in collected:
             continue
         mine, theirs = offline.get(key), fake.get(key)
         if mine.shape[1:] != theirs.shape[rows:] or mine.dtype != theirs.dtype:
