@@ -20,14 +20,14 @@ transfer_epsilon: ${per_transfer:${transfer},null,${oc.select:algo.eps_end,null}
 # uniform-random frames before the first update of a student that starts from the teacher (null:
 # algo.init_random_frames); conf/env_algo/dungeon_quest_continuous_td3.yaml sets 0 for the state-level transfers
 transfer_random_frames: null
-# Fine-tuning a DQN student that starts from the teacher (state-level transfers; null: algo.*).
+# Fine-tuning a DQN student that starts from the teacher's table (transfer=lifted; null: algo.*).
 # The planned start is the data's Bellman fixed point: its TD gradients are ~6e-5 RMS (~9e-3 for
 # a network that still has to learn), and Adam at algo.lr with ε 1e-8 turns them into full-size
 # steps that flip ties of one step's discount (docs/RESULTS.md, "Deep students keep their start")
-transfer_lr: ${per_transfer:${transfer},null,${for_algo:${algo.algo},dqn,5.0e-5}}
-transfer_adam_eps: ${per_transfer:${transfer},null,${for_algo:${algo.algo},dqn,1.0e-3}}
+transfer_lr: ${when:${transfer},lifted,${when:${algo.algo},dqn,5.0e-5}}
+transfer_adam_eps: ${when:${transfer},lifted,${when:${algo.algo},dqn,1.0e-3}}
 # ... and the share of each replay batch drawn from the offline dataset (RLPD's symmetric sampling)
-transfer_offline_ratio: ${per_transfer:${transfer},null,${for_algo:${algo.algo},dqn,0.5}}
+transfer_offline_ratio: ${when:${transfer},lifted,${when:${algo.algo},dqn,0.5}}
 student_reward: product   # product (the DFA product reward: reward.*) | env (the env's own reward, ω in the state; transfer=paper)
 distill_rho: 0.99         # transfer=paper: β = ρ^η, the teacher's weight decays with the student's visits of (ω, σ)
 distill_rho_per: sample   # transfer=paper: ρ decays β per sampled replay entry (the reference's) | visit (per env frame: ρ^(1/samples per frame) per sample)

@@ -159,6 +159,9 @@ def method_name(config: dict) -> str:
             variants.append("actor penalty on u²" if margin == 0 else f"actor penalty margin {margin:g}")
     if config["baseline"] in ("automaton", "crm") and config["dfa_source"] == "ground_truth":
         variants.append("true DFA")
+    # the offline dataset in a teacherless student's replay (RLPD's symmetric sampling at 0.5)
+    if not config["distill"] and config["algo"].get("offline_ratio", 0.0):
+        variants.append(f"RLPD, offline share {config['algo']['offline_ratio']:g}")
     # the bidirectional loop (runs made before loop existed were one-shot) and the offline
     # dataset's size where it is not that loop's default
     loop = config.get("loop", {}).get("mode", "once")
@@ -229,6 +232,18 @@ def method_name(config: dict) -> str:
         expected = None if transfer == "paper" else config["algo"].get("eps_end")
         if transfer != "advice" and epsilon != expected:
             variants.append(f"ε₀={config['algo'].get('eps_init', 1.0) if epsilon is None else epsilon}")
+        # how a student with a start from the teacher is fine-tuned, where it is not today's
+        # (runs before 2026-12-22: algo.lr, Adam's ε 1e-8 and its own replay only)
+        if today is not None and has_actor_start:
+            for key, field, default, label in (("transfer_lr", "lr", None, "lr"),
+                                               ("transfer_adam_eps", "adam_eps", 1e-8, "Adam ε"),
+                                               ("transfer_offline_ratio", "offline_ratio", 0.0, "offline share")):
+                def took(node) -> float | None:  # what the student took: the transfer_ setting, else algo's
+                    given = node.get(key)
+                    return node["algo"].get(field, default) if given is None else given
+
+                if took(config) is not None and took(config) != took(today):  # None: a run that kept no lr
+                    variants.append(f"{label} {took(config):g}")
     # the reward node (runs stored before it: the env node's coefficients, k = 1 before it existed)
     reward = {**OmegaConf.to_container(defaults.reward), **run_identity(config)["reward"]}
     if not reward["shaping"]:

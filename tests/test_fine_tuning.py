@@ -8,6 +8,7 @@ from train_helpers import compose
 
 from torchrl_automaton.pipeline import run
 from torchrl_automaton.pipeline.artifacts import read_csv
+from torchrl_automaton.pipeline.config import check
 
 # OfficeWorld's deterministic map: from the planned start the wall-bump action's Q is one step's
 # discount (~0.01) below the best move's in many cells, so a little drift flips the greedy path.
@@ -38,7 +39,7 @@ def test_the_same_start_fine_tuned_with_adams_default_epsilon_loses_it(tmp_path)
 
 @pytest.mark.parametrize("overrides, lr, ratio", [
     ((), 5e-5, 0.5),                              # a DQN student from the lifted teacher
-    (("transfer=advice",), 5e-5, 0.5),
+    (("transfer=advice",), None, None),           # advice gives the student no start to fine-tune
     (("transfer=paper",), None, None),            # the paper's Q_avg blend: its own loss
     (("algo=qlearning",), None, None),            # a table keeps its α
     (("algo=td3", "env=dungeon_quest_continuous"), None, None),  # not measured for actor-critics
@@ -46,3 +47,12 @@ def test_the_same_start_fine_tuned_with_adams_default_epsilon_loses_it(tmp_path)
 def test_the_fine_tuning_defaults_belong_to_dqn_students_of_state_level_transfers(overrides, lr, ratio):
     cfg = compose(*overrides)
     assert (cfg.transfer_lr, cfg.transfer_offline_ratio) == (lr, ratio)
+
+
+@pytest.mark.parametrize("given", ["transfer_lr=1e-4", "transfer_adam_eps=1e-4", "transfer_offline_ratio=0.25"])
+@pytest.mark.parametrize("overrides", [("distill=false",), ("transfer=advice",)])
+def test_fine_tuning_a_student_without_a_start_is_refused(given, overrides):
+    cfg = compose("env=officeworld", *overrides, given)
+    with pytest.raises(ValueError, match=f"{given.split('=')[0]} sets .* of a student that starts from the teacher"):
+        check(cfg, env_group="officeworld", overrides=[*overrides, given])
+    check(cfg, env_group="officeworld", overrides=list(overrides))  # the default's null passes

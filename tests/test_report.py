@@ -339,3 +339,21 @@ def test_report_names_the_runs_it_leaves_out_unfinished(tmp_path, capsys):
     with pytest.raises(SystemExit):  # nothing finished: the error names the unfinished run
         report.main([str(killed)])
     assert str(killed) in capsys.readouterr().err
+
+
+def test_method_names_say_how_a_dqn_start_was_fine_tuned_and_name_rlpd():
+    base = {"baseline": "automaton", "distill": True, "dfa_source": "learned", "teacher_method": "planning",
+            "reward": {"shaping": True, "shaping_scale": 0.9}, "transfer": "lifted", "transfer_epsilon": 0.3,
+            "env": {"name": "officeworld", "surrogate_source": "student_abstracted", "factor": 1},
+            "algo": {"algo": "dqn", "lr": 5e-4, "eps_end": 0.3, "init_random_frames": 2000, "adam_eps": 1e-8,
+                     "offline_ratio": 0.0},
+            "transfer_lr": 5e-5, "transfer_adam_eps": 1e-3, "transfer_offline_ratio": 0.5}
+    assert report.method_name(base) == "lifted (planned teacher)"  # today's fine-tuning
+    before = {**base, "transfer_lr": None, "transfer_adam_eps": None, "transfer_offline_ratio": None}
+    assert report.method_name(before) == "lifted (planned teacher, lr 0.0005, Adam ε 1e-08, offline share 0)"
+    # the offline half given through algo.offline_ratio is the same replay
+    assert report.method_name({**before, "transfer_lr": 5e-5, "transfer_adam_eps": 1e-3,
+                               "algo": {**base["algo"], "offline_ratio": 0.5}}) == "lifted (planned teacher)"
+    rlpd = {**base, "distill": False, "algo": {**base["algo"], "offline_ratio": 0.5}}
+    assert report.method_name(rlpd) == "no_distill (RLPD, offline share 0.5)"
+    assert report.method_name({**rlpd, "algo": base["algo"]}) == "no_distill"

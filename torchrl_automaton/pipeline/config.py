@@ -90,8 +90,8 @@ OmegaConf.register_new_resolver("loop_tag", lambda mode: "" if mode == "once" el
 OmegaConf.register_new_resolver(
     "per_transfer", lambda transfer, paper, state_level: paper if transfer == "paper" else state_level,
     replace=True)
-# `transfer_lr: ${for_algo:${algo.algo},dqn,5.0e-5}`: a value for one algorithm's students, null for the others.
-OmegaConf.register_new_resolver("for_algo", lambda algo, name, value: value if algo == name else None, replace=True)
+# `${when:${algo.algo},dqn,5.0e-5}`: the value where the first two agree, else null.
+OmegaConf.register_new_resolver("when", lambda chosen, name, value: value if chosen == name else None, replace=True)
 
 
 @dataclass
@@ -339,19 +339,13 @@ def check(cfg: Config, env_group: str | None = None, overrides: Sequence[str] = 
                              f"ignored: drop {key}")
     if cfg.distill:
         _check_state_abstraction(cfg, continuous)
-    if cfg.transfer_lr is not None and (isinstance(cfg.transfer_lr, bool) or not isinstance(cfg.transfer_lr, float)
-                                        or not math.isfinite(cfg.transfer_lr) or cfg.transfer_lr <= 0):
-        raise ValueError(f"transfer_lr must be null or a finite number > 0, got {cfg.transfer_lr!r}")
-    if cfg.transfer_offline_ratio is not None and (isinstance(cfg.transfer_offline_ratio, bool)
-                                                   or not isinstance(cfg.transfer_offline_ratio, float)
-                                                   or not 0.0 <= cfg.transfer_offline_ratio < 1.0):
-        raise ValueError(f"transfer_offline_ratio must be null or a number in [0, 1), got "
-                         f"{cfg.transfer_offline_ratio!r}")
-    if cfg.transfer_adam_eps is not None and (isinstance(cfg.transfer_adam_eps, bool)
-                                              or not isinstance(cfg.transfer_adam_eps, float)
-                                              or not math.isfinite(cfg.transfer_adam_eps)
-                                              or cfg.transfer_adam_eps <= 0):
-        raise ValueError(f"transfer_adam_eps must be null or a finite number > 0, got {cfg.transfer_adam_eps!r}")
+    for name, within, expected in (("transfer_lr", lambda v: v > 0, "a finite number > 0"),
+                                   ("transfer_adam_eps", lambda v: v > 0, "a finite number > 0"),
+                                   ("transfer_offline_ratio", lambda v: 0.0 <= v < 1.0, "a number in [0, 1)")):
+        value = cfg[name]
+        if value is not None and (isinstance(value, bool) or not isinstance(value, float)
+                                  or not math.isfinite(value) or not within(value)):
+            raise ValueError(f"{name} must be null or {expected}, got {value!r}")
     if cfg.transfer_adam_eps is not None and "adam_eps" not in {f.name for f in dataclasses.fields(student.config)}:
         raise ValueError(f"transfer_adam_eps sets a DQN student's Adam ε; algo={cfg.algo.algo!r} has no algo.adam_eps")
     if cfg.transfer_offline_ratio and not cfg.algo.replay:
@@ -371,11 +365,15 @@ def check(cfg: Config, env_group: str | None = None, overrides: Sequence[str] = 
                                                    not isinstance(cfg.transfer_random_frames, int) or
                                                    cfg.transfer_random_frames < 0):
         raise ValueError(f"transfer_random_frames must be null or an int >= 0, got {cfg.transfer_random_frames!r}")
-    if "transfer_random_frames" in override_keys(overrides) and cfg.transfer_random_frames is not None \
-            and not starts_from_teacher(cfg):
-        raise ValueError("transfer_random_frames sets the random frames of a student that starts from the teacher; "
+    # A fine-tuning setting the command line gives for a student without a start would be ignored.
+    fine_tuning = {"transfer_random_frames": "the random frames", "transfer_lr": "the learning rate",
+                   "transfer_adam_eps": "Adam's ε", "transfer_offline_ratio": "the offline share"}
+    given = [k for k in override_keys(overrides) if k in fine_tuning and cfg[k] is not None]
+    if given and not starts_from_teacher(cfg):
+        algo_key = {"transfer_random_frames": "init_random_frames"}.get(given[0], given[0].removeprefix("transfer_"))
+        raise ValueError(f"{given[0]} sets {fine_tuning[given[0]]} of a student that starts from the teacher; "
                          f"this run's does not (distill={cfg.distill}, transfer={cfg.transfer!r}): set "
-                         "algo.init_random_frames")
+                         f"algo.{algo_key}")
     if cfg.distill and cfg.transfer != "paper":
         paper_only = [k for k in override_keys(overrides) if k in ("distill_rho", "distill_rho_per", "distill_init")]
         if paper_only:
