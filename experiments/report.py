@@ -159,9 +159,20 @@ def method_name(config: dict) -> str:
             variants.append("actor penalty on u²" if margin == 0 else f"actor penalty margin {margin:g}")
     if config["baseline"] in ("automaton", "crm") and config["dfa_source"] == "ground_truth":
         variants.append("true DFA")
-    # the offline dataset in a teacherless student's replay (RLPD's symmetric sampling at 0.5)
-    if not config["distill"] and config["algo"].get("offline_ratio", 0.0):
-        variants.append(f"RLPD, offline share {config['algo']['offline_ratio']:g}")
+    # the offline dataset in a teacherless student's replay: RLPD's symmetric sampling, or DQfD's
+    # demonstrations with its large margin (and pre-training)
+    node = config["algo"]
+    if not config["distill"] and node.get("offline_ratio", 0.0):
+        if node.get("demo_margin", 0.0):
+            parts = [f"DQfD, margin {node['demo_margin']:g}", f"λ {node.get('demo_weight', 1.0):g}"]
+        else:
+            parts = ["RLPD"]
+        parts.append(f"offline share {node['offline_ratio']:g}")
+        if node.get("offline_episodes", "all") != "all":
+            parts.append(f"{node['offline_episodes']} episodes")
+        if node.get("pretrain_updates", 0):
+            parts.append(f"{node['pretrain_updates']:,} pre-training updates")
+        variants.append(", ".join(parts))
     # the bidirectional loop (runs made before loop existed were one-shot) and the offline
     # dataset's size where it is not that loop's default
     loop = config.get("loop", {}).get("mode", "once")

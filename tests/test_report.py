@@ -357,3 +357,7 @@ def test_method_names_say_how_a_dqn_start_was_fine_tuned_and_name_rlpd():
     rlpd = {**base, "distill": False, "algo": {**base["algo"], "offline_ratio": 0.5}}
     assert report.method_name(rlpd) == "no_distill (RLPD, offline share 0.5)"
     assert report.method_name({**rlpd, "algo": base["algo"]}) == "no_distill"
+    dqfd = {**rlpd, "algo": {**rlpd["algo"], "demo_margin": 0.8, "demo_weight": 1.0,
+                             "offline_episodes": "successful", "pretrain_updates": 5000}}
+    assert report.method_name(dqfd) == ("no_distill (DQfD, margin 0.8, λ 1, offline share 0.5, successful episodes, "
+                                        "5,000 pre-training updates)")

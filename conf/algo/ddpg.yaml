@@ -11,6 +11,8 @@ buffer_size: 200000
 batch_size: 256
 utd: 16
 offline_ratio: 0.0        # share of each replay batch drawn from the offline dataset (RLPD's symmetric sampling: 0.5)
+offline_episodes: all     # the dataset's episodes it draws from: all | successful (DQfD's demonstrations)
+pretrain_updates: 0       # gradient steps on offline batches alone before the first frame (DQfD's pre-training)
 lr: 1.0e-3
 gamma: 0.95                # 0.99 leaves the critic ~1% value differences per step to resolve (docs/training.md)
 hidden: [128, 128]

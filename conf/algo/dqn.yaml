@@ -14,8 +14,13 @@ buffer_size: 200000
 batch_size: 128
 utd: 4
 offline_ratio: 0.0        # share of each replay batch drawn from the offline dataset (RLPD's symmetric sampling: 0.5)
+offline_episodes: all     # the dataset's episodes it draws from: all | successful (DQfD's demonstrations)
+pretrain_updates: 0       # gradient steps on offline batches alone before the first frame (DQfD's pre-training)
+demo_margin: 0.0          # DQfD's large-margin loss on the offline rows: its margin l (0: off; DQfD's 0.8)
+demo_weight: 1.0          # ... and its weight λ
 lr: 5.0e-4
 adam_eps: 1.0e-8            # Adam's ε (torch's default)
+prior_steps: 20000        # Adam steps fitting the network to the teacher's lifted table (3,000 left Dungeon Quest, Building Bridge and Blind Craftsman at 0% before any update; docs/RESULTS.md)
 gamma: 0.99
 hidden: [128, 128]
 frames_per_batch: 64

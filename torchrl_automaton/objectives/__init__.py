@@ -8,7 +8,8 @@ critic from the teacher's lifted table (``fit_critic_prior``) and its actor gree
 critic (``fit_actor_prior``) or regressed onto the teacher's greedy moves
 (``clone_teacher_policy``), a DQN network from the same table (``fit_q_prior``). The lifted
 start puts the teacher's table through φ_s into a tabular student (``lift_teacher_table``).
-The planned teacher solves surrogate ⊗ DFA by ``value_iteration``. See ``docs/distillation.md``.
+The planned teacher solves surrogate ⊗ DFA by ``value_iteration``. ``LargeMarginDQNLoss``
+is DQfD's (Hester et al. 2018), for the offline-to-online baseline. See ``docs/distillation.md``.
 """
 
 from torchrl_automaton.objectives.automaton_q import AutomatonQ
@@ -17,6 +18,7 @@ from torchrl_automaton.objectives.critic_prior import (
     fit_actor_prior,
     fit_critic_prior,
     fit_q_prior,
+    q_prior_agreement,
     teacher_state_values,
 )
 from torchrl_automaton.objectives.distillation import (
@@ -26,6 +28,7 @@ from torchrl_automaton.objectives.distillation import (
     DistillationTD3Loss,
     init_table_from_automaton_q,
 )
+from torchrl_automaton.objectives.large_margin import LargeMarginDQNLoss
 from torchrl_automaton.objectives.lift import lift_teacher_table
 from torchrl_automaton.objectives.value_iteration import planned_experience, value_iteration
 
@@ -35,6 +38,7 @@ __all__ = [
     "DistillationDQNLoss",
     "DistillationEstimator",
     "DistillationTD3Loss",
+    "LargeMarginDQNLoss",
     "clone_teacher_policy",
     "fit_actor_prior",
     "fit_critic_prior",
@@ -42,6 +46,7 @@ __all__ = [
     "init_table_from_automaton_q",
     "lift_teacher_table",
     "planned_experience",
+    "q_prior_agreement",
     "teacher_state_values",
     "value_iteration",
 ]

@@ -28,7 +28,8 @@ from tensordict import TensorDict
 from torchrl.data import Bounded
 from torchrl.objectives import DDPGLoss, DQNLoss, TD3Loss
 
-__all__ = ["clone_teacher_policy", "fit_actor_prior", "fit_critic_prior", "fit_q_prior", "teacher_state_values"]
+__all__ = ["clone_teacher_policy", "fit_actor_prior", "fit_critic_prior", "fit_q_prior", "q_prior_agreement",
+           "teacher_state_values"]
 
 
 def teacher_state_values(table: torch.Tensor | torch.nn.Module) -> torch.Tensor:
@@ -549,3 +550,62 @@ def fit_q_prior(
     if target is not None:
         _copy_into(target, params)
     return float(error.detach())
+
+
+@torch.no_grad()
+def q_prior_agreement(
+    loss: DQNLoss,
+    observation: torch.Tensor,
+    abstract_state: torch.Tensor,
+    teacher_table: torch.Tensor,
+    *,
+    action_abstraction: Callable[[torch.Tensor], torch.Tensor] | None = None,
+    tolerance: float = 1e-6,
+    observation_key: str = "observation",
+    onehot_key: str = "automaton_onehot",
+    action_value_key: str = "action_value",
+) -> float:
+    """The share of (dataset state, ω) pairs where the Q-network's greedy action is one of the
+    lifted teacher's (within ``tolerance`` of its best): whether a fit such as
+    :func:`fit_q_prior`'s acts as the teacher does, which a small MSE does not say when the
+    teacher's action gaps are a step's discount apart. Arguments as :func:`fit_q_prior`'s.
+
+    Example:
+        >>> import torch
+        >>> from tensordict.nn import TensorDictModule, TensorDictSequential
+        >>> from torchrl.modules import QValueModule
+        >>> from torchrl.data import Categorical
+        >>> class Fixed(torch.nn.Module):          # action 0 everywhere
+        ...     def forward(self, observation, onehot):
+        ...         return torch.tensor([1.0, 0.0]).expand(*observation.shape[:-1], 2)
+        >>> value = TensorDictModule(Fixed(), ["observation", "automaton_onehot"], ["action_value"])
+        >>> loss = DQNLoss(TensorDictSequential(value, QValueModule(spec=Categorical(2))),
+        ...                action_space=Categorical(2), delay_value=False)
+        >>> table = torch.tensor([[[1.0, 0.0], [0.0, 1.0]]])      # ω=0 prefers action 0, ω=1 action 1
+        >>> q_prior_agreement(loss, torch.rand(4, 2), torch.zeros(4, dtype=torch.long), table)
+        0.5
+    """
+    _check_teacher_table(teacher_table)
+    _check_states(observation, abstract_state, teacher_table.shape[0])
+    states, first = _unique_rows(observation)
+    cells = abstract_state[first]
+    num_automaton_states = teacher_table.shape[1]
+    omega = torch.arange(num_automaton_states).repeat(states.shape[0])
+    rows = torch.arange(states.shape[0]).repeat_interleave(num_automaton_states)
+    batch = TensorDict({observation_key: states[rows], onehot_key: torch.eye(num_automaton_states)[omega]},
+                       [rows.shape[0]])
+    with loss.value_network_params.to_module(loss.value_network):
+        values = loss.value_network(batch).get(action_value_key)
+    actions = torch.arange(values.shape[-1])
+    columns = actions if action_abstraction is None else action_abstraction(actions)
+    lifted = teacher_table[cells[rows], omega][:, columns]
+    chosen = lifted.gather(-1, values.argmax(-1, keepdim=True)).squeeze(-1)
+    return float((chosen >= lifted.max(-1).values - tolerance).float().mean())
+
+
+def _unique_rows(observation: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """The distinct rows of ``observation`` and, for each, the index of a row holding it."""
+    states, inverse = torch.unique(observation, dim=0, return_inverse=True)
+    first = torch.full((states.shape[0],), observation.shape[0], dtype=torch.long)
+    first.scatter_reduce_(0, inverse, torch.arange(observation.shape[0]), reduce="amin")
+    return states, first

@@ -247,7 +247,7 @@ def student(cfg: Config, dfa: DFA | None, *, teacher: TeacherFile | None = None,
     if student_cfg.offline_ratio:
         if dataset is None:
             raise ValueError(f"an offline share of {student_cfg.offline_ratio} replays the offline dataset: pass it")
-        offline = offline_transitions(dataset, setup.env)
+        offline = offline_transitions(dataset, setup.env, student_cfg.offline_episodes)
     trained = train(setup.env, student_cfg, eval_env=eval_env, random_start_env=random_start_eval_env(cfg, setup),
                     offline_data=offline, agent=setup.agent, logger=logger,
                     description="student", checkpoint_path=checkpoint_path,
@@ -424,4 +424,5 @@ def _teacher_start(cfg: Config, spec, teacher: TeacherFile, surrogate: Surrogate
         cells = phi_s(positions)
     return TeacherStart(table=teacher.table, automaton_q=teacher.automaton_q, state_abstraction=phi_s,
                         action_abstraction=model.action_abstraction(), observation=observation, cells=cells,
-                        seed=cfg.seed, actor_start=cfg.algo.get("actor_start", "ascent"))
+                        seed=cfg.seed, actor_start=cfg.algo.get("actor_start", "ascent"),
+                        prior_steps=cfg.algo.get("prior_steps", TeacherStart.prior_steps))

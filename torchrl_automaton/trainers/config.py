@@ -78,6 +78,11 @@ class TrainConfig:
         offline_ratio: the share of every replay batch drawn from the offline dataset's
             transitions (``train(offline_data=...)``; RLPD's symmetric sampling is 0.5), the rest
             from the agent's own replay; 0: its own only. Needs ``replay``.
+        offline_episodes: which of the dataset's episodes make the offline data (read by the
+            pipeline's student stage): ``"all"`` (RLPD's) or ``"successful"`` (DQfD's
+            demonstrations: the episodes that reached the goal).
+        pretrain_updates: gradient steps on batches of the offline data alone before the first
+            frame is collected (DQfD's pre-training phase; 0: none). Needs ``offline_ratio > 0``.
         lr: learning rate (for ``qlearning`` the tabular α).
         gamma: discount (also the ProductReward's shaping γ in :func:`make_agent_env`).
         target_update: ``"hard"`` (every ``hard_update_period`` gradient steps), ``"soft"``
@@ -109,6 +114,8 @@ class TrainConfig:
     batch_size: int = 64
     utd: int = 1
     offline_ratio: float = 0.0
+    offline_episodes: str = "all"
+    pretrain_updates: int = 0
     lr: float = 1e-3
     gamma: float = 0.99
     target_update: str = "hard"
@@ -134,13 +141,19 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.baseline must be one of {BASELINES}, got {self.baseline!r}")
         if self.target_update not in ("hard", "soft", "none"):
             raise ValueError(f"TrainConfig.target_update must be 'hard', 'soft' or 'none', got {self.target_update!r}")
-        check_fields(self, ints=("init_random_frames", "eval_every"),
+        check_fields(self, ints=("init_random_frames", "eval_every", "pretrain_updates"),
                      positive_ints=("total_frames", "frames_per_batch", "num_envs", "buffer_size", "batch_size", "utd",
                                     "hard_update_period", "eval_episodes"),
                      reals=("lr",), unit=("gamma", "tau", "offline_ratio"))
         if self.offline_ratio and not (self.replay and self.offline_ratio < 1):
             raise ValueError(f"TrainConfig.offline_ratio={self.offline_ratio} draws that share of each replay batch "
                              "from the offline data: it needs replay=true and a ratio below 1 (the agent's own share)")
+        if self.offline_episodes not in ("all", "successful"):
+            raise ValueError(f"TrainConfig.offline_episodes must be 'all' or 'successful', got {self.offline_episodes!r}")
+        for name, default in (("offline_episodes", "all"), ("pretrain_updates", 0)):
+            if getattr(self, name) != default and not self.offline_ratio:
+                raise ValueError(f"TrainConfig.{name}={getattr(self, name)!r} is about the offline data, which "
+                                 "offline_ratio=0 does not replay: set offline_ratio > 0")
         for name in ("num_envs", "eval_episodes"):
             if getattr(self, name) > MAX_ENV_ROWS:
                 raise ValueError(f"{type(self).__name__}.{name} must be at most MAX_ENV_ROWS={MAX_ENV_ROWS:,} (the "

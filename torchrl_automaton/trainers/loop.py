@@ -31,7 +31,7 @@ from torchrl_automaton.trainers.baselines import (
 from torchrl_automaton.trainers.builders import Agent, build_agent
 from torchrl_automaton.trainers.checkpoint import CheckpointLog, load_checkpoint, restore_checkpoint, save_checkpoint
 from torchrl_automaton.trainers.config import TrainConfig
-from torchrl_automaton.trainers.offline_replay import check_offline_transitions
+from torchrl_automaton.trainers.offline_replay import OFFLINE_FLAG, check_offline_transitions
 
 __all__ = ["EVAL_METRICS", "TrainResult", "evaluate", "evaluate_blocks", "train"]
 
@@ -264,7 +264,10 @@ def train(
         offline_data: a flat TensorDict ``[N]`` of transitions in ``env``'s format
             (:func:`~torchrl_automaton.trainers.offline_transitions`): each replay batch draws
             ``round(cfg.offline_ratio · batch_size)`` of its rows from it (required exactly when
-            ``cfg.offline_ratio > 0``).
+            ``cfg.offline_ratio > 0``), flagged ``"offline"`` (bool per row: what
+            :class:`~torchrl_automaton.objectives.LargeMarginDQNLoss` reads as demonstrations).
+            A fresh run first makes ``cfg.pretrain_updates`` gradient steps on whole batches of
+            it (DQfD's pre-training); the first evaluation comes after them.
 
     Evaluation happens before training, every ``cfg.eval_every`` frames and at the end.
     With the same seed (and a fresh env from the factory or an identically seeded env), the
@@ -352,12 +355,25 @@ def train(
             "frames": result.frames, "grad_steps": result.grad_steps, "metrics": result.metrics,
             "last_eval": last_eval}, checkpoint_identity, checkpoint_log)
 
+    if counters is None and cfg.pretrain_updates:
+        _pretrain(agent, offline, cfg, result)
     _learn(env, eval_env, cfg, agent, [result], automaton, crm_rewards, copies, buffer=buffer, loggers=[logger],
            eval_reward_key=eval_reward_key, description=description,
            last_eval=counters["last_eval"] if counters is not None else None,
            save=save if checkpoint_path is not None else None, checkpoint_every=checkpoint_every,
            on_batch=on_batch, evaluations=evaluations, random_start_env=random_start_env, offline=offline)
     return result
+
+
+def _pretrain(agent: Agent, offline, cfg: TrainConfig, result: TrainResult) -> None:
+    """DQfD's pre-training: ``cfg.pretrain_updates`` gradient steps on the offline data alone."""
+    buffer, keys = offline
+    flag = torch.ones(cfg.batch_size, dtype=torch.bool)
+    for _ in range(cfg.pretrain_updates):
+        batch = buffer.sample(cfg.batch_size).select(*keys)
+        batch.set(OFFLINE_FLAG, flag)
+        agent.update(batch, result.grad_steps)
+        result.grad_steps += 1
 
 
 def _offline_buffer(offline_data: TensorDictBase | None, env: EnvBase, cfg: TrainConfig):
@@ -411,6 +427,9 @@ def _learn(env: EnvBase, eval_env: EnvBase, cfg: TrainConfig, agent: Agent, resu
     resumed = last_eval is not None
     last_eval = last_eval or 0
     last_checkpoint = first.frames
+    if offline is not None:
+        own_rows = cfg.batch_size - offline[0].batch_size
+        flag = torch.arange(cfg.batch_size) >= own_rows  # the offline rows come last in each batch
     bar = None
     loss_ema = float("nan")
 
@@ -464,9 +483,12 @@ def _learn(env: EnvBase, eval_env: EnvBase, cfg: TrainConfig, agent: Agent, resu
             if cfg.replay:
                 if learning and len(buffer) >= buffer.batch_size:
                     for _ in range(cfg.utd):
-                        sample = (buffer.sample() if offline is None else
-                                  torch.cat([buffer.sample().select(*offline[1]),
-                                             offline[0].sample().select(*offline[1])]))
+                        if offline is None:
+                            sample = buffer.sample()
+                        else:
+                            sample = torch.cat([buffer.sample().select(*offline[1]),
+                                                offline[0].sample().select(*offline[1])])
+                            sample.set(OFFLINE_FLAG, flag)
                         losses.append(agent.update(sample, first.grad_steps))
                         first.grad_steps += 1
             elif learning:

@@ -28,7 +28,11 @@ from torchrl_automaton.automata import EpisodeEnd
 from torchrl_automaton.data import OfflineDataset
 from torchrl_automaton.trainers.baselines import find_automaton_transform, reward_transforms_after
 
-__all__ = ["check_offline_transitions", "offline_transitions"]
+__all__ = ["OFFLINE_FLAG", "check_offline_transitions", "offline_transitions"]
+
+#: the bool entry that marks a replay batch's rows drawn from the offline data (the default
+#: demonstration key of :class:`~torchrl_automaton.objectives.LargeMarginDQNLoss`)
+OFFLINE_FLAG = "offline"
 
 
 def _observe(env: EnvBase):
@@ -40,8 +44,9 @@ def _observe(env: EnvBase):
 
 
 @torch.no_grad()
-def offline_transitions(dataset: OfflineDataset, env: EnvBase) -> TensorDictBase:
-    """Every step of ``dataset`` as a flat ``[num_steps]`` TensorDict of ``env``'s transitions.
+def offline_transitions(dataset: OfflineDataset, env: EnvBase, episodes: str = "all") -> TensorDictBase:
+    """Every step of ``dataset`` as a flat ``[num_steps]`` TensorDict of ``env``'s transitions
+    (``episodes="successful"``: of its episodes that reached the goal only, DQfD's demonstrations).
 
     ``env`` is the agent's env (env ⊗ DFA with its product reward, as
     :func:`~torchrl_automaton.trainers.make_agent_env` builds it), whose base env observes
@@ -74,17 +79,24 @@ def offline_transitions(dataset: OfflineDataset, env: EnvBase) -> TensorDictBase
     if observe is None:
         raise ValueError("offline transitions observe the dataset's positions through the env's observation table "
                          "(env.dynamics.observe: the built-in domains); this env has none")
+    if episodes not in ("all", "successful"):
+        raise ValueError(f"episodes must be 'all' or 'successful', got {episodes!r}")
     dataset.check_env(env)
-    steps, episodes = dataset.steps, dataset.episodes
-    lengths, starts = episodes["length"].long(), episodes["start"].long()
+    steps, chosen = dataset.steps, dataset.episodes
+    if episodes == "successful":
+        chosen = chosen[chosen["end"].long() == int(EpisodeEnd.SUCCESS)]
+        if not chosen.shape[0]:  # (a TensorDict's numel() is 1 at batch [0])
+            raise ValueError(f"episodes='successful': none of the dataset's {dataset.num_episodes} episodes reached "
+                             "the goal")
+    lengths, starts = chosen["length"].long(), chosen["start"].long()
     horizon = int(lengths.max())
     # [E, T] trajectories, padded past each episode's end with its last step (dropped below).
     offsets = torch.arange(horizon)
     valid = offsets < lengths[:, None]
     index = starts[:, None] + torch.minimum(offsets, lengths[:, None] - 1)
     last = offsets == (lengths[:, None] - 1)
-    ended = (episodes["end"].long() != int(EpisodeEnd.TIMEOUT))[:, None] & last
-    success = (episodes["end"].long() == int(EpisodeEnd.SUCCESS))[:, None] & last
+    ended = (chosen["end"].long() != int(EpisodeEnd.TIMEOUT))[:, None] & last
+    success = (chosen["end"].long() == int(EpisodeEnd.SUCCESS))[:, None] & last
 
     action = steps["action"]
     spec = env.full_action_spec[env.action_key]
@@ -114,7 +126,7 @@ def offline_transitions(dataset: OfflineDataset, env: EnvBase) -> TensorDictBase
 def check_offline_transitions(offline: TensorDictBase, env: EnvBase) -> tuple:
     """The keys ``offline`` shares with ``env``'s collected transitions, after checking that each
     has their shape and dtype; ``ValueError`` naming the first that does not."""
-    if not isinstance(offline, TensorDictBase) or offline.batch_dims != 1 or not offline.numel():
+    if not isinstance(offline, TensorDictBase) or offline.batch_dims != 1 or not offline.shape[0]:
         raise ValueError(f"offline_data must be a non-empty flat TensorDict [N] of transitions, got "
                          f"{getattr(offline, 'batch_size', type(offline).__name__)}")
     fake = env.fake_tensordict()

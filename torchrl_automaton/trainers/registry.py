@@ -35,7 +35,8 @@ class TeacherStart:
     ``Q_T[ŝ, ω, a]`` and its ``AutomatonQ``, the surrogate's abstractions φ_s (and φ_a), and, for
     a network student, the dataset's student states as the env observes them
     (``observation``) with their abstract states (``cells``); ``actor_start``: how an
-    actor-critic student's actor begins (``ActorCriticConfig.actor_start``)."""
+    actor-critic student's actor begins (``ActorCriticConfig.actor_start``); ``prior_steps``: the
+    steps fitting a DQN network to the table (``DQNConfig.prior_steps``)."""
 
     table: Any
     automaton_q: Any
@@ -45,6 +46,7 @@ class TeacherStart:
     cells: Any = None
     seed: int = 0
     actor_start: str = "ascent"
+    prior_steps: int = 20_000
 
 
 @dataclass(frozen=True)
