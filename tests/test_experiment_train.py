@@ -256,7 +256,7 @@ def test_td3_student_starts_from_the_teachers_critic_prior(tmp_path, transfer):
 
 
 TINY_DQN = ("algo=dqn", "dataset.episodes=1500", "surrogate.episodes=300", "env.teacher_frames=2048",
-            "env.frames.dqn=1024", "algo.init_random_frames=512", "progress=false")
+            "env.frames.dqn=1024", "algo.init_random_frames=512", "algo.prior_steps=1000", "progress=false")
 
 
 def test_dqn_student_starts_from_the_lifted_table_only_when_asked(tmp_path):

@@ -12,8 +12,10 @@ from torchrl_automaton.pipeline.config import check
 
 # OfficeWorld's deterministic map: from the planned start the wall-bump action's Q is one step's
 # discount (~0.01) below the best move's in many cells, so a little drift flips the greedy path.
-# Seed 0 fine-tuned at Adam's ε 1e-8 drops to 0% at its first updates (2,048 frames).
-NEAR_TIES = ("env=officeworld", "algo=dqn", "dataset.batch_size=1000", "env.frames.dqn=6144",
+# Seed 0 fine-tuned at Adam's ε 1e-8 drops to 0% at its first updates (2,048 frames), from a
+# start fitted in 3,000 steps (the default before algo.prior_steps=20,000; greedy as the teacher on
+# every dataset state, MSE 1.4e-5). From the default's closer fit (MSE 2.6e-7) ε 1e-8 held too.
+NEAR_TIES = ("env=officeworld", "algo=dqn", "dataset.batch_size=1000", "env.frames.dqn=6144", "algo.prior_steps=3000",
              "algo.eval_every=1024", "env.eval_random_starts=0", "progress=false", "logger=none", "seed=0")
 
 

@@ -21,7 +21,7 @@ from torchrl_automaton.trainers.offline_replay import check_offline_transitions
 # A DQN OfficeWorld run small enough for seconds.
 SMALL_DQN = ("env=officeworld", "algo=dqn", "dataset.episodes=200", "dataset.batch_size=200",
              "env.teacher_frames=1024", "env.frames.dqn=1024", "algo.eval_every=512", "algo.init_random_frames=0",
-             "algo.batch_size=32", "progress=false", "logger=none")
+             "algo.batch_size=32", "algo.prior_steps=1000", "progress=false", "logger=none")
 
 
 @pytest.fixture(scope="module")

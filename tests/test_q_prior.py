@@ -88,3 +88,43 @@ def test_bad_inputs_are_refused():
     tabular, _ = dqn_agent(target_update="none", algo="qlearning")
     with pytest.raises(ValueError, match="init_table_from_automaton_q"):
         fit_q_prior(tabular.loss, observation, cells, table)
+
+
+class _TableNet(torch.nn.Module):
+    """Q(s, ω) = table[s, ω] for a one-hot observation s: a network that is exactly a table."""
+
+    def __init__(self, table: torch.Tensor) -> None:
+        super().__init__()
+        self.table = torch.nn.Parameter(table.clone())
+
+    def forward(self, observation, onehot):
+        return torch.einsum("ns,nq,sqa->na", observation, onehot, self.table)
+
+
+def _table_loss(table):
+    from tensordict.nn import TensorDictModule, TensorDictSequential
+    from torchrl.data import Categorical
+    from torchrl.modules import QValueModule
+    from torchrl.objectives import DQNLoss
+
+    value = TensorDictModule(_TableNet(table), ["observation", "automaton_onehot"], ["action_value"])
+    spec = Categorical(table.shape[-1])
+    return DQNLoss(TensorDictSequential(value, QValueModule(spec=spec)), action_space=spec, delay_value=False)
+
+
+def test_greedy_agreement_counts_the_state_automaton_pairs_where_the_network_acts_as_the_teacher():
+    from torchrl_automaton.objectives import q_prior_agreement
+
+    table = torch.rand(6, 2, 3, generator=torch.Generator().manual_seed(0))
+    table[4, 1] = torch.tensor([0.5, 0.5, 0.1])  # a tie: either best action agrees
+    # every state observed, some several times (the dataset's rows repeat states)
+    states = torch.tensor([0, 1, 2, 3, 4, 5, 5, 5, 2])
+    observation = torch.eye(6)[states]
+    assert q_prior_agreement(_table_loss(table), observation, states, table) == 1.0
+    student = table.clone()
+    student[2, 0] = -student[2, 0]  # its greedy action flips in one of the 12 (state, ω) pairs
+    assert student[2, 0].argmax() != table[2, 0].argmax()
+    assert q_prior_agreement(_table_loss(student), observation, states, table) == pytest.approx(11 / 12)
+    student = table.clone()
+    student[4, 1] = torch.tensor([0.4, 0.6, 0.1])  # picks the other of the tied pair: still the teacher's
+    assert q_prior_agreement(_table_loss(student), observation, states, table) == 1.0
