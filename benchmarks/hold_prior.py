@@ -26,8 +26,11 @@ and half of each replay batch from the offline dataset, ``transfer_offline_ratio
 replay only — the default before issue 34); ``no_adam_eps`` (the default at ε 1e-8);
 ``transfer_lr`` (the lower lr alone); ``rlpd_start`` (the offline half alone); the
 offline-to-online baseline ``rlpd`` (no teacher: RLPD's symmetric sampling of the same dataset
-from scratch, ``distill=false algo.offline_ratio=0.5``, Ball et al. 2023); ``scratch`` (no
-teacher, no offline replay: the automaton student alone).
+from scratch, ``distill=false algo.offline_ratio=0.5``, Ball et al. 2023); the offline-to-online
+baseline ``dqfd`` (Hester et al. 2018: the dataset's successful episodes as demonstrations, half
+of each batch, with the large-margin loss at margin 0.8, after 10,000 pre-training updates on
+them alone; 1-step TD, no prioritized replay); ``scratch`` (no teacher, no offline replay: the
+automaton student alone).
 """
 
 from __future__ import annotations
@@ -55,6 +58,8 @@ METHODS = {
     "transfer_lr": ["transfer_offline_ratio=null", "transfer_adam_eps=null"],
     "rlpd_start": ["transfer_lr=null", "transfer_adam_eps=null"],
     "rlpd": ["distill=false", "algo.offline_ratio=0.5"],
+    "dqfd": ["distill=false", "algo.offline_ratio=0.5", "algo.offline_episodes=successful", "algo.demo_margin=0.8",
+             "algo.pretrain_updates=10000"],
     "scratch": ["distill=false"],
 }
 COMMON = ["progress=false", "logger=none", "skip_done=true"]
