@@ -149,7 +149,8 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.offline_ratio={self.offline_ratio} draws that share of each replay batch "
                              "from the offline data: it needs replay=true and a ratio below 1 (the agent's own share)")
         if self.offline_episodes not in ("all", "successful"):
-            raise ValueError(f"TrainConfig.offline_episodes must be 'all' or 'successful', got {self.offline_episodes!r}")
+            raise ValueError(f"TrainConfig.offline_episodes must be 'all' or 'successful', got "
+                             f"{self.offline_episodes!r}")
         for name, default in (("offline_episodes", "all"), ("pretrain_updates", 0)):
             if getattr(self, name) != default and not self.offline_ratio:
                 raise ValueError(f"TrainConfig.{name}={getattr(self, name)!r} is about the offline data, which "
