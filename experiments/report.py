@@ -229,6 +229,11 @@ def method_name(config: dict) -> str:
             actor_start = config["algo"].get("actor_start", "ascent")
             if actor_start != today.algo.actor_start:
                 variants.append({"ascent": "actor greedy on the critic", "clone": "actor cloned"}[actor_start])
+        # a DQN network's prior fit where it is not today's (runs before 2026-12-22: 3,000 steps)
+        if today is not None and algo == "dqn" and has_actor_start and lifted:
+            steps = config["algo"].get("prior_steps", 3000)
+            if steps != today.algo.prior_steps:
+                variants.append(f"prior fit {steps:,} steps")
         # a student with a start from the teacher: its uniform-random frames where they are not
         # today's (runs before 2026-12-21: algo.init_random_frames)
         def random_frames(node) -> int:  # what the student took: transfer_random_frames, else algo's

@@ -214,6 +214,19 @@ def test_a_teacherless_td3_run_made_before_the_actor_start_is_the_same_run():
         # with a teacher, the old start (5×5, actor greedy on the critic, random frames) is another run
         assert same_run(run_identity(stored), run_identity(current), defaults) is (not distill)
 
+
+def test_a_dqn_run_made_before_prior_steps_fitted_in_3000_and_is_another_run_with_a_teacher():
+    defaults = run_identity(json.loads(json.dumps(schema_defaults(compose("algo=dqn")))))
+    for distill in (False, True):
+        current = OmegaConf.to_container(compose("env=officeworld", "algo=dqn", f"distill={distill}"), resolve=True)
+        assert current["algo"]["prior_steps"] == 20000
+        stored = {**current, "algo": {k: v for k, v in current["algo"].items() if k != "prior_steps"}}
+        # a teacherless run fits no prior: the same run; with a teacher its 3,000-step start is not today's
+        assert same_run(run_identity(stored), run_identity(current), defaults) is (not distill)
+        at_3000 = {**current, "algo": {**current["algo"], "prior_steps": 3000}}
+        assert same_run(run_identity(stored), run_identity(at_3000), defaults)
+
+
 def test_baselines_skip_the_stages_they_do_not_need(tmp_path):
     run(*TINY, "baseline=qas", "distill=false", f"hydra.run.dir={tmp_path / 'qas'}")
     assert set(json.loads((tmp_path / "qas" / "timings.json").read_text())) == {"student"}

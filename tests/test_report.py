@@ -348,6 +348,8 @@ def test_method_names_say_how_a_dqn_start_was_fine_tuned_and_name_rlpd():
             "algo": {"algo": "dqn", "lr": 5e-4, "eps_end": 0.3, "init_random_frames": 2000, "adam_eps": 1e-8,
                      "offline_ratio": 0.0},
             "transfer_lr": 5e-5, "transfer_adam_eps": 1e-3, "transfer_offline_ratio": 0.5}
+    assert report.method_name(base) == "lifted (planned teacher, prior fit 3,000 steps)"  # before prior_steps
+    base["algo"]["prior_steps"] = 20000
     assert report.method_name(base) == "lifted (planned teacher)"  # today's fine-tuning
     before = {**base, "transfer_lr": None, "transfer_adam_eps": None, "transfer_offline_ratio": None}
     assert report.method_name(before) == "lifted (planned teacher, lr 0.0005, Adam ε 1e-08, offline share 0)"

@@ -627,10 +627,11 @@ def run_identity(config: Any) -> Any:
     run's own is already resolved into ``algo.total_frames``; another algo's budget changes
     nothing here (a DQN budget raised once made a sweep redo finished tabular runs). Without
     distillation there is no surrogate and no teacher, so their settings (φ_s included) and the
-    transfer's change nothing either (nor ``algo.actor_start``); nor does an unset
+    transfer's change nothing either (nor ``algo.actor_start`` or ``algo.prior_steps``); nor does an unset
     ``env.factory`` (a built-in domain), nor, in the ``algo`` and ``teacher`` nodes, a field of
     another algorithm. A config stored before the
-    ``reward`` node existed has its coefficients moved there from ``env``."""
+    ``reward`` node existed has its coefficients moved there from ``env``; a DQN config stored
+    before ``algo.prior_steps`` fitted its prior in 3,000 steps."""
     if not isinstance(config, dict) or not isinstance(config.get("env"), dict):
         return config
     if "reward" not in config:  # stored before the reward node: its coefficients sat in env
@@ -656,14 +657,20 @@ def run_identity(config: Any) -> Any:
         if isinstance(identity.get(node), dict) and identity[node].get("algo") in registered_algorithms():
             own = {f.name for f in dataclasses.fields(algorithm(identity[node]["algo"]).config)}
             identity[node] = {k: v for k, v in identity[node].items() if k in own}
-    if teacherless and isinstance(identity.get("algo"), dict):  # no teacher to start the actor from
-        identity["algo"] = {k: v for k, v in identity["algo"].items() if k != "actor_start"}
+    if teacherless and isinstance(identity.get("algo"), dict):  # no teacher to start the actor or the network from
+        identity["algo"] = {k: v for k, v in identity["algo"].items() if k not in ("actor_start", "prior_steps")}
+    elif isinstance(identity.get("algo"), dict) and identity["algo"].get("algo") == "dqn":
+        # stored before algo.prior_steps: the network's prior was fitted in 3,000 steps
+        identity["algo"] = {"prior_steps": PRIOR_STEPS_BEFORE, **identity["algo"]}
     if config.get("teacher_method") == "planning" and isinstance(identity.get("teacher"), dict):
         # A planned teacher reads γ, its ε and frames of experience and its evaluation, not the
         # Q-learning teacher's training schedule (its update batch changed 1 → 64 on 2026-12-20).
         identity["teacher"] = {k: v for k, v in identity["teacher"].items() if k not in PLANNING_UNREAD}
     return identity
 
+
+#: a DQN student's prior-fit steps before ``algo.prior_steps`` existed (2026-12-22)
+PRIOR_STEPS_BEFORE = 3000
 
 #: the teacher fields value iteration and its rolled-out experience never read (stages.teacher)
 PLANNING_UNREAD = ("batch_size", "lr", "eps_init", "eps_frames", "eval_every", "frames_per_batch", "replay",
