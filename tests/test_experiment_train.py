@@ -276,7 +276,7 @@ def test_dqn_student_starts_from_the_lifted_table_only_when_asked(tmp_path):
     run("env=dungeon_quest", *TINY_DQN, f"hydra.run.dir={tmp_path / 'dq'}")
     summary = json.loads((tmp_path / "dq" / "summary.json").read_text())
     assert summary["q_prior"]["states"] == summary["dataset"]["steps"]
-    assert 0.0 <= summary["q_prior"]["mse"] < 0.05
+    assert 0.0 <= summary["q_prior"]["mse"] < 0.05 and 0.0 <= summary["q_prior"]["greedy_agreement"] <= 1.0
     run("env=dungeon_quest", *TINY_DQN, "transfer=paper", "distill_init=false",
         f"hydra.run.dir={tmp_path / 'dq_noinit'}")
     assert "q_prior" not in json.loads((tmp_path / "dq_noinit" / "summary.json").read_text())
