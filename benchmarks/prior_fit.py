@@ -61,7 +61,8 @@ def main(argv: list[str] | None = None) -> None:
                                                          args.out / env / f"dqn_{steps}")
         results[env] = rows
         for name, r in rows.items():
-            mse = "—" if r["mse"] is None else f"{r['mse']:.1e}"
+            # summary.json rounds the MSE to 6 decimals
+            mse = "—" if r["mse"] is None else f"{r['mse']:.1e}" if r["mse"] else "< 5e-7"
             agreement = "—" if r["agreement"] is None else f"{r['agreement']:.1%}"
             lines.append(f"| {env} | {name} | {mse} | {agreement} | {r['success']:.0%} | {r['random_starts']:.0%} |")
         print("\n".join(lines[-len(rows):]), flush=True)
