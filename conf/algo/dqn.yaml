@@ -20,7 +20,7 @@ demo_margin: 0.0          # DQfD's large-margin loss on the offline rows: its ma
 demo_weight: 1.0          # ... and its weight λ
 lr: 5.0e-4
 adam_eps: 1.0e-8            # Adam's ε (torch's default)
-prior_steps: 20000        # Adam steps fitting the network to the teacher's lifted table (3,000 left Dungeon Quest, Building Bridge and Blind Craftsman at 0% before any update; docs/RESULTS.md)
+prior_steps: 20000        # Adam steps fitting the network to the teacher's lifted table (3,000 left Dungeon Quest and Building Bridge at 0% before any update; docs/RESULTS.md)
 gamma: 0.99
 hidden: [128, 128]
 frames_per_batch: 64
