@@ -519,24 +519,7 @@ def fit_q_prior(
     except RuntimeError as err:  # most likely a one-hot width the network was not built for
         raise ValueError(f"the Q-network refused observation {list(observation.shape[1:])} ⊕ one-hot of width "
                          f"{num_automaton_states} (teacher_table's automaton states): {err}") from err
-    num_teacher_actions = teacher_table.shape[2]
-    actions = torch.arange(num_actions)
-    if action_abstraction is None:
-        if num_actions != num_teacher_actions:
-            raise ValueError(f"the student has {num_actions} actions and teacher_table {num_teacher_actions}: pass "
-                             "action_abstraction (student action indices → teacher action indices)")
-        columns = actions
-    else:
-        try:
-            columns = action_abstraction(actions)
-        except ValueError as err:
-            raise ValueError(f"action_abstraction refused the student's action indices 0..{num_actions - 1}: "
-                             f"{err}") from err
-    if not _is_index(columns, (num_actions,), num_teacher_actions):
-        raise ValueError(f"the student's {num_actions} actions must map to teacher actions in "
-                         f"[0, {num_teacher_actions}), got "
-                         f"{columns.tolist() if isinstance(columns, torch.Tensor) else type(columns).__name__}")
-    lifted = teacher_table[:, :, columns]  # [S, Q, A]
+    lifted = teacher_table[:, :, _teacher_columns(num_actions, teacher_table.shape[2], action_abstraction)]  # [S, Q, A]
 
     optimizer = torch.optim.Adam(list(params.values(True, True)), lr=lr)
     for rows, omega, batch, _ in _state_batches(observation, abstract_state, num_automaton_states, batch_size, steps,
@@ -596,11 +579,31 @@ def q_prior_agreement(
                        [rows.shape[0]])
     with loss.value_network_params.to_module(loss.value_network):
         values = loss.value_network(batch).get(action_value_key)
-    actions = torch.arange(values.shape[-1])
-    columns = actions if action_abstraction is None else action_abstraction(actions)
-    lifted = teacher_table[cells[rows], omega][:, columns]
+    lifted = teacher_table[cells[rows], omega][:, _teacher_columns(values.shape[-1], teacher_table.shape[2],
+                                                                    action_abstraction)]
     chosen = lifted.gather(-1, values.argmax(-1, keepdim=True)).squeeze(-1)
     return float((chosen >= lifted.max(-1).values - tolerance).float().mean())
+
+
+def _teacher_columns(num_actions: int, num_teacher_actions: int,
+                     action_abstraction: Callable[[torch.Tensor], torch.Tensor] | None) -> torch.Tensor:
+    """The teacher action of each of the student's ``num_actions`` (φ_a, checked), long ``[A]``."""
+    actions = torch.arange(num_actions)
+    if action_abstraction is None:
+        if num_actions != num_teacher_actions:
+            raise ValueError(f"the student has {num_actions} actions and teacher_table {num_teacher_actions}: pass "
+                             "action_abstraction (student action indices → teacher action indices)")
+        return actions
+    try:
+        columns = action_abstraction(actions)
+    except ValueError as err:
+        raise ValueError(f"action_abstraction refused the student's action indices 0..{num_actions - 1}: "
+                         f"{err}") from err
+    if not _is_index(columns, (num_actions,), num_teacher_actions):
+        raise ValueError(f"the student's {num_actions} actions must map to teacher actions in "
+                         f"[0, {num_teacher_actions}), got "
+                         f"{columns.tolist() if isinstance(columns, torch.Tensor) else type(columns).__name__}")
+    return columns
 
 
 def _unique_rows(observation: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

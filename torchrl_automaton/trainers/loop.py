@@ -427,9 +427,8 @@ def _learn(env: EnvBase, eval_env: EnvBase, cfg: TrainConfig, agent: Agent, resu
     resumed = last_eval is not None
     last_eval = last_eval or 0
     last_checkpoint = first.frames
-    if offline is not None:
-        own_rows = cfg.batch_size - offline[0].batch_size
-        flag = torch.arange(cfg.batch_size) >= own_rows  # the offline rows come last in each batch
+    if offline is not None:  # the offline rows come last in each batch, after the buffer's own
+        flag = torch.arange(cfg.batch_size) >= buffer.batch_size
     bar = None
     loss_ema = float("nan")
 
