@@ -43,8 +43,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from rpni import aalpy_prefix_data, run_aalpy  # noqa: E402  (benchmarks/rpni.py drives AALpy)
 
 DOMAINS = ("dungeon_quest", "blind_craftsman", "officeworld", "building_bridge")
-EPISODES = (25, 50, 100, 250, 500, 1000, 2000)
-LEARNERS = ("rpni", "edsm", "aalpy_rpni")
+EPISODES = (25, 50, 100, 200, 250, 500, 1000, 2000)
+LEARNERS = ("rpni", "edsm", "sat", "aalpy_rpni")
 #: a learner identifies a domain at the fewest episodes from which on this share of seeds does
 TARGET_RATE = 0.9
 CONF = Path(__file__).resolve().parents[1] / "conf"
@@ -145,7 +145,7 @@ def table(curves: dict, bound: dict, episodes: tuple[int, ...], seeds: int) -> s
     return "\n".join(lines) + "\n"
 
 
-STYLES = {"rpni": ("o", "-"), "edsm": ("s", "--"), "aalpy_rpni": ("^", ":")}
+STYLES = {"rpni": ("o", "-"), "edsm": ("s", "--"), "sat": ("D", "-"), "aalpy_rpni": ("^", ":")}
 
 
 def figure(curves: dict, bound: dict, path: Path) -> None:

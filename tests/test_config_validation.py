@@ -42,7 +42,7 @@ from torchrl_automaton.transforms import ProductReward
     (("dataset.epsilon=1.5",), "dataset.epsilon"),
     (("surrogate.alpha=-0.5",), "surrogate.alpha"),
     (("surrogate.support=some",), "surrogate.support must be one of"),
-    (("automaton.learner=sat",), "automaton.learner must be one of"),
+    (("automaton.learner=lstar",), "automaton.learner must be one of"),
     (("env.surrogate_source=elsewhere",), "env.surrogate_source must be one of"),
     (("env.time_limit=0",), "env.time_limit must be an int >= 1"),
     (("env.grid_shape=[5]",), "env.grid_shape must be two cell counts"),

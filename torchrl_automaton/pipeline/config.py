@@ -66,8 +66,9 @@ TEACHER_METHODS = ("planning", "qlearning")
 TRANSFERS = ("paper", "lifted", "advice")
 STUDENT_REWARDS = ("product", "env")
 DFA_SOURCES = ("learned", "ground_truth")
-# the state-merging learner of the rpni stage (automata.rpni, automata.edsm)
-LEARNERS = ("rpni", "edsm")
+# the automaton learner of the rpni stage (automata.rpni, automata.edsm: state merging; automata.sat: the
+# smallest consistent DFA)
+LEARNERS = ("rpni", "edsm", "sat")
 # the product reward's keys in the env node of configs stored before the reward node existed
 REWARD_KEYS_BEFORE = ("step_cost", "shaping", "shaping_scale")
 LOGGERS = ("csv", "tensorboard", "none")

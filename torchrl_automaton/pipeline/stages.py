@@ -31,7 +31,7 @@ import torch
 from omegaconf import OmegaConf
 from torchrl.envs import TransformedEnv
 
-from torchrl_automaton.automata import DFA, edsm, rpni
+from torchrl_automaton.automata import DFA, edsm, rpni, sat_dfa
 from torchrl_automaton.data import BehaviourConfig, OfflineDataset, collect_dataset, env_signature
 from torchrl_automaton.envs import make_env
 from torchrl_automaton.objectives import AutomatonQ, planned_experience, teacher_state_values, value_iteration
@@ -107,7 +107,7 @@ def collect(cfg: Config, path: str | os.PathLike | None = None) -> OfflineDatase
 
 
 #: the functions of ``automaton.learner``'s choices (config.LEARNERS)
-LEARNERS = {"rpni": rpni, "edsm": edsm}
+LEARNERS = {"rpni": rpni, "edsm": edsm, "sat": sat_dfa}
 
 
 def learn_automaton(cfg: Config, dataset: OfflineDataset | None) -> DFA:
