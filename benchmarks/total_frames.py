@@ -2,27 +2,33 @@
 
     python benchmarks/total_frames.py [--envs dungeon_quest officeworld ...] [--seeds 0 1 2 3 4]
                                       [--methods rounds crm_true ...] [--out outputs/total_frames]
+                                      [--algo dqn --frames 61440]
                                       [--table docs/results/total_frames/table.md [--merge]]
 
-Each method runs through the pipeline (``pipeline.run_seeds``, tabular Q-learning students,
-every method evaluated every 2,048 student frames, so that no method's first 90% is found later
-only because it is looked at less often) into ``--out/<env>/<method>/seed<N>/``; a rerun skips
-the runs already done (``skip_done``). The figure per run is ``summary.json``'s
+Each method runs through the pipeline (``pipeline.run_seeds``, tabular Q-learning students, or
+``--algo``'s, every method evaluated every 2,048 student frames, so that no method's first 90% is
+found later only because it is looked at less often) into ``--out/<env>/<method>/seed<N>/``
+(``--out/<env>/<algo>/<method>/...`` for another algo, whose rows the table names
+``<env> (<algo>)``); a rerun skips the runs already done (``skip_done``). ``--frames`` sets the
+student's budget (``env.frames.<algo>``). The figure per run is ``summary.json``'s
 ``student.env_frames_to_90``: the offline dataset's frames plus the student's frames to its
 first evaluation at ≥ 90% (a run that never gets there counts its whole budget, a lower
 bound). The methods:
 
 * ``rounds``: ``loop=rounds`` (100 offline episodes, then the bidirectional loop);
 * ``rounds_25``: the same from 25 offline episodes;
-* ``rounds_edsm``: the same with evidence-driven state merging as the learner
-  (``automaton.learner=edsm``);
+* ``rounds_edsm``, ``rounds_sat``, ``rounds_sat_25``: the same with evidence-driven state merging
+  or the smallest consistent DFA (``automaton.learner=edsm|sat``) as the learner;
 * ``jirp``: ``loop=rounds distill=false baseline=crm dataset.episodes=0``: no offline data and no
   teacher; Q-learning with CRM on the current hypothesis DFA (at first the one-state DFA that
   accepts nothing), re-learned by RPNI from the counterexamples of its own episodes: JIRP's
   loop (Xu et al. 2020, with QRM's counterfactual updates);
 * ``crm_true``: CRM handed the true automaton (``dfa_source=ground_truth baseline=crm
   distill=false``): no offline data, the best any automaton learner can hope for;
-* ``once_<N>``: today's one-shot default (``transfer=lifted``) at ``dataset.episodes=N``.
+* ``once_<N>``: the one-shot pipeline (``transfer=lifted``) at ``dataset.episodes=N``, with RPNI;
+  ``once_sat_<N>`` the same with the smallest consistent DFA.
+
+Every method names its learner, so that a change of the default learner changes no row.
 
 The table (IQM over seeds with a 95% percentile-bootstrap interval, ``experiments/report.py``'s)
 goes to ``--table``, with each method's ratio to ``crm_true`` and to ``once_2000``.
@@ -47,19 +53,26 @@ from torchrl_automaton.pipeline import compose, run_seeds  # noqa: E402
 
 ENVS = ("dungeon_quest", "officeworld", "building_bridge", "blind_craftsman")
 METHODS = {
-    "rounds": ["loop=rounds"],
-    "rounds_25": ["loop=rounds", "dataset.episodes=25"],
+    "rounds": ["loop=rounds", "automaton.learner=rpni"],
+    "rounds_25": ["loop=rounds", "dataset.episodes=25", "automaton.learner=rpni"],
     "rounds_edsm": ["loop=rounds", "automaton.learner=edsm"],
-    "jirp": ["loop=rounds", "distill=false", "baseline=crm", "dataset.episodes=0"],
+    "rounds_sat": ["loop=rounds", "automaton.learner=sat"],
+    "rounds_sat_25": ["loop=rounds", "dataset.episodes=25", "automaton.learner=sat"],
+    "jirp": ["loop=rounds", "distill=false", "baseline=crm", "dataset.episodes=0", "automaton.learner=rpni"],
     "crm_true": ["dfa_source=ground_truth", "baseline=crm", "distill=false"],
-    **{f"once_{n}": [f"dataset.episodes={n}"] for n in (100, 250, 500, 1000, 2000)},
+    **{f"once_{n}": [f"dataset.episodes={n}", "automaton.learner=rpni"] for n in (100, 250, 500, 1000, 2000)},
+    **{f"once_sat_{n}": [f"dataset.episodes={n}", "automaton.learner=sat"] for n in (100, 250)},
 }
-COMMON = ["algo=qlearning", "algo.eval_every=2048", "progress=false", "logger=none", "skip_done=true"]
+COMMON = ["algo.eval_every=2048", "progress=false", "logger=none", "skip_done=true"]
 
 
-def run_method(env: str, method: str, seeds: list[int], out: Path) -> list[dict]:
-    overrides = [f"env={env}", *COMMON, *METHODS[method], f"seeds=[{','.join(map(str, seeds))}]"]
-    return run_seeds(compose(overrides), out / env / method, env_group=env, overrides=overrides)
+def run_method(env: str, method: str, seeds: list[int], out: Path, algo: str = "qlearning",
+               frames: int | None = None) -> list[dict]:
+    budget = [f"env.frames.{algo}={frames}"] if frames else []
+    overrides = [f"env={env}", f"algo={algo}", *COMMON, *budget, *METHODS[method],
+                 f"seeds=[{','.join(map(str, seeds))}]"]
+    where = out / env / method if algo == "qlearning" else out / env / algo / method
+    return run_seeds(compose(overrides), where, env_group=env, overrides=overrides)
 
 
 def row(summary: dict) -> dict:
@@ -97,6 +110,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--envs", nargs="+", default=list(ENVS), choices=ENVS)
     parser.add_argument("--methods", nargs="+", default=list(METHODS), choices=list(METHODS))
     parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4])
+    parser.add_argument("--algo", default="qlearning", choices=("qlearning", "dqn"))
+    parser.add_argument("--frames", type=int, default=None, help="each student's frames (default: env.frames.<algo>)")
     parser.add_argument("--out", type=Path, default=Path("outputs/total_frames"))
     parser.add_argument("--table", type=Path, default=None, help="write the markdown table here")
     parser.add_argument("--merge", action="store_true",
@@ -110,10 +125,11 @@ def main(argv: list[str] | None = None) -> None:
         results = json.loads(args.table.with_suffix(".json").read_text())
     for env in args.envs:
         for method in args.methods:
-            summaries = run_method(env, method, args.seeds, args.out)
-            results.setdefault(env, {})[method] = [row(s) for s in summaries]
-            print(f"{env} {method}: " + ", ".join(f"{r['total']:,}{'' if r['reached'] else ' (never)'}"
-                                                   for r in results[env][method]), flush=True)
+            summaries = run_method(env, method, args.seeds, args.out, args.algo, args.frames)
+            name = env if args.algo == "qlearning" else f"{env} ({args.algo})"
+            results.setdefault(name, {})[method] = [row(s) for s in summaries]
+            print(f"{name} {method}: " + ", ".join(f"{r['total']:,}{'' if r['reached'] else ' (never)'}"
+                                                    for r in results[name][method]), flush=True)
     text = table(results)
     print(text)
     if args.table is not None:

@@ -43,7 +43,7 @@ dataset:
   explorer_fraction: 0.75 # share of episodes driven by the subgoal explorer (rest: uniform)
   epsilon: 0.3            # random-action rate of explorer episodes
 automaton:
-  learner: rpni           # the rpni stage's learner: rpni | edsm (evidence-driven state merging; docs/RESULTS.md, identification curves)
+  learner: sat            # the rpni stage's learner: sat (the smallest consistent DFA) | rpni | edsm (evidence-driven state merging); docs/RESULTS.md, identification curves
 collapse_repeats: false   # RPNI traces: merge repeated symbols
 surrogate:
   episodes: 2000          # teacher-map episodes when env.surrogate_source=teacher_env

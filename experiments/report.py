@@ -111,6 +111,14 @@ def todays_dataset_episodes(loop: str) -> int:
                             default=OmegaConf.load(ENV_CONF.parent / "train.yaml").dataset.episodes)
 
 
+@functools.lru_cache(maxsize=None)
+def todays_learner(loop: str) -> str:
+    """The automaton learner conf/ sets today for ``loop.mode=loop`` (as :func:`todays_dataset_episodes`)."""
+    chosen = OmegaConf.load(ENV_CONF.parent / "loop" / f"{loop}.yaml") if loop != "once" else {}
+    return OmegaConf.select(OmegaConf.create(chosen), "automaton.learner",
+                            default=OmegaConf.load(ENV_CONF.parent / "train.yaml").automaton.learner)
+
+
 @functools.lru_cache(maxsize=None)  # one file read per env, not per run
 def env_yaml(env: str):
     """An env's config file as written (``None``: no such file, e.g. a user env's)."""
@@ -185,7 +193,8 @@ def method_name(config: dict) -> str:
     if collects and episodes is not None and episodes != todays_dataset_episodes(loop):
         variants.append(f"{episodes:,} episodes")
     learner = config.get("automaton", {}).get("learner", "rpni")  # runs made before the option: RPNI
-    if config["baseline"] in ("automaton", "crm") and config["dfa_source"] == "learned" and learner != "rpni":
+    learned = config["baseline"] in ("automaton", "crm") and config["dfa_source"] == "learned"
+    if learned and learner != todays_learner(loop):
         variants.append(learner.upper())
     # runs made before teacher_method existed had the Q-learning teacher (the schema's default)
     planned = config.get("teacher_method", defaults.teacher_method) == "planning"

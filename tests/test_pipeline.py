@@ -12,7 +12,7 @@ import torch
 from train_helpers import TINY, compose
 
 import torchrl_automaton
-from torchrl_automaton.automata import edsm, rpni
+from torchrl_automaton.automata import edsm, rpni, sat_dfa
 from torchrl_automaton.pipeline import Student, Summary, Surrogate, plan, run, stages
 from torchrl_automaton.surrogate import TransitionModel
 from torchrl_automaton.trainers import TeacherFile
@@ -103,12 +103,12 @@ def test_stages_alone_give_what_run_gives(tmp_path):
 def test_the_automaton_is_learned_by_the_configured_learner():
     dataset = stages.collect(compose(*TINY, "dataset.episodes=250"))  # where the two learners disagree
     by = {name: function(dataset.traces(), alphabet_size=len(dataset.alphabet), alphabet=dataset.alphabet)
-          for name, function in (("rpni", rpni), ("edsm", edsm))}
-    assert by["rpni"] != by["edsm"]
+          for name, function in (("rpni", rpni), ("edsm", edsm), ("sat", sat_dfa))}
+    assert len({dfa.to_json() for dfa in by.values()}) == 3
     for name, dfa in by.items():
         assert stages.learn_automaton(compose(*TINY, "dataset.episodes=250", f"automaton.learner={name}"),
                                       dataset) == dfa
-    assert stages.learn_automaton(compose(*TINY, "dataset.episodes=250"), dataset) == by["rpni"]  # the default
+    assert stages.learn_automaton(compose(*TINY, "dataset.episodes=250"), dataset) == by["sat"]  # the default
 
 
 def test_a_transition_model_without_a_surrogates_record_is_refused(tmp_path):

@@ -89,7 +89,7 @@ def fake_run(root: Path, env: str, method: dict, seed: int, success: list[float]
         writer.writeheader()
         writer.writerows(rows)
     summary = {"config": {"env": {"name": env, "shaping_scale": 0.9}, "algo": {"algo": "qlearning"}, "seed": seed,
-                          "dfa_source": "learned", **method},
+                          "dfa_source": "learned", "automaton": {"learner": "sat"}, **method},
                "dataset": {"steps": 5000}, "dfa": {"states": 8, "equivalent_to_truth": seed != 2},
                "student": {"frames_to_90": first, "success_auc": 0.5, **rows[-1]}}
     if commit is not None:
@@ -143,7 +143,11 @@ def test_report_tables_figures_and_per_seed_csv(tmp_path, capsys):
 
 def test_method_names_spell_out_ablations():
     base = {"baseline": "automaton", "distill": True, "dfa_source": "learned", "distill_rho": 0.99,
-            "distill_init": True, "algo": {"algo": "qlearning"}, "env": {}, "reward": {"shaping": True}}
+            "distill_init": True, "algo": {"algo": "qlearning"}, "env": {}, "reward": {"shaping": True},
+            "automaton": {"learner": "sat"}}
+    # the learner where it is not today's; a run stored before the option learned with RPNI
+    assert report.method_name({**base, "automaton": {"learner": "rpni"}}) == "distill (RPNI)"
+    assert report.method_name({k: v for k, v in base.items() if k != "automaton"}) == "distill (RPNI)"
     # the bidirectional loop, the dataset's size where it is not the loop's default, the learner
     loop = {**base, "distill": False, "baseline": "crm", "loop": {"mode": "rounds"}, "dataset": {"episodes": 0}}
     assert report.method_name(loop) == "crm (rounds, 0 episodes)"
@@ -199,7 +203,8 @@ def test_method_names_spell_out_ablations():
 
 
 def test_method_names_say_the_transfer_mode_and_its_setting():
-    base = {"baseline": "automaton", "distill": True, "dfa_source": "learned", "algo": {"algo": "qlearning"},
+    base = {"baseline": "automaton", "distill": True, "dfa_source": "learned",
+            "automaton": {"learner": "sat"}, "algo": {"algo": "qlearning"},
             "env": {"surrogate_source": "student_abstracted"}, "reward": {"shaping": True},
             "teacher_method": "planning"}
     assert report.method_name({**base, "transfer": "lifted"}) == "lifted (planned teacher)"
@@ -234,7 +239,8 @@ def test_method_names_say_the_transfer_mode_and_its_setting():
 
 def test_method_names_say_a_phi_s_or_starting_epsilon_that_is_not_todays():
     # today's lifted start on a grid: the student's own states (factor 1), ε from algo.eps_end
-    today = {"baseline": "automaton", "distill": True, "dfa_source": "learned", "teacher_method": "planning",
+    today = {"baseline": "automaton", "distill": True, "dfa_source": "learned",
+             "automaton": {"learner": "sat"}, "teacher_method": "planning",
              "algo": {"algo": "qlearning", "eps_init": 1.0, "eps_end": 0.1}, "transfer": "lifted",
              "transfer_epsilon": 0.1, "reward": {"shaping": True, "shaping_scale": 0.9},
              "env": {"name": "officeworld", "surrogate_source": "student_abstracted", "factor": 1}}
@@ -293,7 +299,8 @@ def test_tables_do_not_depend_on_the_order_of_the_sweep_paths(tmp_path):
 def test_method_names_say_a_continuous_students_grid_and_actor_start():
     # conf/env_algo/dungeon_quest_continuous_td3.yaml: the state-level transfers read a 10×10 φ_s
     # and clone the actor; the paper's keeps 5×5 and the actor greedy on the critic
-    base = {"baseline": "automaton", "distill": True, "dfa_source": "learned", "teacher_method": "planning",
+    base = {"baseline": "automaton", "distill": True, "dfa_source": "learned",
+            "automaton": {"learner": "sat"}, "teacher_method": "planning",
             "reward": {"shaping": True, "shaping_scale": 1.0}, "transfer": "lifted",  # conf/reward/continuous.yaml's
             "env": {"name": "dungeon_quest_continuous", "surrogate_source": "student_abstracted",
                     "grid_shape": [10, 10]},
@@ -342,7 +349,8 @@ def test_report_names_the_runs_it_leaves_out_unfinished(tmp_path, capsys):
 
 
 def test_method_names_say_how_a_dqn_start_was_fine_tuned_and_name_rlpd():
-    base = {"baseline": "automaton", "distill": True, "dfa_source": "learned", "teacher_method": "planning",
+    base = {"baseline": "automaton", "distill": True, "dfa_source": "learned",
+            "automaton": {"learner": "sat"}, "teacher_method": "planning",
             "reward": {"shaping": True, "shaping_scale": 0.9}, "transfer": "lifted", "transfer_epsilon": 0.3,
             "env": {"name": "officeworld", "surrogate_source": "student_abstracted", "factor": 1},
             "algo": {"algo": "dqn", "lr": 5e-4, "eps_end": 0.3, "init_random_frames": 2000, "adam_eps": 1e-8,

@@ -2,22 +2,28 @@
 three-output automata.
 
 State merging (:func:`~torchrl_automaton.automata.rpni.rpni`, :func:`~torchrl_automaton.
-automata.edsm.edsm`) commits to one merge at a time, so a sparse sample can lead it into a
-larger or a wrong automaton. This learner asks a SAT solver instead whether the prefix tree's
-nodes can be coloured with ``n`` colours (the states) so that every tree edge ``v -a-> w``
-becomes one transition ``colour(v) -a-> colour(w)`` and no colour holds two outputs, for
-``n = m, m + 1, ...``: the first ``n`` that is satisfiable is the size of the smallest
-consistent DFA. Occam's razor does the generalizing: on the grid tasks the smallest consistent
-automaton is the task's from a small fraction of the episodes the mergers need
-(``docs/RESULTS.md``, identification curves).
+automata.edsm.edsm`) commits to one merge at a time, so a sparse sample leads it into a larger
+or a wrong automaton. This learner asks a SAT solver instead whether the prefix tree's nodes can
+be coloured with ``n`` colours (the states) so that every tree edge ``v -a-> w`` becomes one
+transition ``colour(v) -a-> colour(w)`` and no colour holds two outputs, for ``n = m, m + 1,
+...``: the first ``n`` that is satisfiable is the size of the smallest consistent DFA. Among the
+colourings with that ``n`` it then keeps one whose automaton has the fewest transitions that
+leave their state (a linear search down a totalizer over the self-loops): a task automaton
+moves on the few events that matter in each state and keeps its state on the rest. Both
+preferences are needed on the grid tasks: smallest alone often picks a wrong automaton of the
+task's size (seeds 0–9 identified, smallest alone → with the tie-break: Building Bridge at 25
+episodes 2 → 9, Dungeon Quest at 250 2 → 10, OfficeWorld at 250 0 → 10, Blind Craftsman at 50
+4 → 10), and with both the learner identifies every task from 1/5 or less of the episodes RPNI
+needs (``docs/RESULTS.md``, identification curves).
 
 The encoding (Heule & Verwer's, with a third output): ``x[v, i]`` node ``v`` has colour ``i``
-(at least one, at most one per node); ``y[a, i, j]`` colour ``i`` goes to ``j`` on ``a`` (at
-most one ``j``); ``z[i, o]`` colour ``i`` has output ``o`` (at most one ``o``); per tree edge
-and colour pair ``x[v, i] ∧ x[w, j] → y[a, i, j]``; per labelled node ``x[v, i] → z[i, o(v)]``.
-Symmetry breaking and the first ``m``: a clique of nodes that must all differ (two nodes
-differ when some suffix gives them different outputs) is chosen greedily in shortlex order and
-its ``k``-th node fixed to colour ``k``; ``m`` is its size.
+(exactly one per node); ``y[a, i, j]`` colour ``i`` goes to ``j`` on ``a`` (at most one ``j``);
+``z[i, o]`` colour ``i`` has output ``o`` (at most one ``o``); per tree edge and colour pair
+``x[v, i] ∧ x[w, j] → y[a, i, j]``; per labelled node ``x[v, i] → z[i, o(v)]``. Symmetry
+breaking: a clique of nodes that pairwise differ (some suffix gives them different outputs) is
+grown greedily (:func:`conflict_clique`) and its ``k``-th node fixed to colour ``k``, and the
+remaining colours, interchangeable, appear in order of their first node (value precedence);
+``m`` is the clique's size.
 
 The automaton is read off the coloured tree: a transition no tree edge uses is a self-loop and
 a colour no labelled node holds is NEUTRAL (as :func:`rpni` completes), then minimized and
@@ -26,11 +32,10 @@ formula, and hence the result, depends only on the set of labelled prefixes: shu
 duplicated samples give the identical DFA.
 
 Each solver call may spend ``conflict_budget`` conflicts (a count, not a time, so a run is
-reproducible). A call that runs out counts as unsatisfiable and the search goes on at ``n + 1``;
-where it reaches the size of RPNI's automaton, which is consistent and so an upper bound,
-RPNI's automaton is returned (it is only a fallback: at its size a colouring exists, and the
-search below prefers another where one leaves fewer transitions). The result is then consistent
-but not proven smallest.
+reproducible). A size whose call runs out counts as unsatisfiable and the search goes on at
+``n + 1``; RPNI's automaton, consistent and so an upper bound on the size, is returned only
+where every call up to its size ran out. A tie-break call that runs out ends the tie-break at
+the best colouring so far. Either way the result is consistent, but not proven smallest.
 
 Exactness: on a sample that contains :func:`~torchrl_automaton.automata.samples.
 characteristic_sample` of a minimal ``n``-state target, every consistent DFA has at least ``n``
@@ -38,7 +43,7 @@ states (the short prefixes are pairwise separated) and the only ``n``-state one 
 (each kernel word is separated from every short prefix but its own state's), so the result is
 the target. Tested on random targets by hypothesis (``tests/test_sat_dfa.py``).
 
-Needs the ``python-sat`` package (``pip install torchrl-automaton[sat]``, in the test extras).
+Needs the ``python-sat`` package (a dependency of this project).
 """
 
 from __future__ import annotations
@@ -55,7 +60,7 @@ __all__ = ["sat_dfa", "SOLVERS"]
 
 UNKNOWN = -1
 #: the pysat solvers :func:`sat_dfa` takes; all support a conflict budget
-SOLVERS: tuple[str, ...] = ("glucose4", "cadical153", "minisat22")
+SOLVERS: tuple[str, ...] = ("minisat22", "glucose4", "cadical153")
 DEFAULT_BUDGET = 1_000_000
 #: the shortlex-first nodes among which :func:`conflict_clique` looks
 CANDIDATES = 300
@@ -65,8 +70,7 @@ def _solver_module():
     try:
         from pysat.solvers import Solver
     except ImportError as err:  # pragma: no cover - exercised where python-sat is absent
-        raise ImportError("automaton.learner=sat needs the python-sat package: "
-                          "pip install 'torchrl-automaton[sat]'") from err
+        raise ImportError("automaton.learner=sat needs the python-sat package: pip install python-sat") from err
     return Solver
 
 
@@ -136,6 +140,8 @@ class _Formula:
         self.nodes, self.size, self.n = len(rows), size, n
         self.y0 = 1 + self.nodes * n
         self.z0 = self.y0 + size * n * n
+        self.u0 = self.z0 + 3 * n
+        self.top = self.u0 + self.nodes * n  # the last variable
         self.solver = _solver_module()(name=solver_name)
         x, y, z, add = self.x, self.y, self.z, self.solver.add_clause
         for k, v in enumerate(clique):
@@ -162,6 +168,16 @@ class _Formula:
             for o in range(3):
                 for p in range(o + 1, 3):
                     add([-z(i, o), -z(i, p)])
+        # The colours past the clique's are interchangeable: colour k + 1 only on a node after
+        # the first of colour k (value precedence; u[v, k]: colour k on some node up to v).
+        u = self.u
+        for k in range(len(clique), n - 1):
+            for v in range(self.nodes):
+                add([-x(v, k), u(v, k)])
+                add([-u(v, k), x(v, k)] + ([u(v - 1, k)] if v > 0 else []))
+                if v > 0:
+                    add([-u(v - 1, k), u(v, k)])
+                add([-x(v, k + 1)] + ([u(v - 1, k)] if v > 0 else []))
 
     def x(self, v, i):
         return 1 + v * self.n + i
@@ -171,6 +187,9 @@ class _Formula:
 
     def z(self, i, o):
         return self.z0 + i * 3 + o
+
+    def u(self, v, k):
+        return self.u0 + v * self.n + k
 
     def solve(self, budget: int, assumptions=()) -> list[int] | None:
         """A colouring (a list per node), or ``None`` if unsatisfiable or out of ``budget``."""
@@ -187,7 +206,7 @@ class _Formula:
         from pysat.card import ITotalizer
 
         loops = [self.y(a, i, i) for i in range(self.n) for a in range(self.size)]
-        leaving = ITotalizer(lits=[-lit for lit in loops], ubound=len(loops), top_id=self.z0 + 3 * self.n)
+        leaving = ITotalizer(lits=[-lit for lit in loops], ubound=len(loops), top_id=self.top)
         self.solver.append_formula(leaving.cnf.clauses)
         moves = _moves(rows, colour)
         while moves > 0:
@@ -231,7 +250,7 @@ def sat_dfa(
     alphabet_size: int | None = None,
     alphabet: Sequence[str] | None = None,
     *,
-    solver: str = "glucose4",
+    solver: str = "minisat22",
     conflict_budget: int = DEFAULT_BUDGET,
 ) -> DFA:
     """Learn the smallest DFA consistent with labelled sequences (SAT, Heule & Verwer 2010).

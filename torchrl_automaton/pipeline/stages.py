@@ -111,10 +111,10 @@ LEARNERS = {"rpni": rpni, "edsm": edsm, "sat": sat_dfa}
 
 
 def learn_automaton(cfg: Config, dataset: OfflineDataset | None) -> DFA:
-    """Stage 2: the task DFA from the dataset's labelled traces, by ``automaton.learner``
-    (RPNI, or evidence-driven state merging). No dataset (``dataset.episodes=0``, where
-    ``loop=rounds`` starts from nothing): the one-state DFA that accepts and rejects nothing,
-    over the env's alphabet."""
+    """Stage 2: the task DFA from the dataset's labelled traces, by ``automaton.learner`` (the
+    smallest consistent DFA by SAT, RPNI, or evidence-driven state merging). No dataset
+    (``dataset.episodes=0``, where ``loop=rounds`` starts from nothing): the one-state DFA that
+    accepts and rejects nothing, over the env's alphabet."""
     learner = LEARNERS[cfg.automaton.learner]
     if dataset is None:
         alphabet = tuple(env_signature(make_env(env_name(cfg), **env_kwargs(cfg)))["alphabet"])
