@@ -151,7 +151,8 @@ def test_method_names_spell_out_ablations():
     # the bidirectional loop, the dataset's size where it is not the loop's default, the learner
     loop = {**base, "distill": False, "baseline": "crm", "loop": {"mode": "rounds"}, "dataset": {"episodes": 0}}
     assert report.method_name(loop) == "crm (rounds, 0 episodes)"
-    assert report.method_name({**loop, "dataset": {"episodes": 100}, "automaton": {"learner": "edsm"}}) \
+    assert report.method_name({**loop, "dataset": {"episodes": 100}}) == "crm (rounds, 100 episodes)"
+    assert report.method_name({**loop, "dataset": {"episodes": 25}, "automaton": {"learner": "edsm"}}) \
         == "crm (rounds, EDSM)"
     assert report.method_name({**loop, "loop": {"mode": "once"}, "dataset": {"episodes": 2000}}) == "crm"
     old = {k: v for k, v in base.items() if k != "reward"}  # stored before the reward node: it sat in env

@@ -292,7 +292,7 @@ def test_a_rounds_config_the_loop_cannot_run_is_refused_before_any_stage(overrid
 
 def test_loop_rounds_sets_a_small_dataset_that_the_command_line_overrides():
     cfg = compose("env=dungeon_quest", "algo=qlearning", "loop=rounds")
-    assert cfg.loop.mode == "rounds" and cfg.dataset.episodes == 100
+    assert cfg.loop.mode == "rounds" and cfg.dataset.episodes == 25
     assert compose("env=dungeon_quest", "algo=qlearning", "loop=rounds", "dataset.episodes=40").dataset.episodes == 40
     assert compose("env=dungeon_quest").loop.mode == "once" and compose("env=dungeon_quest").dataset.episodes == 2000
 
@@ -346,16 +346,17 @@ def test_env_termination_tells_the_envs_end_from_the_automatons():
 
 def test_the_collection_grows_until_the_data_holds_a_success(tmp_path):
     # OfficeWorld seed 0: its first 100 episodes hold no success, from which RPNI learns no accepting state
-    cfg = compose("env=officeworld", "algo=qlearning", "loop=rounds", "dataset.batch_size=100")
-    first = stages.collect(compose("env=officeworld", "algo=qlearning", "loop=rounds", "dataset.batch_size=100",
-                                   "dataset.min_successes=0"))
+    cfg = compose("env=officeworld", "algo=qlearning", "loop=rounds", "dataset.episodes=100", "dataset.batch_size=100")
+    first = stages.collect(compose("env=officeworld", "algo=qlearning", "loop=rounds", "dataset.episodes=100",
+                                   "dataset.batch_size=100", "dataset.min_successes=0"))
     assert first.num_episodes == 100 and first.summary().successes == 0
     grown = stages.collect(cfg, path=tmp_path / "dataset")
     assert grown.num_episodes % 100 == 0 and grown.num_episodes > 100 and grown.summary().successes >= 1
     assert (grown.steps[:first.num_steps] == first.steps).all()  # the first part is the same collection
     assert OfflineDataset.load(tmp_path / "dataset").num_steps == grown.num_steps
-    capped = stages.collect(compose("env=officeworld", "algo=qlearning", "loop=rounds", "dataset.batch_size=100",
-                                    "dataset.max_episodes=100"))
+    capped = stages.collect(compose("env=officeworld", "algo=qlearning", "loop=rounds", "dataset.episodes=100",
+                                    "dataset.batch_size=100", "dataset.max_episodes=100"))
     assert capped.num_episodes == 100  # no more than dataset.max_episodes, success or not
     with pytest.raises(ValueError, match="dataset.max_episodes=50 is below dataset.episodes=100"):
-        check(compose("env=officeworld", "algo=qlearning", "loop=rounds", "dataset.max_episodes=50"))
+        check(compose("env=officeworld", "algo=qlearning", "loop=rounds", "dataset.episodes=100",
+                      "dataset.max_episodes=50"))

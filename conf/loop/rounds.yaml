@@ -7,5 +7,5 @@ loop:
   round_frames: 2048
   replan_on_new_pairs: true
 dataset:
-  episodes: 100
-  min_successes: 1        # RPNI learns no accepting state without a success: grow the data by 100 until one
+  episodes: 25            # with the SAT learner the loop from 25 episodes spent the fewest total env frames on every grid (docs/RESULTS.md, "Total env frames")
+  min_successes: 1        # a learner learns no accepting state without a success: grow the data by 25 until one
