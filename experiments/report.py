@@ -103,20 +103,12 @@ def todays_teacher_batch() -> int | None:
 
 
 @functools.lru_cache(maxsize=None)
-def todays_dataset_episodes(loop: str) -> int:
-    """The offline dataset's size conf/ sets today for ``loop.mode=loop`` (conf/loop/<loop>.yaml
-    where it sets one, else conf/train.yaml's)."""
+def todays_loop_setting(loop: str, key: str):
+    """The value of ``key`` (a dotted path) conf/ sets today for ``loop.mode=loop``:
+    conf/loop/<loop>.yaml's where it sets one, else conf/train.yaml's."""
     chosen = OmegaConf.load(ENV_CONF.parent / "loop" / f"{loop}.yaml") if loop != "once" else {}
-    return OmegaConf.select(OmegaConf.create(chosen), "dataset.episodes",
-                            default=OmegaConf.load(ENV_CONF.parent / "train.yaml").dataset.episodes)
-
-
-@functools.lru_cache(maxsize=None)
-def todays_learner(loop: str) -> str:
-    """The automaton learner conf/ sets today for ``loop.mode=loop`` (as :func:`todays_dataset_episodes`)."""
-    chosen = OmegaConf.load(ENV_CONF.parent / "loop" / f"{loop}.yaml") if loop != "once" else {}
-    return OmegaConf.select(OmegaConf.create(chosen), "automaton.learner",
-                            default=OmegaConf.load(ENV_CONF.parent / "train.yaml").automaton.learner)
+    return OmegaConf.select(OmegaConf.create(chosen), key,
+                            default=OmegaConf.select(OmegaConf.load(ENV_CONF.parent / "train.yaml"), key))
 
 
 @functools.lru_cache(maxsize=None)  # one file read per env, not per run
@@ -190,11 +182,11 @@ def method_name(config: dict) -> str:
         config["distill"] and source_role(config["env"].get("surrogate_source", defaults.env.surrogate_source))
         == "student")
     episodes = config.get("dataset", {}).get("episodes")
-    if collects and episodes is not None and episodes != todays_dataset_episodes(loop):
+    if collects and episodes is not None and episodes != todays_loop_setting(loop, "dataset.episodes"):
         variants.append(f"{episodes:,} episodes")
     learner = config.get("automaton", {}).get("learner", "rpni")  # runs made before the option: RPNI
     learned = config["baseline"] in ("automaton", "crm") and config["dfa_source"] == "learned"
-    if learned and learner != todays_learner(loop):
+    if learned and learner != todays_loop_setting(loop, "automaton.learner"):
         variants.append(learner.upper())
     # runs made before teacher_method existed had the Q-learning teacher (the schema's default)
     planned = config.get("teacher_method", defaults.teacher_method) == "planning"
