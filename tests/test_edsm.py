@@ -6,6 +6,7 @@ from __future__ import annotations
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from labelled_samples import three_valued
 
 from torchrl_automaton.automata import DFA, Output, edsm, rpni
 from torchrl_automaton.automata.samples import characteristic_sample, label_prefixes, random_dfa, random_strings
@@ -13,20 +14,10 @@ from torchrl_automaton.automata.samples import characteristic_sample, label_pref
 N, A, D = int(Output.NEUTRAL), int(Output.ACCEPT), int(Output.DEAD)
 
 
-def _three_valued(data, alphabet_size: int, max_sequences: int = 12) -> list:
-    """Sequences whose every prefix carries one drawn output (neutral most often), so that
-    merges are refused and scored in every pattern."""
-    sequences = data.draw(st.lists(st.lists(st.integers(0, alphabet_size - 1), max_size=9), min_size=1,
-                                   max_size=max_sequences))
-    outputs: dict[tuple[int, ...], int] = {}
-    return [(seq, [outputs.setdefault(tuple(seq[:i]), data.draw(st.sampled_from([N, N, A, D])))
-                   for i in range(len(seq) + 1)]) for seq in sequences]
-
-
 @settings(max_examples=60, deadline=None)
 @given(st.sampled_from([2, 3, 6]), st.data())
 def test_result_reproduces_every_labelled_prefix(alphabet_size, data):
-    samples = _three_valued(data, alphabet_size)
+    samples = three_valued(data, alphabet_size)
     dfa = edsm(samples, alphabet_size=alphabet_size)
     for seq, labels in samples:
         assert label_prefixes(dfa, seq) == labels
@@ -47,7 +38,7 @@ def test_whole_string_labels_are_reproduced(num_states, alphabet_size, seed, as_
 @settings(max_examples=25, deadline=None)
 @given(st.sampled_from([2, 4]), st.data(), st.randoms(use_true_random=False))
 def test_result_is_independent_of_sample_order_and_duplicates(alphabet_size, data, rng):
-    samples = _three_valued(data, alphabet_size, max_sequences=20)
+    samples = three_valued(data, alphabet_size, max_sequences=20)
     reference = edsm(samples, alphabet_size=alphabet_size).to_json()
     shuffled = samples + [rng.choice(samples) for _ in range(10)]
     rng.shuffle(shuffled)
@@ -95,7 +86,7 @@ def test_learns_the_quest_task_from_traces_and_completes_with_self_loops():
 @given(st.sampled_from([2, 3, 6]), st.data())
 def test_backends_agree(alphabet_size, data):
     pytest.importorskip("numba")
-    samples = _three_valued(data, alphabet_size)
+    samples = three_valued(data, alphabet_size)
     python = edsm(samples, alphabet_size=alphabet_size, backend="python").to_json()
     assert python == edsm(samples, alphabet_size=alphabet_size, backend="numba").to_json()
 

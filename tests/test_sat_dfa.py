@@ -9,6 +9,7 @@ import itertools
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from labelled_samples import three_valued
 
 from torchrl_automaton.automata import DFA, Output, edsm, rpni, sat_dfa
 from torchrl_automaton.automata.rpni import tree_arrays
@@ -16,14 +17,6 @@ from torchrl_automaton.automata.samples import characteristic_sample, label_pref
 from torchrl_automaton.automata.sat import _differ, conflict_clique, shortlex_tree
 
 N, A, D = int(Output.NEUTRAL), int(Output.ACCEPT), int(Output.DEAD)
-
-
-def _three_valued(data, alphabet_size: int, max_sequences: int = 10) -> list:
-    sequences = data.draw(st.lists(st.lists(st.integers(0, alphabet_size - 1), max_size=7), min_size=1,
-                                   max_size=max_sequences))
-    outputs: dict[tuple[int, ...], int] = {}
-    return [(seq, [outputs.setdefault(tuple(seq[:i]), data.draw(st.sampled_from([N, N, A, D])))
-                   for i in range(len(seq) + 1)]) for seq in sequences]
 
 
 def _consistent(delta: list[list[int]], outputs: list[int], samples) -> bool:
@@ -51,7 +44,7 @@ def _some_consistent_dfa(num_states: int, alphabet_size: int, samples) -> bool:
 @settings(max_examples=60, deadline=None)
 @given(st.sampled_from([2, 3, 6]), st.data())
 def test_result_reproduces_every_labelled_prefix_and_is_no_larger_than_the_mergers(alphabet_size, data):
-    samples = _three_valued(data, alphabet_size)
+    samples = three_valued(data, alphabet_size, max_sequences=10, max_length=7)
     dfa = sat_dfa(samples, alphabet_size=alphabet_size)
     for seq, labels in samples:
         assert label_prefixes(dfa, seq) == labels
@@ -74,7 +67,7 @@ def test_no_dfa_with_one_state_fewer_is_consistent(num_states, seed, count):
 @settings(max_examples=25, deadline=None)
 @given(st.sampled_from([2, 4]), st.data(), st.randoms(use_true_random=False))
 def test_result_is_independent_of_sample_order_and_duplicates(alphabet_size, data, rng):
-    samples = _three_valued(data, alphabet_size, max_sequences=16)
+    samples = three_valued(data, alphabet_size, max_sequences=16, max_length=7)
     reference = sat_dfa(samples, alphabet_size=alphabet_size).to_json()
     shuffled = samples + [rng.choice(samples) for _ in range(8)]
     rng.shuffle(shuffled)
