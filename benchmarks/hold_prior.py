@@ -46,8 +46,8 @@ import torch
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "experiments"))
 from report import bootstrap_ci  # noqa: E402
+from result_table import write_table  # noqa: E402
 
-from torchrl_automaton._atomic import write_atomic  # noqa: E402
 from torchrl_automaton.pipeline import compose, run_seeds  # noqa: E402
 
 ENVS = ("officeworld", "dungeon_quest", "building_bridge", "blind_craftsman", "dungeon_quest_continuous")
@@ -134,9 +134,7 @@ def main(argv: list[str] | None = None) -> None:
     text = table(results)
     print(text)
     if args.table is not None:
-        args.table.parent.mkdir(parents=True, exist_ok=True)
-        write_atomic(args.table, text.encode())
-        write_atomic(args.table.with_suffix(".json"), json.dumps(results, indent=1).encode())
+        write_table(args.table, text, results)
 
 
 if __name__ == "__main__":

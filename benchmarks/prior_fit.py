@@ -16,12 +16,11 @@ the lifted table itself; its success is the row this fit should reach.
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import torch
+from result_table import write_table
 
-from torchrl_automaton._atomic import write_atomic
 from torchrl_automaton.pipeline import compose, run
 from torchrl_automaton.pipeline.artifacts import read_csv
 
@@ -69,9 +68,7 @@ def main(argv: list[str] | None = None) -> None:
     text = "\n".join(lines) + "\n"
     print(text)
     if args.table is not None:
-        args.table.parent.mkdir(parents=True, exist_ok=True)
-        write_atomic(args.table, text.encode())
-        write_atomic(args.table.with_suffix(".json"), json.dumps(results, indent=1).encode())
+        write_table(args.table, text, results)
 
 
 if __name__ == "__main__":
