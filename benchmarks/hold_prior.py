@@ -30,7 +30,8 @@ from scratch, ``distill=false algo.offline_ratio=0.5``, Ball et al. 2023); the o
 baseline ``dqfd`` (Hester et al. 2018: the dataset's successful episodes as demonstrations, half
 of each batch, with the large-margin loss at margin 0.8, after 10,000 pre-training updates on
 them alone; 1-step TD, no prioritized replay); ``scratch`` (no teacher, no offline replay: the
-automaton student alone).
+automaton student alone); ``lr_1e-4``, ``lr_3e-5`` (the default fine-tuned at that lr,
+``transfer_lr``: for TD3 and DDPG, whose default fine-tunes at ``algo.lr``).
 """
 
 from __future__ import annotations
@@ -61,6 +62,9 @@ METHODS = {
     "dqfd": ["distill=false", "algo.offline_ratio=0.5", "algo.offline_episodes=successful", "algo.demo_margin=0.8",
              "algo.pretrain_updates=10000"],
     "scratch": ["distill=false"],
+    # a lower fine-tuning lr for the actor-critic students (their transfer_lr is null: algo.lr)
+    "lr_1e-4": ["transfer_lr=1.0e-4"],
+    "lr_3e-5": ["transfer_lr=3.0e-5"],
 }
 COMMON = ["progress=false", "logger=none", "skip_done=true"]
 

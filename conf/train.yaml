@@ -6,7 +6,7 @@ defaults:
   - env: officeworld
   - algo: dqn
   - _self_
-  - loop: once        # once | rounds (the bidirectional loop: the student's episodes re-learn the DFA and the surrogate); after _self_: rounds sets its dataset size
+  - optional loop: null   # once | rounds (conf/loop/); none chosen: loop.mode below picks one
   - optional env_algo: ${env}_${algo}   # conf/env_algo/<env>_<algo>.yaml: what one pair needs (over this file too)
 
 seed: 0
@@ -35,9 +35,25 @@ distill_init: true        # transfer=paper: start from the teacher: qlearning ta
 dfa_source: learned       # learned (RPNI) | ground_truth (ablation)
 teacher_method: planning  # planning (value iteration in surrogate ⊗ DFA: at the surrogate's optimum) | qlearning (the paper's: teacher.* below)
 teacher_gap_warning: 0.01 # warn when the teacher's exact success is this far below the surrogate's optimum
+# How often the student's experience flows back. loop=once: collect, learn the DFA and the
+# surrogate, plan, transfer, each once. loop=rounds (torchrl_automaton/pipeline/rounds.py): a small
+# offline dataset, then the student's own episodes re-learn the DFA where one contradicts it,
+# extend the surrogate's counts and re-plan the teacher, every round_frames frames. Where no loop
+# is chosen, rounds for the method it is built for on the four grids (a tabular student of the
+# learned DFA, started from the planned teacher's lifted table: there it spent 0.09-1.19x the
+# total env frames of CRM given the true automaton, 1-4% of the one-shot's; docs/RESULTS.md,
+# "Total env frames"), once for every other method, the DQN bare command included
+loop:
+  mode: ${default_loop:${env.name},${algo.algo},${baseline},${dfa_source},${distill},${transfer},${teacher_method}}
+  round_frames: 2048
+  replan_on_new_pairs: true
 dataset:
-  episodes: 2000          # student-env episodes for RPNI (and the surrogate when abstracted)
-  min_successes: 0        # collect `episodes` more (the next seeds) while fewer succeeded (conf/loop/rounds.yaml: 1) ...
+  # student-env episodes for the DFA learner (and the surrogate when abstracted): the rounds
+  # start from 25 (with the SAT learner the fewest total env frames on every grid)
+  episodes: ${per_loop:${loop.mode},2000,25}
+  # collect `episodes` more (the next seeds) while fewer succeeded (the rounds: a learner learns
+  # no accepting state without a success) ...
+  min_successes: ${per_loop:${loop.mode},0,1}
   max_episodes: 2000      # ... up to this many episodes in all
   batch_size: 1024        # env rows collecting in parallel
   explorer_fraction: 0.75 # share of episodes driven by the subgoal explorer (rest: uniform)

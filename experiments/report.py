@@ -104,11 +104,11 @@ def todays_teacher_batch() -> int | None:
 
 @functools.lru_cache(maxsize=None)
 def todays_loop_setting(loop: str, key: str):
-    """The value of ``key`` (a dotted path) conf/ sets today for ``loop.mode=loop``:
-    conf/loop/<loop>.yaml's where it sets one, else conf/train.yaml's."""
-    chosen = OmegaConf.load(ENV_CONF.parent / "loop" / f"{loop}.yaml") if loop != "once" else {}
-    return OmegaConf.select(OmegaConf.create(chosen), key,
-                            default=OmegaConf.select(OmegaConf.load(ENV_CONF.parent / "train.yaml"), key))
+    """The value of ``key`` (a dotted path) conf/train.yaml sets today for ``loop.mode=loop``
+    (its values per loop: ``${per_loop:${loop.mode},…}``)."""
+    today = OmegaConf.load(ENV_CONF.parent / "train.yaml")
+    today.loop.mode = loop
+    return OmegaConf.select(today, key)
 
 
 @functools.lru_cache(maxsize=None)  # one file read per env, not per run

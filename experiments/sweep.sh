@@ -39,14 +39,21 @@ methods() {  # methods PART ENV ALGO SEEDS: the methods of the comparison
     local part=$1 env=$2 algo=$3 seeds
     seeds=$(seeds_of "$3" "$4")
     # distill=true is the default transfer (lifted: the planned teacher's table over the student's
-    # own states as its start); automaton/ keeps the paper's runs made when it was the default
+    # own states as its start); automaton/ keeps the paper's runs made when it was the default.
+    # A tabular student's default runs in rounds from 25 episodes (conf/train.yaml, `loop`);
+    # oneshot/ is the same method in the one-shot pipeline from 2,000
     multirun "$part/default" env="$env" algo="$algo" "$seeds" distill=true
+    if [ "$algo" = qlearning ]; then
+        multirun "$part/oneshot" env="$env" algo="$algo" "$seeds" distill=true loop=once
+    fi
     multirun "$part/automaton" env="$env" algo="$algo" "$seeds" distill=false
     # the paper's method as written (§4.3, the domain's own surrogate), in the product reward and
     # in its own student setting, the env's reward with ω in the state (as the reference code)
     multirun "$part/paper" env="$env" algo="$algo" "$seeds" distill=true transfer=paper \
         student_reward=product,env
     multirun "$part/baselines" env="$env" algo="$algo" "$seeds" distill=false baseline=qas,crm
+    # the oracle of the total env frames: CRM handed the true automaton, no offline data
+    multirun "$part/oracle" env="$env" algo="$algo" "$seeds" distill=false baseline=crm dfa_source=ground_truth
     # true_dfa/ keeps the paper's runs made when it was the default
     multirun "$part/true_dfa_default" env="$env" algo="$algo" "$seeds" distill=true dfa_source=ground_truth
 }

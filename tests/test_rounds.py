@@ -16,7 +16,7 @@ from torchrl_automaton.data import OfflineDataset, collect_dataset
 from torchrl_automaton.envs import make_env
 from torchrl_automaton.pipeline import rounds as rounds_module
 from torchrl_automaton.pipeline import run, stages
-from torchrl_automaton.pipeline.config import check
+from torchrl_automaton.pipeline.config import GRID_DOMAINS, check
 from torchrl_automaton.pipeline.rounds import (
     EpisodeRecorder,
     correspondence,
@@ -295,6 +295,17 @@ def test_loop_rounds_sets_a_small_dataset_that_the_command_line_overrides():
     assert cfg.loop.mode == "rounds" and cfg.dataset.episodes == 25
     assert compose("env=dungeon_quest", "algo=qlearning", "loop=rounds", "dataset.episodes=40").dataset.episodes == 40
     assert compose("env=dungeon_quest").loop.mode == "once" and compose("env=dungeon_quest").dataset.episodes == 2000
+
+
+@pytest.mark.parametrize("env", GRID_DOMAINS)
+def test_the_tabular_method_runs_in_rounds_on_every_grid_and_every_other_method_once(env):
+    method = compose(f"env={env}", "algo=qlearning")
+    assert (method.loop.mode, method.dataset.episodes, method.dataset.min_successes) == ("rounds", 25, 1)
+    check(method)  # a default the loop can run
+    for other in (["algo=dqn"], ["distill=false"], ["baseline=crm"], ["dfa_source=ground_truth"],
+                  ["transfer=advice"], ["transfer=paper"], ["teacher_method=qlearning"], ["loop=once"]):
+        cfg = compose(f"env={env}", *(other if other[0].startswith("algo=") else ["algo=qlearning", *other]))
+        assert (cfg.loop.mode, cfg.dataset.episodes, cfg.dataset.min_successes) == ("once", 2000, 0), other
 
 
 def test_training_stops_after_the_batch_on_which_on_batch_says_so_and_may_skip_evaluation():

@@ -215,6 +215,7 @@ def test_run_seeds_skips_a_finished_seed_and_the_config_is_checked(tmp_path, cap
     (("algo=dqn",), "algo=dqn is not tabular"),
     (("env.random_start=true",), "env.random_start=true"),
     (("distill=true", "transfer=advice"), "transfer=advice"),
+    (("distill=true", "loop=rounds"), "loop.mode=rounds"),
     (("env.eval_random_starts=4",), "env.eval_random_starts>0"),
     (("distill=true",), None),
 ])

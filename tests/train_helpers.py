@@ -11,9 +11,10 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = ROOT / "experiments" / "train.py"
-# A small tabular run on Dungeon Quest: every stage, a few seconds each.
+# A small tabular one-shot run on Dungeon Quest: every stage, a few seconds each (loop=once: the
+# tabular method's default loop on the grids is rounds, tests/test_rounds.py).
 # env.eval_random_starts=0: the tabular seeds of a TINY sweep train as one seed batch
-TINY = ("env=dungeon_quest", "algo=qlearning", "dataset.episodes=1500", "surrogate.episodes=300",
+TINY = ("env=dungeon_quest", "algo=qlearning", "loop=once", "dataset.episodes=1500", "surrogate.episodes=300",
         "env.teacher_frames=2048", "env.frames.qlearning=2048", "env.eval_random_starts=0", "progress=false")
 
 

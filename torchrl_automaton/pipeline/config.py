@@ -79,13 +79,13 @@ OmegaConf.register_new_resolver("fraction", lambda total, share: int(total * sha
 # The run directory names the transfer mode only where there is a teacher.
 OmegaConf.register_new_resolver("transfer_tag", lambda distill, transfer: f"-{transfer}" if distill else "",
                                 replace=True)
-# `factor: ${per_transfer:${transfer},2,1}` in conf/env/: one value for the paper's transfer and
-# one for the state-level ones (lifted, advice), which read φ_s and so need a surrogate over the
-# student's own states.
 # The run directory of seed N is seedN; that of seeds=[0,1,2] is seeds0_1_2/, which holds seed0/ ... seed2/.
 OmegaConf.register_new_resolver(
     "seed_tag", lambda seed, seeds: f"seed{seed}" if seeds is None else "seeds" + "_".join(str(s) for s in seeds),
     replace=True)
+# `factor: ${per_transfer:${transfer},2,1}` in conf/env/: one value for the paper's transfer and
+# one for the state-level ones (lifted, advice), which read φ_s and so need a surrogate over the
+# student's own states.
 # The run directory of loop.mode=rounds ends in -rounds (a one-shot run's name is unchanged).
 OmegaConf.register_new_resolver("loop_tag", lambda mode: "" if mode == "once" else f"-{mode}", replace=True)
 OmegaConf.register_new_resolver(
@@ -93,6 +93,33 @@ OmegaConf.register_new_resolver(
     replace=True)
 # `${when:${algo.algo},dqn,5.0e-5}`: the value where the first two agree, else null.
 OmegaConf.register_new_resolver("when", lambda chosen, name, value: value if chosen == name else None, replace=True)
+# `episodes: ${per_loop:${loop.mode},2000,25}` in conf/train.yaml: one value per loop.
+OmegaConf.register_new_resolver("per_loop", lambda mode, once, rounds: rounds if mode == "rounds" else once,
+                                replace=True)
+# The built-in grid domains, where the tabular method's default loop is rounds.
+GRID_DOMAINS = ("dungeon_quest", "officeworld", "blind_craftsman", "building_bridge")
+
+
+def default_loop(env: str, algo: str, baseline: str, dfa_source: str, distill: bool, transfer: str,
+                 teacher_method: str) -> str:
+    """conf/train.yaml's ``loop.mode`` where no ``loop=`` is chosen: ``rounds`` for the method the
+    loop is built for, on the grid domains, where it spent the fewest total env frames (a tabular
+    student of the learned DFA started from the planned teacher's lifted table), else ``once``:
+    every baseline and ablation, the deep students (the bare command) and a user's env.
+
+    >>> default_loop("officeworld", "qlearning", "automaton", "learned", True, "lifted", "planning")
+    'rounds'
+    >>> default_loop("officeworld", "dqn", "automaton", "learned", True, "lifted", "planning")
+    'once'
+    >>> default_loop("my_env", "qlearning", "automaton", "learned", True, "lifted", "planning")
+    'once'
+    """
+    method = (algo == "qlearning" and baseline == "automaton" and dfa_source == "learned" and distill is True
+              and transfer == "lifted" and teacher_method == "planning")
+    return "rounds" if env in GRID_DOMAINS and method else "once"
+
+
+OmegaConf.register_new_resolver("default_loop", default_loop, replace=True)
 
 
 @dataclass
