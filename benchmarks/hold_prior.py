@@ -31,7 +31,9 @@ baseline ``dqfd`` (Hester et al. 2018: the dataset's successful episodes as demo
 of each batch, with the large-margin loss at margin 0.8, after 10,000 pre-training updates on
 them alone; 1-step TD, no prioritized replay); ``scratch`` (no teacher, no offline replay: the
 automaton student alone); ``lr_1e-4``, ``lr_3e-5`` (the default fine-tuned at that lr,
-``transfer_lr``: for TD3 and DDPG, whose default fine-tunes at ``algo.lr``).
+``transfer_lr``: for TD3 and DDPG, whose default fine-tunes at ``algo.lr``); ``policy_delay_16``
+(TD3's actor updated once per 16 critic updates, not 2: the critic adapts before the actor
+follows its gradient).
 """
 
 from __future__ import annotations
@@ -65,6 +67,8 @@ METHODS = {
     # a lower fine-tuning lr for the actor-critic students (their transfer_lr is null: algo.lr)
     "lr_1e-4": ["transfer_lr=1.0e-4"],
     "lr_3e-5": ["transfer_lr=3.0e-5"],
+    # TD3's actor updated 8× less often than its critic (algo.policy_delay 2 → 16)
+    "policy_delay_16": ["algo.policy_delay=16"],
 }
 COMMON = ["progress=false", "logger=none", "skip_done=true"]
 
