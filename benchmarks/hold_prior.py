@@ -69,6 +69,8 @@ METHODS = {
     "lr_3e-5": ["transfer_lr=3.0e-5"],
     # TD3's actor updated 8× less often than its critic (algo.policy_delay 2 → 16)
     "policy_delay_16": ["algo.policy_delay=16"],
+    # the actor held near its start (the teacher's moves): ‖π(s) − π_0(s)‖², weight 1 → 0 over 100k frames
+    "anchor": ["algo.actor_anchor=1.0", "algo.actor_anchor_frames=100000"],
 }
 COMMON = ["progress=false", "logger=none", "skip_done=true"]
 

@@ -157,6 +157,11 @@ def method_name(config: dict) -> str:
         margin = config["algo"].get("actor_penalty_margin", 0.0)
         if margin != (todays_algo_setting(algo, "actor_penalty_margin") or 0.0):
             variants.append("actor penalty on u²" if margin == 0 else f"actor penalty margin {margin:g}")
+    # the actor held near its start from the teacher (algo.actor_anchor, 2026-12-22)
+    anchor = config["algo"].get("actor_anchor", 0.0) if algo in ("ddpg", "td3") else 0.0
+    if anchor != (todays_algo_setting(algo, "actor_anchor") or 0.0):
+        over = config["algo"].get("actor_anchor_frames", 0)
+        variants.append(f"actor anchor {anchor:g}" + (f" over {over:,} frames" if over else ""))
     if config["baseline"] in ("automaton", "crm") and config["dfa_source"] == "ground_truth":
         variants.append("true DFA")
     # the offline dataset in a teacherless student's replay: RLPD's symmetric sampling, or DQfD's

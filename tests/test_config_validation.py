@@ -204,3 +204,9 @@ def test_every_shipped_env_and_algo_passes_the_checks(env, algo):
     # what the conf groups ship, with and without a teacher, stays valid as the checks grow
     check(compose(f"env={env}", f"algo={algo}"))
     check(compose(f"env={env}", f"algo={algo}", "distill=false"))
+
+
+def test_an_actor_anchor_without_a_start_from_the_teacher_is_refused():
+    with pytest.raises(ValueError, match=r"algo.actor_anchor=1.0 holds the actor near its start from the teacher"):
+        check(compose("env=dungeon_quest_continuous", "algo=td3", "distill=false", "algo.actor_anchor=1.0"))
+    check(compose("env=dungeon_quest_continuous", "algo=td3", "algo.actor_anchor=1.0"))  # lifted: a start

@@ -167,6 +167,9 @@ def test_method_names_spell_out_ablations():
     assert report.method_name({**base, "distill_init": False, "algo": {"algo": "td3", "actor_penalty_margin": 1.5}}) \
         == "distill (no prior)"
     assert report.method_name({**base, "distill_init": False, "algo": {"algo": "dqn"}}) == "distill"
+    anchored = {"algo": "td3", "actor_penalty_margin": 1.5, "actor_anchor": 1.0, "actor_anchor_frames": 100000}
+    assert report.method_name({**base, "distill_init": False, "algo": anchored}) == \
+        "distill (actor anchor 1 over 100,000 frames, no prior)"
     lifted = {**base, "algo": {"algo": "dqn"}, "env": {"surrogate_source": "student_abstracted"}}
     assert report.method_name({**lifted, "distill_init": False}) == "distill (no prior)"
     # a teacher α other than the one the env's config sets (conf/env/dungeon_quest.yaml: 0.1)

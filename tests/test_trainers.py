@@ -133,6 +133,55 @@ def test_actor_penalty_adds_the_squared_pre_activation_when_the_actor_updates():
     assert DDPGConfig(target_update="soft", actor_start="clone").validate().actor_start == "clone"
 
 
+def test_the_actor_anchor_holds_the_actor_near_its_first_update_fades_and_is_checkpointed(tmp_path):
+    from torchrl_automaton.trainers.checkpoint import load_checkpoint, restore_checkpoint, save_checkpoint
+
+    base = make_env("dungeon_quest_continuous", batch_size=[8], seed=0)
+    fields = {"target_update": "soft", "policy_delay": 1, "lr": 1e-2, "frames_per_batch": 64, "utd": 1}
+    env = make_agent_env(base, TD3Config(**fields), base.task_dfa())
+    batch = env.rollout(4, break_when_any_done=False).reshape(-1)
+
+    def acted(agent, params=None):
+        params = agent.loss.actor_network_params if params is None else params
+        with params.to_module(agent.loss.actor_network), torch.no_grad():
+            return agent.loss.actor_network(batch.select(*agent.in_keys).clone())["action"]
+
+    drift = {}
+    for weight in (0.0, 100.0):  # the critic's gradient moves an unanchored actor; the anchor keeps it
+        torch.manual_seed(0)
+        agent = build_agent(env, TD3Config(**fields, actor_anchor=weight))
+        start = acted(agent)
+        for step in range(40):
+            agent.update(batch.clone(), step=step)
+        drift[weight] = float((acted(agent) - start).norm(dim=-1).mean())
+    assert drift[100.0] < 0.2 * drift[0.0], drift
+
+    # 640 frames at utd 1 and 64 frames per batch: the weight 2 falls to 0 over 10 gradient steps
+    torch.manual_seed(0)
+    agent = build_agent(env, TD3Config(**fields, actor_anchor=2.0, actor_anchor_frames=640))
+    for step in range(11):
+        torch.manual_seed(step)
+        out = agent.loss(batch.clone())
+        plain = float(out["loss_qvalue"] + out["loss_actor"])
+        distance = 0.0 if step == 0 else float((acted(agent) - acted(agent, agent.anchor_params)).pow(2).sum(-1).mean())
+        if step == 5:
+            assert distance > 0
+        torch.manual_seed(step)
+        total = agent.update(batch.clone(), step=step)
+        assert total == pytest.approx(plain + 2.0 * max(0.0, 1 - step / 10) * distance, rel=1e-5), step
+
+    cfg = TD3Config(**fields, actor_anchor=2.0, actor_anchor_frames=640)
+    save_checkpoint(tmp_path / "c.pt", cfg, agent, None, {"frames": 0})
+    fresh = build_agent(env, cfg)
+    restore_checkpoint(load_checkpoint(tmp_path / "c.pt"), cfg, fresh, None)
+    assert torch.equal(acted(fresh, fresh.anchor_params), acted(agent, agent.anchor_params))
+    for bad in (-1.0, float("nan")):
+        with pytest.raises(ValueError, match="actor_anchor"):
+            TD3Config(target_update="soft", actor_anchor=bad).validate()
+    with pytest.raises(ValueError, match="actor_anchor_frames must be >= 0"):
+        DDPGConfig(target_update="soft", actor_anchor_frames=-1).validate()
+
+
 # ---------------------------------------------------------------- determinism
 def test_same_seed_same_metrics():
     cfg = DQNConfig(seed=3, eps_frames=64, **{**TINY, "total_frames": 96})

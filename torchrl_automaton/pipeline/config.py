@@ -393,6 +393,9 @@ def check(cfg: Config, env_group: str | None = None, overrides: Sequence[str] = 
                                                    not isinstance(cfg.transfer_random_frames, int) or
                                                    cfg.transfer_random_frames < 0):
         raise ValueError(f"transfer_random_frames must be null or an int >= 0, got {cfg.transfer_random_frames!r}")
+    if getattr(cfg.algo, "actor_anchor", 0.0) and not starts_from_teacher(cfg):
+        raise ValueError(f"algo.actor_anchor={cfg.algo.actor_anchor} holds the actor near its start from the "
+                         f"teacher; this run's student has none (distill={cfg.distill}, transfer={cfg.transfer!r})")
     # A fine-tuning setting the command line gives for a student without a start would be ignored.
     fine_tuning = {"transfer_random_frames": "the random frames", "transfer_lr": "the learning rate",
                    "transfer_adam_eps": "Adam's ε", "transfer_offline_ratio": "the offline share"}

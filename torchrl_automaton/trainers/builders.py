@@ -83,6 +83,10 @@ class Agent:
             added whenever the actor is updated (DDPG/TD3; ``DDPGConfig.actor_penalty``).
         actor_penalty_margin: the penalty is on ``max(|param| − margin, 0)²`` instead
             (``DDPGConfig.actor_penalty_margin``; 0: on ``param²``).
+        actor_anchor: weight of ``‖π(s) − π_0(s)‖²`` added whenever the actor is updated, ``π_0``
+            the actor as the first update found it (``anchor_params``, kept in checkpoints;
+            ``DDPGConfig.actor_anchor``), falling linearly to 0 over ``actor_anchor_steps``
+            gradient steps (0: constant).
     """
 
     policy: TensorDictModuleBase
@@ -94,6 +98,9 @@ class Agent:
     in_keys: tuple[str, ...] = field(default_factory=tuple)
     actor_penalty: float = 0.0
     actor_penalty_margin: float = 0.0
+    actor_anchor: float = 0.0
+    actor_anchor_steps: int = 0
+    anchor_params: TensorDictBase | None = field(default=None, init=False, repr=False)
 
     def update(self, batch: TensorDictBase, step: int = 0) -> float:
         """One gradient step on ``batch``; ``step`` (the gradient-step count) drives the periods.
@@ -104,13 +111,25 @@ class Agent:
         out = self.loss(batch)
         active = [(opt, keys) for opt, keys, period in self.optimizers if step % period == 0]
         total = sum(out.get(k) for _, keys in active for k in keys)
-        if self.actor_penalty and any("loss_actor" in keys for _, keys in active):
-            # A saturated tanh has no gradient left to turn the action with; keep it out of there.
+        actor_step = any("loss_actor" in keys for _, keys in active)
+        if self.actor_anchor and self.anchor_params is None:
+            self.anchor_params = self.loss.actor_network_params.detach().clone()
+        anchor = self.actor_anchor * (max(0.0, 1.0 - step / self.actor_anchor_steps) if self.actor_anchor_steps
+                                      else 1.0)
+        if (self.actor_penalty or anchor) and actor_step:
+            inputs = batch.select(*self.in_keys)
             with self.loss.actor_network_params.to_module(self.loss.actor_network):
-                pre = self.loss.actor_network(batch.select(*self.in_keys).clone()).get("param")
-            if self.actor_penalty_margin:
-                pre = (pre.abs() - self.actor_penalty_margin).clamp_min(0.0)
-            total = total + self.actor_penalty * pre.pow(2).mean()
+                acted = self.loss.actor_network(inputs.clone())
+            if self.actor_penalty:
+                # A saturated tanh has no gradient left to turn the action with; keep it out of there.
+                pre = acted.get("param")
+                if self.actor_penalty_margin:
+                    pre = (pre.abs() - self.actor_penalty_margin).clamp_min(0.0)
+                total = total + self.actor_penalty * pre.pow(2).mean()
+            if anchor:
+                with torch.no_grad(), self.anchor_params.to_module(self.loss.actor_network):
+                    start = self.loss.actor_network(inputs.clone()).get("action")
+                total = total + anchor * (acted.get("action") - start).pow(2).sum(-1).mean()
         for opt, _ in active:
             opt.zero_grad(set_to_none=True)
         total.backward()

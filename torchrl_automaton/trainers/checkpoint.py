@@ -17,6 +17,7 @@ from dataclasses import asdict, fields
 from typing import Any, Protocol
 
 import torch
+from tensordict import TensorDict
 from torchrl.data import TensorDictReplayBuffer
 
 from torchrl_automaton._atomic import torch_bytes, torch_load_safe, write_atomic
@@ -70,6 +71,8 @@ def save_checkpoint(path: str | os.PathLike, cfg: TrainConfig, agent: Agent, buf
         "loss": agent.loss.state_dict(),
         "optimizers": [opt.state_dict() for opt, _, _ in agent.optimizers],
         "exploration": agent.exploration.state_dict(),
+        # the actor's start that algo.actor_anchor holds it near (taken at the first update)
+        "actor_anchor": None if agent.anchor_params is None else dict(agent.anchor_params.flatten_keys(".").items()),
         "updater_counter": getattr(updater, "counter", None),
         "buffer": None if buffer is None else buffer.state_dict(),
         "counters": counters,
@@ -134,6 +137,8 @@ def restore_checkpoint(state: dict[str, Any], cfg: TrainConfig, agent: Agent,
     for (opt, _, _), opt_state in zip(agent.optimizers, state["optimizers"], strict=True):
         opt.load_state_dict(opt_state)
     agent.exploration.load_state_dict(state["exploration"])
+    if state.get("actor_anchor") is not None:  # absent from checkpoints written before the anchor existed
+        agent.anchor_params = TensorDict(state["actor_anchor"]).unflatten_keys(".")
     if state["updater_counter"] is not None:
         agent.target_updater.counter = state["updater_counter"]
     if buffer is not None:

@@ -43,6 +43,11 @@ class ActorCriticConfig(TrainConfig):
         actor_penalty_margin: the pre-tanh magnitude the penalty leaves free: it is on
             ``max(|u| − margin, 0)²``, so with a margin a weak action is not pulled towards zero,
             only a saturating one back (0: on ``u²``).
+        actor_anchor: weight of ``‖π(s) − π_0(s)‖²``, the squared distance of the actor's action
+            from the action of the actor the first gradient step found (a student's start from
+            the teacher), added whenever the actor is updated (0: none).
+        actor_anchor_frames: the anchor's weight falls linearly to 0 over these student frames
+            (0: it stays).
         actor_start: how the actor of a student that starts from the teacher begins:
             ``"ascent"`` on the critic fitted to the teacher's lifted table
             (:func:`~torchrl_automaton.objectives.fit_actor_prior`) or ``"clone"``, regressed onto
@@ -59,21 +64,25 @@ class ActorCriticConfig(TrainConfig):
     ou_theta: float = 0.15
     actor_penalty: float = 0.0
     actor_penalty_margin: float = 0.0
+    actor_anchor: float = 0.0
+    actor_anchor_frames: int = 0
     actor_start: str = "ascent"
 
     def validate(self) -> ActorCriticConfig:
         super().validate()
         name = type(self).__name__
         check_hidden(self)
-        check_fields(self, ints=("noise_frames",), reals=("noise_sigma_init", "noise_sigma_end", "ou_theta",
-                                                         "actor_penalty", "actor_penalty_margin"))
+        check_fields(self, ints=("noise_frames", "actor_anchor_frames"),
+                     reals=("noise_sigma_init", "noise_sigma_end", "ou_theta", "actor_penalty", "actor_penalty_margin",
+                            "actor_anchor"))
         if self.noise not in ("gaussian", "ou"):
             raise ValueError(f"{name}.noise must be 'gaussian' or 'ou', got {self.noise!r}")
         if self.target_update == "none":
             raise ValueError(f"{name}.target_update must be 'soft' or 'hard' for algo={self.algo!r} (its loss always "
                              "keeps target networks), got 'none'")
-        if not self.actor_penalty >= 0:
-            raise ValueError(f"{name}.actor_penalty must be >= 0, got {self.actor_penalty}")
+        for key in ("actor_penalty", "actor_anchor"):
+            if not getattr(self, key) >= 0:
+                raise ValueError(f"{name}.{key} must be >= 0, got {getattr(self, key)}")
         if not (self.actor_penalty_margin >= 0 and math.isfinite(self.actor_penalty_margin)):
             raise ValueError(f"{name}.actor_penalty_margin must be a finite number >= 0, got "
                              f"{self.actor_penalty_margin}")
@@ -125,7 +134,8 @@ def build_actor_critic(env: EnvBase, cfg: ActorCriticConfig, in_keys: Sequence[s
                                              annealing_num_steps=max(cfg.noise_frames, 1))
     return Agent(policy, TensorDictSequential(policy, exploration), exploration, loss, optimizers,
                  target_updater(loss, cfg), tuple(in_keys), actor_penalty=cfg.actor_penalty,
-                 actor_penalty_margin=cfg.actor_penalty_margin)
+                 actor_penalty_margin=cfg.actor_penalty_margin, actor_anchor=cfg.actor_anchor,
+                 actor_anchor_steps=cfg.actor_anchor_frames * cfg.utd // cfg.frames_per_batch)
 
 
 def build(env: EnvBase, cfg: DDPGConfig, in_keys: Sequence[str], observation_spec, action_spec, loss_cls,
