@@ -297,6 +297,10 @@ def load_runs(roots: list[Path]) -> list[dict]:
             timings = path.parent / "timings.json"
             config = summary["config"]
             student, teacher = summary["student"], summary.get("teacher", {})
+            # the DFA the student ended with: in rounds the last one re-learned, else the one learned
+            dfa = summary["rounds"] if "rounds" in summary else {
+                "dfa_states": summary.get("dfa", {}).get("states"),
+                "equivalent_to_truth": summary.get("dfa", {}).get("equivalent_to_truth")}
             runs.append({
                 "dir": str(path.parent), "env": config["env"]["name"], "algo": config["algo"]["algo"],
                 "method": method_name(config), "seed": config["seed"],
@@ -305,8 +309,7 @@ def load_runs(roots: list[Path]) -> list[dict]:
                 "reached": student["frames_to_90"] is not None,
                 "final_success": student["success_rate"], "auc": student["success_auc"],
                 "offline_frames": offline_frames(summary),
-                "dfa_states": summary.get("dfa", {}).get("states"),
-                "dfa_equivalent": summary.get("dfa", {}).get("equivalent_to_truth"),
+                "dfa_states": dfa["dfa_states"], "dfa_equivalent": dfa["equivalent_to_truth"],
                 # exact where train.py computed it, else its greedy evaluation
                 "teacher_success": teacher.get("success_exact", teacher.get("success_rate")),
                 # runs made before train.py recorded it have no "code"

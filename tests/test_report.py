@@ -101,6 +101,17 @@ def fake_run(root: Path, env: str, method: dict, seed: int, success: list[float]
     (out / "timings.json").write_text(json.dumps({"teacher": 3.0, "student": 12.0 + seed}))
 
 
+def test_a_rounds_run_is_reported_with_the_dfa_it_ended_with(tmp_path):
+    fake_run(tmp_path, "dungeon_quest", {"baseline": "automaton", "distill": True, "loop": {"mode": "rounds"}}, 2,
+             [1.0])
+    path = next(tmp_path.rglob("summary.json"))
+    summary = json.loads(path.read_text())  # the first DFA: 8 states, not the truth (seed 2)
+    summary["rounds"] = {"dfa_states": 5, "equivalent_to_truth": True, "relearns": 3}
+    path.write_text(json.dumps(summary))
+    (run,) = report.load_runs([tmp_path])
+    assert (run["dfa_states"], run["dfa_equivalent"], run["method"]) == (5, True, "distill (rounds)")
+
+
 def test_report_tables_figures_and_per_seed_csv(tmp_path, capsys):
     distill, plain = {"baseline": "automaton", "distill": True}, {"baseline": "automaton", "distill": False}
     for seed in range(3):
