@@ -239,8 +239,9 @@ def test_env_frames_to_90_adds_up_every_frame_spent_and_a_rerun_repeats_the_roun
 
 
 def test_a_one_shot_student_at_90_percent_from_the_start_has_spent_exactly_its_dataset(tmp_path):
-    summary = run(compose("env=dungeon_quest", "algo=qlearning", "dataset.episodes=1500", "env.frames.qlearning=512",
-                          "env.teacher_frames=512", "progress=false", "logger=none"), tmp_path / "once")
+    summary = run(compose("env=dungeon_quest", "algo=qlearning", "loop=once", "dataset.episodes=1500",
+                          "env.frames.qlearning=512", "env.teacher_frames=512", "progress=false", "logger=none"),
+                  tmp_path / "once")
     assert summary["student"]["frames_to_90"] == 0
     assert summary["student"]["env_frames_to_90"] == OfflineDataset.load(tmp_path / "once" / "dataset").num_steps
 
